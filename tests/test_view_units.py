@@ -4,7 +4,9 @@ views against a full decode, deterministic ids, the store-id canonicalisation, h
 from __future__ import annotations
 
 import subprocess
+import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -17,7 +19,7 @@ from owmm_logs.geometry import make_transform
 from replayers.view import FileSink, export, find_urdf
 from replayers.view.camera import media_type
 from replayers.view.cdr import compressed_image, image
-from replayers.view.columns import blob_array
+from replayers.view.components import blob_array
 from replayers.view.ids import IdSource, recording_id_for
 from replayers.view.kinematics import Chain, JointModel, joint_transforms
 from replayers.view.rrdfile import RrdLayoutError, canonicalise_store_ids
@@ -85,10 +87,10 @@ def test_blob_array_is_rerun_blob() -> None:
 
 
 def test_ids_are_deterministic_and_increasing() -> None:
-    def make() -> list[Chunk]:
+    def make() -> list[Any]:
         ids = IdSource("ep-1")
         return [ids.stamp(Chunk.from_columns("/a", indexes=[rr.TimeColumn("step", sequence=[0, 1, 2])],
-                                             columns=rr.Scalars.columns(scalars=[1.0, 2.0, 3.0])))
+                                             columns=rr.Scalars.columns(scalars=[1.0, 2.0, 3.0]))._internal)
                 for _ in range(2)]
     a, b = make(), make()
     assert [c.id for c in a] == [c.id for c in b]
@@ -123,3 +125,18 @@ def test_helpers() -> None:
     assert prompt_text(record) == "Look at <Image-9> now."
     assert prompt_text(None) is None and prompt_text({"parts": "x"}) is None
     assert contract.REPLAY_ACTION.startswith(contract.REPLAY_PREFIX)
+
+
+def test_saving_does_not_load_the_sdks_python_layer(synthetic_log: Path, tmp_path: Path) -> None:
+    """`owmm view --save` builds its chunks with pyarrow and talks to rerun-sdk's native
+    layer only: the SDK's Python classes (half a second to import) stay unloaded."""
+    out = tmp_path / "v.rrd"
+    code = ("import runpy, sys\n"
+            f"sys.argv = ['owmm', 'view', {str(synthetic_log)!r}, '--save', {str(out)!r}]\n"
+            "try:\n    runpy.run_module('owmm_logs.cli', run_name='__main__')\n"
+            "except SystemExit as e:\n    assert not e.code, e.code\n"
+            "print(sorted(m for m in sys.modules if m == 'rerun' or m.startswith('rerun.')))\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False)
+    assert proc.returncode == 0, proc.stderr
+    assert out.is_file()
+    assert proc.stdout.strip().splitlines()[-1] == "[]"

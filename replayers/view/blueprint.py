@@ -7,10 +7,13 @@ answer, prompt, reasoning, summarization and records one tab away), and the 3D w
 (what happened: the robot, its trajectory so far, the planned path, the targets). Bottom
 row: the scene frames with the retrieved one framed, the depth image, and the plots.
 
-For a file the blueprint must be as deterministic as the data: `blueprint_chunks` gives
-the views and containers ids derived from the recording id and turns the blueprint into
-chunks with ids from `ids.IdSource` (the SDK's own path stamps wall-clock row ids and a
-``log_time``).
+The layout is a small tree of `View` and `Container` nodes that `blueprint_chunks` turns
+into Rerun's blueprint chunks, entity by entity and in the order ``rerun.blueprint`` logs
+them (children before their container; a view's contents, then the view, then its
+overrides). For a file the blueprint must be as deterministic as the data: the views and
+containers get ids derived from the recording id (`fix_ids`), the chunks ids from
+`ids.IdSource`. `tests/test_view_components.py` checks the chunks against the SDK's own
+``rerun.blueprint`` for the same layout.
 """
 
 from __future__ import annotations
@@ -18,101 +21,144 @@ from __future__ import annotations
 import hashlib
 import uuid
 from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
-import rerun as rr
-import rerun.blueprint as rrb
 import rerun_bindings as bindings
-from rerun.chunk import Chunk
 
 from replayers.view import entities as E
-from replayers.view.columns import STEP, SIM_TIME, ChunkFactory
+from replayers.view.columns import SIM_TIME, STEP, Chunk, ChunkFactory
+from replayers.view.components import INFINITE, Instances, archetype
 
 BLUEPRINT_TIMELINE = "blueprint"
+CONTAINER_KINDS = {"tabs": 1, "horizontal": 2, "vertical": 3, "grid": 4}
+"""rerun.blueprint.components.ContainerKind."""
+PANEL_STATES = {"hidden": 1, "collapsed": 2, "expanded": 3}
+"""rerun.blueprint.components.PanelState."""
+SO_FAR = tuple((tl, INFINITE, ("cursor", 0)) for tl in (STEP, SIM_TIME))
+"""Visible time range "everything up to the time cursor", on both timelines."""
 
 
-def _so_far() -> rrb.VisibleTimeRanges:
-    """Everything up to the time cursor, on both timelines."""
-    return rrb.VisibleTimeRanges([
-        rr.VisibleTimeRange(tl, start=rr.TimeRangeBoundary.infinite(), end=rr.TimeRangeBoundary.cursor_relative())
-        for tl in (STEP, SIM_TIME)])
+@dataclass
+class View:
+    """A view: its class ("2D", "3D", "TextDocument", "TimeSeries"), origin and contents;
+    `overrides` gives entities their own visible time ranges."""
+    kind: str
+    origin: str
+    name: str
+    contents: Sequence[str] = ("$origin/**",)
+    overrides: dict[str, Sequence[tuple[str, Any, Any]]] = field(default_factory=dict)
+    id: uuid.UUID = field(default_factory=uuid.uuid4)
+
+    @property
+    def path(self) -> str:
+        return f"view/{self.id}"
 
 
-def default_blueprint(scene_frames: Sequence[int], replay_model: str | None = None) -> rrb.Blueprint:
-    ego = rrb.Spatial2DView(origin=E.EGO, contents=["+ $origin/rgb/**"], name="Head camera (what the robot saw)")
-    docs = [rrb.TextDocumentView(origin=E.TEXT_STEP, name="Step (what the model said)"),
-            rrb.TextDocumentView(origin=E.TEXT_ANSWER, name="Raw answer"),
-            rrb.TextDocumentView(origin=E.TEXT_PROMPT, name="Prompt"),
-            rrb.TextDocumentView(origin=E.TEXT_REASONING, name="Reasoning"),
-            rrb.TextDocumentView(origin=E.TEXT_SUMMARIZATION, name="Summarization"),
-            rrb.TextDocumentView(origin=E.TEXT_RECORD, name="Step record"),
-            rrb.TextDocumentView(origin=E.TEXT_TASK, name="Task")]
+@dataclass
+class Container:
+    kind: str                                   # a key of CONTAINER_KINDS
+    contents: Sequence[View | Container]
+    name: str | None = None
+    column_shares: Sequence[float] | None = None
+    row_shares: Sequence[float] | None = None
+    active_tab: int | None = None
+    grid_columns: int | None = None
+    id: uuid.UUID = field(default_factory=uuid.uuid4)
+
+    @property
+    def path(self) -> str:
+        return f"container/{self.id}"
+
+
+@dataclass
+class Blueprint:
+    root: Container
+    time_panel_timeline: str = STEP
+    panels: dict[str, str] = field(default_factory=lambda: {
+        "blueprint_panel": "collapsed", "selection_panel": "collapsed", "time_panel": "expanded"})
+
+
+def _text(origin: str, name: str) -> View:
+    return View("TextDocument", origin, name)
+
+
+def default_blueprint(scene_frames: Sequence[int], replay_model: str | None = None) -> Blueprint:
+    ego = View("2D", E.EGO, "Head camera (what the robot saw)", contents=["+ $origin/rgb/**"])
+    docs = [_text(E.TEXT_STEP, "Step (what the model said)"), _text(E.TEXT_ANSWER, "Raw answer"),
+            _text(E.TEXT_PROMPT, "Prompt"), _text(E.TEXT_REASONING, "Reasoning"),
+            _text(E.TEXT_SUMMARIZATION, "Summarization"), _text(E.TEXT_RECORD, "Step record"),
+            _text(E.TEXT_TASK, "Task")]
     if replay_model is not None:
-        docs[1:1] = [rrb.TextDocumentView(origin=E.TEXT_REPLAY_ANSWER, name=f"Replay answer ({replay_model})"),
-                     rrb.TextDocumentView(origin=E.TEXT_REPLAY_RECORD, name="Replay record")]
-    world = rrb.Spatial3DView(origin=E.WORLD, name="World (what happened)",
-                              contents=["+ $origin/**", f"- {E.EGO_DEPTH}"],
-                              overrides={E.TRAJECTORY: _so_far()})
-    frames = rrb.Grid(*[rrb.Spatial2DView(origin=E.scene_frame(i), name=f"Image-{i}") for i in scene_frames],
-                      grid_columns=4, name="Scene frames")
-    depth = rrb.Spatial2DView(origin=E.EGO, contents=["+ $origin/depth"], name="Depth")
-    plots = rrb.Vertical(rrb.TimeSeriesView(origin=E.SCORES, name="Per-step scores"),
-                         rrb.TimeSeriesView(origin=E.METRICS, contents=["+ $origin/**", f"- {E.SCORES}/**"],
-                                            name="Latency & errors"))
-    layout = rrb.Vertical(
-        rrb.Horizontal(ego, rrb.Tabs(*docs, active_tab=0), world, column_shares=[2.0, 1.4, 2.2]),
-        rrb.Horizontal(frames, depth, plots, column_shares=[2.2, 1.0, 1.6]),
+        docs[1:1] = [_text(E.TEXT_REPLAY_ANSWER, f"Replay answer ({replay_model})"),
+                     _text(E.TEXT_REPLAY_RECORD, "Replay record")]
+    world = View("3D", E.WORLD, "World (what happened)", contents=["+ $origin/**", f"- {E.EGO_DEPTH}"],
+                 overrides={E.TRAJECTORY: SO_FAR})
+    frames = Container("grid", [View("2D", E.scene_frame(i), f"Image-{i}") for i in scene_frames],
+                       name="Scene frames", grid_columns=4)
+    depth = View("2D", E.EGO, "Depth", contents=["+ $origin/depth"])
+    plots = Container("vertical", [
+        View("TimeSeries", E.SCORES, "Per-step scores"),
+        View("TimeSeries", E.METRICS, "Latency & errors", contents=["+ $origin/**", f"- {E.SCORES}/**"])])
+    layout = Container("vertical", [
+        Container("horizontal", [ego, Container("tabs", docs, active_tab=0), world], column_shares=[2.0, 1.4, 2.2]),
+        Container("horizontal", [frames, depth, plots], column_shares=[2.2, 1.0, 1.6])],
         row_shares=[3.0, 2.0])
-    return rrb.Blueprint(layout, rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
-                         rrb.TimePanel(timeline=STEP, state="expanded"))
+    return Blueprint(layout)
 
 
-def _parts(node: rrb.Container | rrb.View) -> Iterable[rrb.Container | rrb.View]:
+def _parts(node: View | Container) -> Iterable[View | Container]:
     yield node
-    if isinstance(node, rrb.Container):       # a view's `contents` is its query, not children
+    if isinstance(node, Container):
         for sub in node.contents:
             yield from _parts(sub)
 
 
-def fix_ids(blueprint: rrb.Blueprint, seed: str) -> rrb.Blueprint:
+def fix_ids(blueprint: Blueprint, seed: str) -> Blueprint:
     """Replace the random view/container ids with ones derived from `seed` and tree position."""
-    root = getattr(blueprint, "root_container", None)
-    for n, node in enumerate(_parts(root) if root is not None else ()):
+    for n, node in enumerate(_parts(blueprint.root)):
         node.id = uuid.UUID(bytes=hashlib.sha256(f"{seed}/{n}".encode()).digest()[:16], version=4)
     return blueprint
 
 
-class _Capture:
-    """Stands in for the blueprint stream: keeps what the blueprint logs, in order."""
+def _logged(node: View | Container) -> Iterable[tuple[str, Instances]]:
+    """(entity path, row) of a node and its children, in rerun.blueprint's order."""
+    if isinstance(node, View):
+        yield f"/{node.path}/ViewContents", archetype("ViewContents", query=list(node.contents))
+        yield f"/{node.path}", archetype("ViewBlueprint", class_identifier=[node.kind], display_name=[node.name],
+                                         space_origin=[node.origin])
+        for entity, ranges in node.overrides.items():
+            yield (f"/{node.path}/ViewContents/overrides/{entity.removeprefix('/')}/visualizers",
+                   archetype("VisibleTimeRanges", ranges=list(ranges)))
+        return
+    for sub in node.contents:
+        yield from _logged(sub)
+    yield f"/{node.path}", archetype(
+        "ContainerBlueprint", container_kind=[CONTAINER_KINDS[node.kind]], contents=[s.path for s in node.contents],
+        col_shares=node.column_shares, row_shares=node.row_shares,
+        grid_columns=[node.grid_columns] if node.grid_columns is not None else None,
+        active_tab=[node.contents[node.active_tab].path] if node.active_tab is not None else None,
+        display_name=[node.name] if node.name is not None else None)
 
-    def __init__(self) -> None:
-        self.logged: list[tuple[str, list[Any], bool]] = []
 
-    def set_time(self, *_: Any, **__: Any) -> None:
-        pass
-
-    def log(self, path: str, entity: Any, *extra: Any, static: bool = False) -> None:
-        self.logged.append((path, [entity, *extra], static))
-
-
-def blueprint_chunks(blueprint: rrb.Blueprint, factory: ChunkFactory) -> list[Chunk]:
+def blueprint_chunks(blueprint: Blueprint, factory: ChunkFactory) -> list[Chunk]:
     """The blueprint as chunks, as the SDK would log them, with deterministic ids."""
-    capture = _Capture()
-    blueprint._log_to_stream(capture)  # type: ignore[arg-type]  # noqa: SLF001 - the SDK's own serialiser
-    chunks = []
-    for path, entities, static in capture.logged:
-        if static:
-            chunks.append(factory.static(path, *entities))
+    rows = list(_logged(blueprint.root))
+    rows.append(("/viewport", archetype("ViewportBlueprint", root_container=[blueprint.root.id.bytes])))
+    for panel, state in blueprint.panels.items():
+        if panel == "time_panel":
+            rows.append((f"/{panel}", archetype("TimePanelBlueprint", state=[PANEL_STATES[state]],
+                                                timeline=[blueprint.time_panel_timeline])))
         else:
-            chunks.append(factory.at(path, BLUEPRINT_TIMELINE, 0, *entities))
-    return chunks
+            rows.append((f"/{panel}", archetype("PanelBlueprint", state=[PANEL_STATES[state]])))
+    return [factory.at(path, BLUEPRINT_TIMELINE, 0, row) for path, row in rows]
 
 
 def blueprint_storage(chunks: Sequence[Chunk], application_id: str) -> Any:
-    """An in-memory blueprint store holding `chunks`, to hand to a file sink as its default
-    blueprint (rerun-sdk 0.41: `bindings.new_blueprint` + `memory_recording`, as
+    """An in-memory blueprint store holding `chunks`, to hand to a sink as its default
+    blueprint (`bindings.new_blueprint` + `memory_recording`, as rerun-sdk 0.41's
     `rerun.blueprint.api.create_in_memory_blueprint` does)."""
-    stream = rr.RecordingStream._from_native(bindings.new_blueprint(  # noqa: SLF001
-        application_id=application_id, make_default=False, make_thread_default=False, default_enabled=True))
-    rr.send_chunks(list(chunks), recording=stream)
-    return stream.memory_recording().storage
+    stream = bindings.new_blueprint(application_id=application_id, make_default=False, make_thread_default=False,
+                                    default_enabled=True)
+    bindings.send_chunks(list(chunks), recording=stream)
+    return bindings.memory_recording(stream)

@@ -2,49 +2,56 @@
 
 A `Series` gathers the rows of one entity — an index on the `step` and `sim_time`
 timelines and, per row, any number of instances of an archetype's fields — and turns
-them into one chunk with the archetype's ``columns(…)`` (the same column builders
-`rr.send_columns` takes). Chunks are built with `rerun.chunk.Chunk.from_columns` rather
-than sent with `rr.send_columns` directly because that stamps wall-clock row ids; each
-chunk gets deterministic ids from `ids.IdSource` instead (see `ChunkFactory`).
+them into one chunk. A chunk is an Arrow record batch in Rerun's chunk layout (a row-id
+column, the index columns, one list column per component, described by ``rerun:*``
+metadata); `ChunkFactory` builds it with pyarrow (`components`) and gives it deterministic
+row and chunk ids (`ids.IdSource`) where the SDK would stamp wall-clock ones, then hands
+it to the SDK's native layer as a `Chunk` (``rerun_bindings.ChunkInternal``).
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 import pyarrow as pa
-import rerun as rr
-from rerun.chunk import Chunk
+import rerun_bindings as bindings
 
+from replayers.view.components import Column, Instances, component
 from replayers.view.ids import IdSource
+
+Chunk = bindings.ChunkInternal
+"""One Rerun chunk, as the SDK's native layer holds it."""
 
 STEP = "step"
 SIM_TIME = "sim_time"
 _TIMESTAMP_FROM_NS = 10 * 365 * 24 * 3600 * 1_000_000_000   # stamps past ~1980: wall-clock epoch time
 
-
 CHUNK_BYTES = 4 * 1024 * 1024
 """An entity holding this many image bytes is sent without waiting for the batch: Rerun
 encodes a few-megabyte chunk markedly faster per byte than a hundred-megabyte one."""
 BLOB_FIELDS = ("blob", "buffer")
-"""Fields holding encoded bytes (EncodedImage.blob, DepthImage.buffer): see `blob_array`."""
-_BLOB_TYPE = rr.components.BlobBatch._ARROW_DATATYPE
+"""Fields holding encoded bytes (EncodedImage.blob, DepthImage.buffer), counted against
+`CHUNK_BYTES`."""
+
+_ROW_ID = pa.field("rerun.controls.RowId", pa.binary(16), nullable=False, metadata={
+    "rerun:kind": "control", "ARROW:extension:name": "rerun.datatypes.TUID",
+    "ARROW:extension:metadata": '{"namespace":"row"}'})
+
+Values = Sequence[tuple[Column, Sequence[Any]]]
+"""A row's components: (column, its instance values) pairs."""
 
 
-def blob_array(items: Sequence[Any]) -> pa.Array:
-    """Byte strings (or uint8 arrays) as one Arrow list array of Rerun's Blob type.
+def _index(name: str, values: pa.Array) -> tuple[pa.Field, pa.Array]:
+    return pa.field(name, values.type, metadata={"rerun:kind": "index", "rerun:index_name": name}), values
 
-    One concatenation instead of the SDK's per-item conversion, which dominates the cost
-    of an image column otherwise.
-    """
-    views = [memoryview(x).cast("B") if not isinstance(x, bytes) else x for x in items]
-    offsets = np.zeros(len(views) + 1, dtype=np.int32)
-    np.cumsum([len(v) for v in views], out=offsets[1:])
-    values = pa.py_buffer(b"".join(views))
-    inner = pa.Array.from_buffers(pa.uint8(), int(offsets[-1]), [None, values])
-    return pa.ListArray.from_arrays(pa.array(offsets), inner, type=_BLOB_TYPE)
+
+def _lists(flat: pa.Array, lengths: Sequence[int]) -> pa.Array:
+    """`flat` cut into consecutive per-row lists of `lengths`."""
+    offsets = np.zeros(len(lengths) + 1, dtype=np.int32)
+    np.cumsum(lengths, out=offsets[1:])
+    return pa.ListArray.from_arrays(pa.array(offsets), flat)
 
 
 class ChunkFactory:
@@ -59,38 +66,58 @@ class ChunkFactory:
         self.ids = ids
         self.epoch_time = first_stamp_ns >= _TIMESTAMP_FROM_NS
 
-    def sim_time(self, times_ns: Sequence[int]) -> rr.TimeColumn:
-        arr = np.asarray(times_ns, dtype=np.int64)
-        if self.epoch_time:
-            return rr.TimeColumn(SIM_TIME, timestamp=arr.astype("datetime64[ns]"))
-        return rr.TimeColumn(SIM_TIME, duration=arr.astype("timedelta64[ns]"))
+    def sim_time(self, times_ns: Sequence[int]) -> tuple[pa.Field, pa.Array]:
+        arr = pa.array(np.asarray(times_ns, dtype=np.int64))
+        return _index(SIM_TIME, arr.cast(pa.timestamp("ns") if self.epoch_time else pa.duration("ns")))
+
+    def chunk(self, path: str, indexes: Sequence[tuple[pa.Field, pa.Array]],
+              columns: Iterable[tuple[Column, pa.Array]], rows: int) -> Chunk:
+        """A chunk of `rows` rows from its index columns and its component list columns."""
+        first = self.ids.take(rows + 1)
+        fields, arrays = [_ROW_ID], [self.ids.row_ids(first + 1, rows)]
+        for f, a in sorted(indexes, key=lambda fa: fa[0].name):
+            fields.append(f)
+            arrays.append(a)
+        for col, a in sorted(columns, key=lambda ca: ca[0].name):
+            fields.append(pa.field(col.name, a.type, metadata=col.metadata()))
+            arrays.append(a)
+        schema = pa.schema(fields, metadata={"rerun:entity_path": path, "rerun:id": self.ids.chunk_id(first)})
+        [out] = Chunk.from_record_batch(pa.RecordBatch.from_arrays(arrays, schema=schema), "auto", [], None)
+        return out
 
     def temporal(self, path: str, steps: Sequence[int] | None, times_ns: Sequence[int],
-                 columns: Iterable[Any]) -> Chunk:
-        indexes: list[rr.TimeColumn] = [self.sim_time(times_ns)]
+                 columns: Iterable[tuple[Column, pa.Array]]) -> Chunk:
+        indexes = [self.sim_time(times_ns)]
         if steps is not None:
-            indexes.insert(0, rr.TimeColumn(STEP, sequence=np.asarray(steps, dtype=np.int64)))
-        return self.ids.stamp(Chunk.from_columns(path, indexes=indexes, columns=list(columns)))
+            indexes.append(_index(STEP, pa.array(np.asarray(steps, dtype=np.int64))))
+        return self.chunk(path, indexes, columns, len(times_ns))
 
-    def static(self, path: str, *entities: Any) -> Chunk:
-        """One static row of archetypes (or described component batches)."""
-        return self.ids.stamp(Chunk.from_columns(path, indexes=[], columns=_one_row(entities)))
+    def static(self, path: str, *rows: Instances | Values) -> Chunk:
+        """One static row of archetypes (or of (column, values) pairs)."""
+        return self.chunk(path, [], _one_row(rows), 1)
 
-    def at(self, path: str, timeline: str, sequence: int, *entities: Any) -> Chunk:
+    def at(self, path: str, timeline: str, sequence: int, *rows: Instances | Values) -> Chunk:
         """One row of archetypes at `sequence` on a single sequence timeline."""
-        return self.ids.stamp(Chunk.from_columns(
-            path, indexes=[rr.TimeColumn(timeline, sequence=[sequence])], columns=_one_row(entities)))
+        return self.chunk(path, [_index(timeline, pa.array([sequence], pa.int64()))], _one_row(rows), 1)
 
 
-def _one_row(entities: Iterable[Any]) -> list[Any]:
-    cols = []
-    for entity in entities:
-        batches = entity.as_component_batches() if hasattr(entity, "as_component_batches") else entity
-        for b in batches:
-            arr = b.as_arrow_array()
-            if arr is not None:
-                cols.append(b.partition([len(arr)]))
-    return cols
+def _one_row(rows: Iterable[Instances | Values]) -> list[tuple[Column, pa.Array]]:
+    out = []
+    for row in rows:
+        for col, values in (row.columns() if isinstance(row, Instances) else row):
+            out.append((col, _lists(col.encode(values), [len(values)])))
+    return out
+
+
+def archetype_columns(archetype: str, fields: Mapping[str, Sequence[Any]],
+                      lengths: Sequence[int]) -> list[tuple[Column, pa.Array]]:
+    """The list columns of `archetype` rows holding `lengths` instances each, from every
+    field's instance values (what the SDK's ``Archetype.columns(...).partition(lengths)`` gives)."""
+    out = []
+    for name, values in fields.items():
+        col = component(archetype, name)
+        out.append((col, _lists(col.encode(values), lengths)))
+    return out
 
 
 class Series:
@@ -102,7 +129,7 @@ class Series:
     ever holds an instance, so every step has its row.
     """
 
-    def __init__(self, path: str, archetype: Any, with_step: bool = True, fields: Sequence[str] = ()) -> None:
+    def __init__(self, path: str, archetype: str, with_step: bool = True, fields: Sequence[str] = ()) -> None:
         self.path = path
         self.archetype = archetype
         self.with_step = with_step
@@ -137,9 +164,8 @@ class Series:
             return None
         if any(len(v) != sum(self.lengths) for v in self.fields.values()):
             raise ValueError(f"{self.path}: a field was not given in every non-empty row")
-        fields = {k: blob_array(v) if k in BLOB_FIELDS else v for k, v in self.fields.items()}
-        columns = self.archetype.columns(**fields).partition(self.lengths)
-        chunk = factory.temporal(self.path, self.steps if self.with_step else None, self.times, columns)
+        chunk = factory.temporal(self.path, self.steps if self.with_step else None, self.times,
+                                 archetype_columns(self.archetype, self.fields, self.lengths))
         self.steps, self.times, self.lengths = [], [], []
         self.fields = {name: [] for name in self.fields}
         self.nbytes = 0

@@ -15,13 +15,12 @@ from functools import cached_property
 from typing import Any
 
 import numpy as np
-from rerun.chunk import Chunk
 
 from owmm_logs import contract
 from owmm_logs.episode import EpisodeInfo, SceneFrame, Step
 from owmm_logs.geometry import Intrinsics
 from replayers.view import cdr
-from replayers.view.columns import CHUNK_BYTES, ChunkFactory, Series
+from replayers.view.columns import CHUNK_BYTES, Chunk, ChunkFactory, Series
 from replayers.view.replay import ReplayLog, ReplayStep
 
 # Colours, so that a reader learns them once: the logged answer, a replayed model's, the truth.
@@ -115,10 +114,10 @@ class Layer:
     def __init__(self) -> None:
         self.series: dict[tuple[str, str, bool], Series] = {}
 
-    def serie(self, path: str, archetype: Any, with_step: bool = True, fields: tuple[str, ...] = ()) -> Series:
-        """The rows of `archetype` on entity `path` (an entity may hold several archetypes);
+    def serie(self, path: str, archetype: str, with_step: bool = True, fields: tuple[str, ...] = ()) -> Series:
+        """The rows of `archetype` (its short name, e.g. "Boxes2D") on entity `path` (an entity may hold several archetypes);
         `fields` are the ones every row has (see `Series`)."""
-        key = (path, archetype.__name__, with_step)
+        key = (path, archetype, with_step)
         s = self.series.get(key)
         if s is None:
             s = self.series[key] = Series(path, archetype, with_step, fields)

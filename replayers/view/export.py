@@ -13,22 +13,22 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import rerun as rr
-from rerun.chunk import Chunk
+import rerun_bindings as bindings
 
 from owmm_logs import contract
 from owmm_logs.geometry import Intrinsics
 from owmm_logs.reader import EpisodeReader
 from replayers.view.blueprint import blueprint_chunks, default_blueprint, fix_ids
 from replayers.view.camera import CameraLayer
-from replayers.view.columns import ChunkFactory
+from replayers.view.columns import Chunk, ChunkFactory
+from replayers.view.components import any_values, archetype
 from replayers.view.context import Layer, StepView, ViewContext
 from replayers.view.ids import IdSource, recording_id_for
 from replayers.view.replay import load_replay
 from replayers.view.robot import RobotLayer, find_urdf
 from replayers.view.scalars import ScalarsLayer
 from replayers.view.scene import SceneLayer
-from replayers.view.sinks import Sink
+from replayers.view.sinks import Recording, Sink
 from replayers.view.text import TextLayer
 from replayers.view.world import WorldLayer
 
@@ -75,8 +75,8 @@ def _camera(reader: EpisodeReader) -> Intrinsics | None:
 
 def _properties(ctx: ViewContext) -> list[Chunk]:
     ep = ctx.episode
-    return [ctx.factory.static(PROPERTIES, rr.archetypes.RecordingInfo(name=ep.episode_id)),
-            ctx.factory.static(f"{PROPERTIES}/episode", rr.AnyValues(
+    return [ctx.factory.static(PROPERTIES, archetype("RecordingInfo", name=[ep.episode_id])),
+            ctx.factory.static(f"{PROPERTIES}/episode", any_values(
                 task=ep.task, scene=ep.scene, split=ep.split, seed=ep.seed, source=ep.source, robot=ep.robot))]
 
 
@@ -101,7 +101,7 @@ def export(log: Path, sink: Sink, options: ViewOptions = ViewOptions(),
         blueprint = fix_ids(default_blueprint([f.index for f in ctx.scene_frames], model), rid)
         bp_chunks = blueprint_chunks(blueprint, ChunkFactory(IdSource(f"{rid}/blueprint"), 0))
         total = len(reader)
-        rec = sink.open(rid, blueprint, bp_chunks)
+        rec = sink.open(rid, bp_chunks)
         ok = False
         try:
             send = _sender(rec)
@@ -131,11 +131,11 @@ def export(log: Path, sink: Sink, options: ViewOptions = ViewOptions(),
     return ViewReport(log, rid, done, replay.path if replay is not None else None, ctx.missing)
 
 
-def _sender(rec: rr.RecordingStream) -> Callable[[Iterable[Chunk]], None]:
+def _sender(rec: Recording) -> Callable[[Iterable[Chunk]], None]:
     def send(chunks: Iterable[Chunk]) -> None:
         batch = list(chunks)
         if batch:
-            rr.send_chunks(batch, recording=rec)
+            bindings.send_chunks(batch, recording=rec)
     return send
 
 

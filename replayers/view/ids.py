@@ -14,7 +14,7 @@ import hashlib
 
 import numpy as np
 import pyarrow as pa
-from rerun.chunk import Chunk
+from rerun_bindings import ChunkInternal as Chunk
 
 APPLICATION_ID = "owmm"
 """The Rerun application id of every owmm recording: one default blueprint per app."""
@@ -59,20 +59,25 @@ class IdSource:
         """Rerun's text form of a chunk TUID: upper-case time, lower-case counter."""
         return f"chunk_{self.time:016X}{counter:016x}"
 
+    def row_ids(self, first: int, n: int) -> pa.Array:
+        """The row-id column for `n` rows numbered from counter `first`."""
+        rows = np.empty((n, 2), dtype=">u8")
+        rows[:, 0] = self.time
+        rows[:, 1] = np.arange(first, first + n, dtype=np.uint64)
+        return pa.FixedSizeBinaryArray.from_buffers(pa.binary(16), n, [None, pa.py_buffer(rows.tobytes())])
+
     def stamp(self, chunk: Chunk) -> Chunk:
-        """The same chunk with this source's next chunk id and row ids."""
+        """The same chunk (one made by the SDK, e.g. from a URDF) with this source's next
+        chunk id and row ids."""
         rb = chunk.to_record_batch()
         n = rb.num_rows
         first = self.take(n + 1)
-        rows = np.empty((n, 2), dtype=">u8")
-        rows[:, 0] = self.time
-        rows[:, 1] = np.arange(first + 1, first + 1 + n, dtype=np.uint64)
         field = rb.schema.field(0)
-        row_ids = pa.FixedSizeBinaryArray.from_buffers(pa.binary(16), n, [None, pa.py_buffer(rows.tobytes())])
         if not pa.types.is_fixed_size_binary(field.type) or field.type.byte_width != 16:
             raise RuntimeError(f"unexpected Rerun chunk layout: first column is {field.type}, not a row id")
         metadata = dict(rb.schema.metadata or {})
         metadata[_ID_KEY] = self.chunk_id(first).encode("ascii")
-        batch = pa.RecordBatch.from_arrays([row_ids, *rb.columns[1:]], schema=rb.schema.with_metadata(metadata))
-        [out] = Chunk.from_record_batch(batch)
+        batch = pa.RecordBatch.from_arrays([self.row_ids(first + 1, n), *rb.columns[1:]],
+                                           schema=rb.schema.with_metadata(metadata))
+        [out] = Chunk.from_record_batch(batch, "auto", [], None)
         return out

@@ -1,4 +1,4 @@
-"""Joint transforms and forward kinematics over a URDF parsed by Rerun (`rerun.urdf.UrdfTree`).
+"""Joint transforms and forward kinematics over a URDF parsed by Rerun (its native URDF tree).
 
 Two uses in the viewer, both from the joints' origins and axes as Rerun parsed them (so
 what we compute agrees with how Rerun draws the model):
@@ -12,9 +12,9 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
-from rerun.urdf import UrdfJoint
 
 from owmm_logs.geometry import quat_to_matrix, rpy_to_quat
 
@@ -22,6 +22,24 @@ EE_LINKS = ("gripper_link", "wrist_roll_link")
 """End-effector link names tried in order (the Fetch gripper, then its wrist)."""
 ROTATING = ("revolute", "continuous")
 SLIDING = ("prismatic",)
+
+
+class UrdfJoint(Protocol):
+    """A joint as Rerun's URDF tree gives it (``rerun.urdf.UrdfJoint`` or its native object)."""
+    @property
+    def name(self) -> str: ...
+    @property
+    def joint_type(self) -> str: ...
+    @property
+    def parent_link(self) -> str: ...
+    @property
+    def child_link(self) -> str: ...
+    @property
+    def axis(self) -> tuple[float, float, float]: ...
+    @property
+    def origin_xyz(self) -> tuple[float, float, float]: ...
+    @property
+    def origin_rpy(self) -> tuple[float, float, float]: ...
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """The robot in 3D: our Fetch URDF through Rerun's URDF support, posed from the log.
 
-* The model's visual geometry comes from `rerun.urdf.UrdfTree` (its chunks, with our
+* The model's visual geometry comes from Rerun's URDF loader (its chunks, with our
   entity paths and ids); it lives in named transform frames ``fetch/<link>``.
 * ``fetch/base_link`` hangs off the implicit frame of `entities.ROBOT`, whose Transform3D
   is the base pose in the map from the log's tf (at every tf sample, and at the view).
@@ -21,14 +21,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import rerun as rr
-from rerun.chunk import Chunk
-from rerun.urdf import UrdfTree
+from rerun_bindings import _UrdfTreeInternal as UrdfTree
 
 from owmm_logs import contract
 from owmm_logs.data import FETCH_URDF
 from replayers.view import entities as E
 from replayers.view.camera import pose_fields
+from replayers.view.columns import Chunk, archetype_columns
+from replayers.view.components import Column, archetype
 from replayers.view.context import Layer, StepView, ViewContext
 from replayers.view.errors import ViewError
 from replayers.view.kinematics import Chain, JointModel, joint_transforms
@@ -63,9 +63,11 @@ class TransformRows:
     child_frame: list[str]
     sample: list[int]                # the sample (row of the value matrix) of each row
 
-    def columns(self) -> Any:
-        return rr.Transform3D.columns(translation=self.translation, quaternion=self.quaternion,
-                                      parent_frame=self.parent_frame, child_frame=self.child_frame)
+    def columns(self) -> list[tuple[Column, Any]]:
+        """Transform3D list columns, one instance per row."""
+        return archetype_columns("Transform3D", {"translation": self.translation, "quaternion": self.quaternion,
+                                                 "parent_frame": self.parent_frame, "child_frame": self.child_frame},
+                                 [1] * len(self.sample))
 
 
 def transform_rows(joints: Sequence[JointModel], values: np.ndarray) -> TransformRows:
@@ -103,7 +105,7 @@ class RobotLayer(Layer):
         if self.tree is None:
             return
         root = f"/{self.tree.name}"
-        for chunk in self.tree.stream(include_joint_transforms=False).to_chunks():
+        for chunk in self.tree.stream(include_joint_transforms=False).to_chunks():   # the SDK's, native
             path = chunk.entity_path
             if "/collision_geometries" in path or not (path == root or path.startswith(root + "/")):
                 continue
@@ -111,25 +113,24 @@ class RobotLayer(Layer):
         fixed = [j for j in self.joints if not j.movable]
         if fixed:
             yield self._static_joints(ctx, E.ROBOT_STATIC_JOINTS, fixed)
-        yield ctx.factory.static(E.ROBOT_MOUNT, rr.Transform3D(
-            parent_frame=f"tf#{E.ROBOT}", child_frame=FRAME_PREFIX + self.tree.root_link().name))
+        yield ctx.factory.static(E.ROBOT_MOUNT, archetype(
+            "Transform3D", parent_frame=[f"tf#{E.ROBOT}"], child_frame=[FRAME_PREFIX + self.tree.root_link().name]))
 
     def _static_joints(self, ctx: ViewContext, path: str, joints: Sequence[JointModel]) -> Chunk:
         """The joints at 0 (their URDF origins), one static row each, as rerun's URDF loader
         writes them."""
         rows = transform_rows(joints, np.zeros((1, len(joints))))
-        return ctx.factory.ids.stamp(Chunk.from_columns(
-            path, indexes=[], columns=rows.columns().partition([1] * len(joints))))
+        return ctx.factory.chunk(path, [], rows.columns(), len(joints))
 
     # --- per step -----------------------------------------------------------
     def add(self, ctx: ViewContext, view: StepView) -> None:
         step = view.step
         for t, pose in view.base_samples:
             translation, quaternion = pose_fields(pose)
-            self.serie(E.ROBOT, rr.Transform3D, with_step=False).add(
+            self.serie(E.ROBOT, "Transform3D", with_step=False).add(
                 view.index, t, 1, translation=[translation], quaternion=[quaternion])
             if t == view.view_ns:
-                self.serie(E.ROBOT, rr.Transform3D).add(view.index, t, 1, translation=[translation],
+                self.serie(E.ROBOT, "Transform3D").add(view.index, t, 1, translation=[translation],
                                                         quaternion=[quaternion])
         states = step.joint_states
         if states:
@@ -145,7 +146,7 @@ class RobotLayer(Layer):
 
     def _arm_path(self, view: StepView) -> None:
         step = view.step
-        s = self.serie(E.ARM_PATH, rr.LineStrips3D, fields=("strips", "colors", "radii"))
+        s = self.serie(E.ARM_PATH, "LineStrips3D", fields=("strips", "colors", "radii"))
         t = view.stamp_of(contract.ARM_TRAJECTORY)
         traj = step.arm_trajectory
         base = step.tf.lookup(contract.MAP_FRAME, contract.BASE_FRAME, t) if traj else None

@@ -11,14 +11,20 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping
 from typing import Any
 
-import rerun as rr
-from rerun.chunk import Chunk
-
 from owmm_logs import contract
 from owmm_logs.geometry import Intrinsics
 from replayers.view import entities as E
 from replayers.view.camera import BOX_FIELDS, media_type, pose_fields
-from replayers.view.context import LOGGED, NEUTRAL, REPLAYED, Layer, StepView, ViewContext
+from replayers.view.columns import Chunk
+from replayers.view.components import archetype
+from replayers.view.context import (
+    LOGGED,
+    NEUTRAL,
+    REPLAYED,
+    Layer,
+    StepView,
+    ViewContext,
+)
 
 IMAGE_PLANE_M = 0.4       # frustum depth in the 3D view
 _WIDTH = {True: 0.02, False: 0.004}
@@ -54,11 +60,11 @@ class SceneLayer(Layer):
             translation, quaternion = pose_fields(f.pose)
             yield ctx.factory.static(
                 E.scene_frame(f.index),
-                rr.Transform3D(translation=translation, quaternion=rr.Quaternion(xyzw=quaternion)),
-                rr.Pinhole(image_from_camera=k.matrix(), resolution=[k.width, k.height],
-                           image_plane_distance=IMAGE_PLANE_M))
+                archetype("Transform3D", translation=[translation], quaternion=[quaternion]),
+                archetype("Pinhole", image_from_camera=[k.matrix()], resolution=[[k.width, k.height]],
+                          image_plane_distance=[IMAGE_PLANE_M]))
             yield ctx.factory.static(E.scene_image(f.index),
-                                     rr.EncodedImage(contents=f.data, media_type=media_type(f.format, f.data)))
+                                     archetype("EncodedImage", blob=[f.data], media_type=[media_type(f.format, f.data)]))
 
     def add(self, ctx: ViewContext, view: StepView) -> None:
         step, replay = view.step, view.replay
@@ -72,7 +78,7 @@ class SceneLayer(Layer):
             k = self.sizes[f.index]
             on = f.index in (logged, replayed)
             colour = LOGGED if f.index == logged else (REPLAYED if f.index == replayed else NEUTRAL)
-            self.serie(E.scene_frame(f.index), rr.Pinhole).add(i, t, 1, color=[colour], line_width=[_WIDTH[on]])
+            self.serie(E.scene_frame(f.index), "Pinhole").add(i, t, 1, color=[colour], line_width=[_WIDTH[on]])
             self._frame(E.scene_retrieved(f.index), i, t, k, f.index == logged, "retrieved", LOGGED, 0)
             if ctx.replay is not None:
                 self._frame(E.scene_replay_retrieved(f.index), i, t, k, f.index == replayed,
@@ -80,7 +86,7 @@ class SceneLayer(Layer):
 
     def _frame(self, path: str, step: int, t: int, size: tuple[int, int], on: bool, label: str,
                colour: tuple[int, int, int], inset: float) -> None:
-        s = self.serie(path, rr.Boxes2D, fields=BOX_FIELDS)
+        s = self.serie(path, "Boxes2D", fields=BOX_FIELDS)
         if not on:
             s.clear(step, t)
             return

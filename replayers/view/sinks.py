@@ -1,8 +1,8 @@
 """Where a view goes: an .rrd file (deterministic), a spawned native viewer, or a web viewer.
 
-Every sink opens a `RecordingStream` for the recording id; the exporter sends the same
-chunks to each. Only the file sink needs the deterministic blueprint chunks — a live
-viewer gets the blueprint the SDK's usual way.
+Every sink opens a recording stream (rerun-sdk's native ``PyRecordingStream``) for the
+recording id, with the blueprint as its default; the exporter sends the same chunks to
+each.
 """
 
 from __future__ import annotations
@@ -16,25 +16,30 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
 
-import rerun as rr
-import rerun.blueprint as rrb
 import rerun_bindings as bindings
-from rerun.chunk import Chunk
 
 from replayers.view.blueprint import blueprint_storage
+from replayers.view.columns import Chunk
 from replayers.view.errors import OutputError, ViewerError
 from replayers.view.ids import APPLICATION_ID
 from replayers.view.rrdfile import RrdLayoutError, canonicalise_store_ids
+
+Recording = bindings.PyRecordingStream
+
+
+def new_recording(recording_id: str, send_properties: bool = True) -> Recording:
+    """A recording stream of its own (not the process's default one)."""
+    return bindings.new_recording(application_id=APPLICATION_ID, recording_id=recording_id, make_default=False,
+                                  make_thread_default=False, default_enabled=True, send_properties=send_properties)
 
 
 class Sink(Protocol):
     """A destination: `open` gives the stream the exporter sends chunks to, `close` ends it
     (`ok` False after a failure: a file sink then leaves nothing behind)."""
 
-    def open(self, recording_id: str, blueprint: rrb.Blueprint,
-             blueprint_chunks: Sequence[Chunk]) -> rr.RecordingStream: ...
+    def open(self, recording_id: str, blueprint_chunks: Sequence[Chunk]) -> Recording: ...
 
-    def close(self, rec: rr.RecordingStream, recording_id: str, ok: bool) -> None: ...
+    def close(self, rec: Recording, recording_id: str, ok: bool) -> None: ...
 
 
 @dataclass
@@ -52,8 +57,7 @@ class FileSink:
     def partial(self) -> Path:
         return self.path.with_name(f".{self.path.name}.partial")
 
-    def open(self, recording_id: str, blueprint: rrb.Blueprint,
-             blueprint_chunks: Sequence[Chunk]) -> rr.RecordingStream:
+    def open(self, recording_id: str, blueprint_chunks: Sequence[Chunk]) -> Recording:
         if self.path.is_dir():
             raise OutputError(f"{self.path}: is a directory, not an .rrd file")
         try:
@@ -61,15 +65,15 @@ class FileSink:
             self.partial.touch()
         except OSError as e:
             raise OutputError(f"{self.path}: cannot write ({e.strerror or e})") from None
-        rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id, send_properties=False)
+        rec = new_recording(recording_id, send_properties=False)
         bindings.save(path=str(self.partial), default_blueprint=blueprint_storage(blueprint_chunks, APPLICATION_ID),
-                      recording=rec.to_native(), write_footer=self.footer)
+                      recording=rec, write_footer=self.footer)
         return rec
 
-    def close(self, rec: rr.RecordingStream, recording_id: str, ok: bool) -> None:
-        rec.flush()
-        bindings.finalize_deferred_sinks(recording=rec.to_native())
-        rec.disconnect()
+    def close(self, rec: Recording, recording_id: str, ok: bool) -> None:
+        bindings.flush(recording=rec)
+        bindings.finalize_deferred_sinks(recording=rec)
+        bindings.disconnect(recording=rec)
         if not ok:
             self.partial.unlink(missing_ok=True)
             return
@@ -93,20 +97,20 @@ class SpawnSink:
     """Stream to a native viewer spawned for it (rerun-sdk's `rerun` viewer)."""
     port: int = 9876
 
-    def open(self, recording_id: str, blueprint: rrb.Blueprint,
-             blueprint_chunks: Sequence[Chunk]) -> rr.RecordingStream:
-        rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
+    def open(self, recording_id: str, blueprint_chunks: Sequence[Chunk]) -> Recording:
+        rec = new_recording(recording_id)
         try:     # start it, see that it listens, then connect: a viewer that died gets no stream
-            rr.spawn(port=self.port, connect=False, executable_path=viewer_executable(), recording=rec)
+            bindings.spawn(port=self.port, executable_path=viewer_executable())
         except RuntimeError as e:    # no viewer binary
             raise ViewerError(f"cannot start the Rerun viewer: {str(e).strip().splitlines()[0]}") from None
         if not _listening(self.port):
             raise ViewerError(f"the Rerun viewer did not start (nothing listens on port {self.port}; "
                               "is there a display?)")
-        rec.connect_grpc(f"rerun+http://127.0.0.1:{self.port}/proxy", default_blueprint=blueprint)
+        bindings.connect_grpc(f"rerun+http://127.0.0.1:{self.port}/proxy",
+                              default_blueprint=blueprint_storage(blueprint_chunks, APPLICATION_ID), recording=rec)
         return rec
 
-    def close(self, rec: rr.RecordingStream, recording_id: str, ok: bool) -> None:
+    def close(self, rec: Recording, recording_id: str, ok: bool) -> None:
         _flush_live(rec)
 
 
@@ -116,22 +120,25 @@ class WebSink:
     web_port: int = 9090
     url: str = ""
 
-    def open(self, recording_id: str, blueprint: rrb.Blueprint,
-             blueprint_chunks: Sequence[Chunk]) -> rr.RecordingStream:
-        rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
+    def open(self, recording_id: str, blueprint_chunks: Sequence[Chunk]) -> Recording:
+        rec = new_recording(recording_id)
         try:
-            uri = rec.serve_grpc(default_blueprint=blueprint)
-            rr.serve_web_viewer(web_port=self.web_port, open_browser=False, connect_to=uri)
+            uri = bindings.serve_grpc(None, GRPC_MEMORY_LIMIT,
+                                      default_blueprint=blueprint_storage(blueprint_chunks, APPLICATION_ID),
+                                      recording=rec)
+            bindings.serve_web_viewer(web_port=self.web_port, open_browser=False, connect_to=uri)
         except RuntimeError as e:    # a port in use, typically
             raise ViewerError(f"cannot serve the web viewer on port {self.web_port}: "
                               f"{str(e).strip().splitlines()[0]}") from None
         self.url = f"http://localhost:{self.web_port}/?url={urllib.parse.quote(uri, safe='')}"
         return rec
 
-    def close(self, rec: rr.RecordingStream, recording_id: str, ok: bool) -> None:
+    def close(self, rec: Recording, recording_id: str, ok: bool) -> None:
         _flush_live(rec)
 
 
+GRPC_MEMORY_LIMIT = "1GiB"
+"""What the web sink's gRPC server buffers for viewers (rerun-sdk's default)."""
 LIVE_FLUSH_S = 300.0
 """How long a live sink may take to accept the last of the data."""
 
@@ -142,8 +149,8 @@ def _listening(port: int) -> bool:
         return sock.connect_ex(("127.0.0.1", port)) == 0
 
 
-def _flush_live(rec: rr.RecordingStream) -> None:
+def _flush_live(rec: Recording) -> None:
     try:
-        rec.flush(timeout_sec=LIVE_FLUSH_S)
+        bindings.flush(timeout_sec=LIVE_FLUSH_S, recording=rec)
     except Exception as e:  # noqa: BLE001 - the SDK raises a bare RuntimeError-like on timeout
         raise ViewerError(f"the viewer did not take the data within {LIVE_FLUSH_S:.0f} s ({e})") from None
