@@ -2,7 +2,8 @@
 
 Built on the rosbags type store (ROS 2 Humble definitions), so that the bytes we write
 are the bytes `ros2 bag`, rosbags and mcap_ros2 expect, and the schema text is the full
-concatenated `ros2msg` definition rosbag2 writes.
+concatenated `ros2msg` definition rosbag2 writes. Reading decodes the common types
+directly (`cdr_decode`); the store loads on first need.
 """
 
 from __future__ import annotations
@@ -12,36 +13,57 @@ from functools import lru_cache
 from typing import Any
 
 import numpy as np
-from rosbags.typesys import Stores, get_typestore
 
+from owmm_logs import cdr_decode
 from owmm_logs.geometry import Intrinsics, Transform, matrix_to_quat
 
-TYPESTORE = get_typestore(Stores.ROS2_HUMBLE)
-_T = TYPESTORE.types
+_TYPES = {
+    "Time": "builtin_interfaces/msg/Time",
+    "Duration": "builtin_interfaces/msg/Duration",
+    "Header": "std_msgs/msg/Header",
+    "String": "std_msgs/msg/String",
+    "CompressedImage": "sensor_msgs/msg/CompressedImage",
+    "Image": "sensor_msgs/msg/Image",
+    "CameraInfo": "sensor_msgs/msg/CameraInfo",
+    "RegionOfInterest": "sensor_msgs/msg/RegionOfInterest",
+    "JointState": "sensor_msgs/msg/JointState",
+    "TFMessage": "tf2_msgs/msg/TFMessage",
+    "TransformStamped": "geometry_msgs/msg/TransformStamped",
+    "GTransform": "geometry_msgs/msg/Transform",
+    "Vector3": "geometry_msgs/msg/Vector3",
+    "Quaternion": "geometry_msgs/msg/Quaternion",
+    "Point": "geometry_msgs/msg/Point",
+    "Pose": "geometry_msgs/msg/Pose",
+    "PoseStamped": "geometry_msgs/msg/PoseStamped",
+    "PointStamped": "geometry_msgs/msg/PointStamped",
+    "Path": "nav_msgs/msg/Path",
+    "JointTrajectory": "trajectory_msgs/msg/JointTrajectory",
+    "JointTrajectoryPoint": "trajectory_msgs/msg/JointTrajectoryPoint",
+    "OccupancyGrid": "nav_msgs/msg/OccupancyGrid",
+    "MapMetaData": "nav_msgs/msg/MapMetaData",
+}
+"""The message classes of the contract (module attributes: ``rosmsg.Header`` …)."""
 
-Time = _T["builtin_interfaces/msg/Time"]
-Duration = _T["builtin_interfaces/msg/Duration"]
-Header = _T["std_msgs/msg/Header"]
-String = _T["std_msgs/msg/String"]
-CompressedImage = _T["sensor_msgs/msg/CompressedImage"]
-Image = _T["sensor_msgs/msg/Image"]
-CameraInfo = _T["sensor_msgs/msg/CameraInfo"]
-RegionOfInterest = _T["sensor_msgs/msg/RegionOfInterest"]
-JointState = _T["sensor_msgs/msg/JointState"]
-TFMessage = _T["tf2_msgs/msg/TFMessage"]
-TransformStamped = _T["geometry_msgs/msg/TransformStamped"]
-GTransform = _T["geometry_msgs/msg/Transform"]
-Vector3 = _T["geometry_msgs/msg/Vector3"]
-Quaternion = _T["geometry_msgs/msg/Quaternion"]
-Point = _T["geometry_msgs/msg/Point"]
-Pose = _T["geometry_msgs/msg/Pose"]
-PoseStamped = _T["geometry_msgs/msg/PoseStamped"]
-PointStamped = _T["geometry_msgs/msg/PointStamped"]
-Path = _T["nav_msgs/msg/Path"]
-JointTrajectory = _T["trajectory_msgs/msg/JointTrajectory"]
-JointTrajectoryPoint = _T["trajectory_msgs/msg/JointTrajectoryPoint"]
-OccupancyGrid = _T["nav_msgs/msg/OccupancyGrid"]
-MapMetaData = _T["nav_msgs/msg/MapMetaData"]
+
+@lru_cache(maxsize=1)
+def typestore() -> Any:
+    """The rosbags ROS 2 Humble type store, loaded on first use: importing it costs a tenth
+    of a second, and reading a log mostly does without it (`cdr_decode`)."""
+    from rosbags.typesys import Stores, get_typestore
+    return get_typestore(Stores.ROS2_HUMBLE)
+
+
+def _cls(name: str) -> Any:
+    return typestore().types[_TYPES[name]]
+
+
+def __getattr__(name: str) -> Any:
+    if name == "TYPESTORE":
+        return typestore()
+    if name in _TYPES:
+        return _cls(name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 _F64 = np.float64
 
@@ -49,13 +71,13 @@ _F64 = np.float64
 @lru_cache(maxsize=None)
 def message_definition(typename: str) -> str:
     """The full concatenated ros2msg definition of `typename`, as rosbag2 writes it."""
-    text, _ = TYPESTORE.generate_msgdef(typename, ros_version=2)
+    text, _ = typestore().generate_msgdef(typename, ros_version=2)
     return text
 
 
 def serialize(msg: Any, typename: str) -> memoryview:
     """CDR bytes of `msg` (a view of a fresh buffer: no second copy of large images)."""
-    return TYPESTORE.serialize_cdr(msg, typename)
+    return typestore().serialize_cdr(msg, typename)
 
 
 _CDR_LE = b"\x00\x01\x00\x00"
@@ -69,13 +91,16 @@ def serialize_string(text: str) -> bytes:
 
 
 def deserialize(data: bytes | memoryview, typename: str) -> Any:
-    return TYPESTORE.deserialize_cdr(data, typename)
+    """The message in `data` (CDR): the contract's common types through `cdr_decode`,
+    everything else through the type store."""
+    msg = cdr_decode.decode(data, typename)
+    return msg if msg is not None else typestore().deserialize_cdr(data, typename)
 
 
 # --- time -------------------------------------------------------------------
 def to_time(stamp_ns: int) -> Any:
     sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
-    return Time(sec=sec, nanosec=nsec)
+    return _cls("Time")(sec=sec, nanosec=nsec)
 
 
 def from_time(t: Any) -> int:
@@ -83,16 +108,16 @@ def from_time(t: Any) -> int:
 
 
 def header(stamp_ns: int, frame_id: str) -> Any:
-    return Header(stamp=to_time(stamp_ns), frame_id=frame_id)
+    return _cls("Header")(stamp=to_time(stamp_ns), frame_id=frame_id)
 
 
 # --- builders ---------------------------------------------------------------
 def string(text: str) -> Any:
-    return String(data=text)
+    return _cls("String")(data=text)
 
 
 def compressed_image(stamp_ns: int, frame_id: str, fmt: str, data: bytes) -> Any:
-    return CompressedImage(header=header(stamp_ns, frame_id), format=fmt,
+    return _cls("CompressedImage")(header=header(stamp_ns, frame_id), format=fmt,
                            data=np.frombuffer(data, dtype=np.uint8))
 
 
@@ -106,7 +131,7 @@ def depth_image(stamp_ns: int, frame_id: str, depth: np.ndarray) -> Any:
         encoding, arr = "32FC1", depth.astype(np.float32, copy=False)
     arr = np.ascontiguousarray(arr)
     h, w = arr.shape
-    return Image(header=header(stamp_ns, frame_id), height=h, width=w, encoding=encoding,
+    return _cls("Image")(header=header(stamp_ns, frame_id), height=h, width=w, encoding=encoding,
                  is_bigendian=0, step=w * arr.itemsize,
                  data=arr.view(np.uint8).reshape(-1))
 
@@ -114,18 +139,18 @@ def depth_image(stamp_ns: int, frame_id: str, depth: np.ndarray) -> Any:
 def raw_image(stamp_ns: int, frame_id: str, pixels: np.ndarray, encoding: str) -> Any:
     arr = np.ascontiguousarray(pixels)
     h, w = arr.shape[:2]
-    return Image(header=header(stamp_ns, frame_id), height=h, width=w, encoding=encoding,
+    return _cls("Image")(header=header(stamp_ns, frame_id), height=h, width=w, encoding=encoding,
                  is_bigendian=0, step=arr.nbytes // h, data=arr.view(np.uint8).reshape(-1))
 
 
 def camera_info(stamp_ns: int, frame_id: str, k: Intrinsics) -> Any:
     p = np.array([k.fx, 0.0, k.cx, 0.0, 0.0, k.fy, k.cy, 0.0, 0.0, 0.0, 1.0, 0.0], dtype=_F64)
-    return CameraInfo(
+    return _cls("CameraInfo")(
         header=header(stamp_ns, frame_id), height=k.height, width=k.width,
         distortion_model="plumb_bob", d=np.zeros(5, dtype=_F64),
         k=np.array(k.k, dtype=_F64), r=np.eye(3, dtype=_F64).reshape(-1), p=p,
         binning_x=0, binning_y=0,
-        roi=RegionOfInterest(x_offset=0, y_offset=0, height=0, width=0, do_rectify=False))
+        roi=_cls("RegionOfInterest")(x_offset=0, y_offset=0, height=0, width=0, do_rectify=False))
 
 
 def intrinsics_of(info: Any) -> Intrinsics:
@@ -136,13 +161,13 @@ def intrinsics_of(info: Any) -> Intrinsics:
 def _g_transform(m: np.ndarray) -> Any:
     x, y, z, w = matrix_to_quat(m)
     tx, ty, tz = m[:3, 3].tolist()
-    return GTransform(translation=Vector3(x=tx, y=ty, z=tz), rotation=Quaternion(x=x, y=y, z=z, w=w))
+    return _cls("GTransform")(translation=_cls("Vector3")(x=tx, y=ty, z=tz), rotation=_cls("Quaternion")(x=x, y=y, z=z, w=w))
 
 
 def pose_msg(m: np.ndarray) -> Any:
     x, y, z, w = matrix_to_quat(m)
     tx, ty, tz = m[:3, 3].tolist()
-    return Pose(position=Point(x=tx, y=ty, z=tz), orientation=Quaternion(x=x, y=y, z=z, w=w))
+    return _cls("Pose")(position=_cls("Point")(x=tx, y=ty, z=tz), orientation=_cls("Quaternion")(x=x, y=y, z=z, w=w))
 
 
 def matrix_of_pose(p: Any) -> np.ndarray:
@@ -158,8 +183,8 @@ def matrix_of_transform(t: Any) -> np.ndarray:
 
 
 def tf_message(stamp_ns: int, transforms: Iterable[Transform]) -> Any:
-    return TFMessage(transforms=[
-        TransformStamped(header=header(stamp_ns, tr.parent), child_frame_id=tr.child,
+    return _cls("TFMessage")(transforms=[
+        _cls("TransformStamped")(header=header(stamp_ns, tr.parent), child_frame_id=tr.child,
                          transform=_g_transform(tr.matrix))
         for tr in transforms])
 
@@ -171,12 +196,12 @@ def transforms_of(msg: Any) -> list[tuple[int, Transform]]:
 
 
 def pose_stamped(stamp_ns: int, frame_id: str, m: np.ndarray) -> Any:
-    return PoseStamped(header=header(stamp_ns, frame_id), pose=pose_msg(m))
+    return _cls("PoseStamped")(header=header(stamp_ns, frame_id), pose=pose_msg(m))
 
 
 def point_stamped(stamp_ns: int, frame_id: str, xyz: Sequence[float]) -> Any:
-    return PointStamped(header=header(stamp_ns, frame_id),
-                        point=Point(x=float(xyz[0]), y=float(xyz[1]), z=float(xyz[2])))
+    return _cls("PointStamped")(header=header(stamp_ns, frame_id),
+                        point=_cls("Point")(x=float(xyz[0]), y=float(xyz[1]), z=float(xyz[2])))
 
 
 def joint_state(stamp_ns: int, names: Sequence[str], positions: Sequence[float],
@@ -184,13 +209,13 @@ def joint_state(stamp_ns: int, names: Sequence[str], positions: Sequence[float],
                 efforts: Sequence[float] | None = None) -> Any:
     def arr(v: Sequence[float] | None) -> np.ndarray:
         return np.asarray(v if v is not None else [], dtype=_F64)
-    return JointState(header=header(stamp_ns, ""), name=list(names), position=arr(positions),
+    return _cls("JointState")(header=header(stamp_ns, ""), name=list(names), position=arr(positions),
                       velocity=arr(velocities), effort=arr(efforts))
 
 
 def path_msg(stamp_ns: int, frame_id: str, poses: Sequence[np.ndarray]) -> Any:
     h = header(stamp_ns, frame_id)   # one header shared by the poses: same stamp and frame
-    return Path(header=h, poses=[PoseStamped(header=h, pose=pose_msg(m)) for m in poses])
+    return _cls("Path")(header=h, poses=[_cls("PoseStamped")(header=h, pose=pose_msg(m)) for m in poses])
 
 
 def joint_trajectory(stamp_ns: int, joint_names: Sequence[str],
@@ -198,11 +223,11 @@ def joint_trajectory(stamp_ns: int, joint_names: Sequence[str],
     pts = []
     for t, q in points:
         sec, nsec = divmod(int(round(float(t) * 1e9)), 1_000_000_000)
-        pts.append(JointTrajectoryPoint(
+        pts.append(_cls("JointTrajectoryPoint")(
             positions=np.asarray(q, dtype=_F64), velocities=np.zeros(0, dtype=_F64),
             accelerations=np.zeros(0, dtype=_F64), effort=np.zeros(0, dtype=_F64),
-            time_from_start=Duration(sec=sec, nanosec=nsec)))
-    return JointTrajectory(header=header(stamp_ns, frame_id), joint_names=list(joint_names), points=pts)
+            time_from_start=_cls("Duration")(sec=sec, nanosec=nsec)))
+    return _cls("JointTrajectory")(header=header(stamp_ns, frame_id), joint_names=list(joint_names), points=pts)
 
 
 def occupancy_grid(stamp_ns: int, frame_id: str, resolution: float, origin: np.ndarray,
@@ -211,8 +236,8 @@ def occupancy_grid(stamp_ns: int, frame_id: str, resolution: float, origin: np.n
     row 0 at the origin's y; `origin` the 4×4 pose of cell (0, 0)'s corner in `frame_id`."""
     grid = np.ascontiguousarray(data, dtype=np.int8)
     rows, cols = grid.shape
-    return OccupancyGrid(header=header(stamp_ns, frame_id),
-                         info=MapMetaData(map_load_time=to_time(stamp_ns), resolution=float(resolution),
+    return _cls("OccupancyGrid")(header=header(stamp_ns, frame_id),
+                         info=_cls("MapMetaData")(map_load_time=to_time(stamp_ns), resolution=float(resolution),
                                           width=int(cols), height=int(rows), origin=pose_msg(origin)),
                          data=grid.reshape(-1))
 
