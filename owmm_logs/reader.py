@@ -16,16 +16,22 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
-from mcap.data_stream import ReadDataStream
-from mcap.records import Channel, Chunk, Message
-from mcap.stream_reader import breakup_chunk
+from mcap.records import Channel, Chunk
 
 from owmm_logs import contract, rosmsg
 from owmm_logs.episode import EpisodeInfo, RawMessage, SceneFrame, Step
-from owmm_logs.errors import (CorruptLogError, LogNotFoundError, NotAnMcapError,
-                              NotRos2ProfileError, StepIndexError, TruncatedLogError)
+from owmm_logs.errors import (
+    CorruptLogError,
+    LogNotFoundError,
+    NotAnMcapError,
+    NotRos2ProfileError,
+    StepIndexError,
+    TruncatedLogError,
+)
+from owmm_logs.mcap_chunks import ChunkMessage, chunk_messages
 from owmm_logs.tf import TfBuffer
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -180,7 +186,7 @@ class EpisodeReader:
 
     # --- raw messages -------------------------------------------------------
     def _iter(self, topics: list[str] | None = None, start: int | None = None,
-              end_excl: int | None = None) -> Iterator[tuple[Channel, Message]]:
+              end_excl: int | None = None) -> Iterator[tuple[Channel, ChunkMessage]]:
         """Messages in file order, one chunk in memory at a time.
 
         (mcap's own `iter_messages(log_time_order=False)` queues every chunk's messages
@@ -198,9 +204,7 @@ class EpisodeReader:
                     continue
                 self._f.seek(ci.chunk_start_offset + 1 + 8)
                 chunk = Chunk.read(ReadDataStream(self._f))
-                for rec in breakup_chunk(chunk, validate_crc=self._validate_crcs):
-                    if not isinstance(rec, Message):
-                        continue
+                for rec in chunk_messages(chunk, validate_crc=self._validate_crcs):
                     if want is not None and rec.channel_id not in want:
                         continue
                     if start is not None and rec.log_time < start:

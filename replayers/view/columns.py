@@ -67,8 +67,8 @@ class ChunkFactory:
         self.epoch_time = first_stamp_ns >= _TIMESTAMP_FROM_NS
 
     def sim_time(self, times_ns: Sequence[int]) -> tuple[pa.Field, pa.Array]:
-        arr = pa.array(np.asarray(times_ns, dtype=np.int64))
-        return _index(SIM_TIME, arr.cast(pa.timestamp("ns") if self.epoch_time else pa.duration("ns")))
+        arr = np.asarray(times_ns, dtype=np.int64).astype("datetime64[ns]" if self.epoch_time else "timedelta64[ns]")
+        return _index(SIM_TIME, pa.array(arr))
 
     def chunk(self, path: str, indexes: Sequence[tuple[pa.Field, pa.Array]],
               columns: Iterable[tuple[Column, pa.Array]], rows: int) -> Chunk:
