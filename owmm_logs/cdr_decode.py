@@ -75,12 +75,24 @@ class CdrReader:
         n = self.u32()
         if n == 0 or self.pos + n > len(self.buf):
             raise ValueError("bad string")
-        s = bytes(self.buf[self.pos:self.pos + n - 1]).decode("utf-8")
+        s = str(self.buf[self.pos:self.pos + n - 1], "utf-8")
         self.pos += n
         return s
 
     def strings(self) -> list[str]:
-        return [self.string() for _ in range(self.u32())]
+        """A string[] sequence (inlined: joint-state names are most of a log's strings)."""
+        count = self.u32()
+        buf, pos, size, out = self.buf, self.pos, len(self.buf), []
+        for _ in range(count):
+            pos += (-(pos - 4)) % 4
+            (n,) = _U32.unpack_from(buf, pos)
+            pos += 4
+            if n == 0 or pos + n > size:
+                raise ValueError("bad string")
+            out.append(str(buf[pos:pos + n - 1], "utf-8"))
+            pos += n
+        self.pos = pos
+        return out
 
     def blob(self) -> memoryview:
         """A uint8[] sequence, viewed in place."""

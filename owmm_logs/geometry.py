@@ -12,18 +12,22 @@ from dataclasses import dataclass
 import numpy as np
 
 
-def quat_to_matrix(q: "np.ndarray | tuple[float, float, float, float]") -> np.ndarray:
-    """3×3 rotation from a quaternion (x, y, z, w); normalises it first."""
+def _rotation_rows(q: "np.ndarray | tuple[float, float, float, float]") -> list[list[float]] | None:
+    """The rows of the rotation of quaternion `q` (x, y, z, w), normalised; None for zero."""
     x, y, z, w = (float(v) for v in q)
     n = math.sqrt(x * x + y * y + z * z + w * w)
     if n == 0.0:
-        return np.eye(3)
+        return None
     x, y, z, w = x / n, y / n, z / n, w / n
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+    return [[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]]
+
+
+def quat_to_matrix(q: "np.ndarray | tuple[float, float, float, float]") -> np.ndarray:
+    """3×3 rotation from a quaternion (x, y, z, w); normalises it first."""
+    rows = _rotation_rows(q)
+    return np.eye(3) if rows is None else np.array(rows)
 
 
 def matrix_to_quat(r: np.ndarray) -> tuple[float, float, float, float]:
@@ -49,10 +53,9 @@ def matrix_to_quat(r: np.ndarray) -> tuple[float, float, float, float]:
 
 
 def make_transform(translation=(0.0, 0.0, 0.0), quaternion=(0.0, 0.0, 0.0, 1.0)) -> np.ndarray:
-    t = np.eye(4)
-    t[:3, :3] = quat_to_matrix(quaternion)
-    t[:3, 3] = np.asarray(translation, dtype=float)
-    return t
+    rows = _rotation_rows(quaternion) or [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    tx, ty, tz = (float(v) for v in np.asarray(translation, dtype=float).reshape(3))
+    return np.array([[*rows[0], tx], [*rows[1], ty], [*rows[2], tz], [0.0, 0.0, 0.0, 1.0]])
 
 
 def rpy_to_quat(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:

@@ -6,14 +6,23 @@ One encoder for every source (simulator, synthetic episodes, rosbag conversion),
 
 from __future__ import annotations
 
-import cv2
+from typing import Any
+
 import numpy as np
 
 PNG_LEVEL = 3   # zlib level: lossless either way; 3 is about as fast as 1 on camera frames
 
 
+def _cv2() -> Any:
+    """OpenCV, imported on first use: readers that pass image bytes through (the viewer)
+    never pay for loading it."""
+    import cv2
+    return cv2
+
+
 def encode_png(pixels: np.ndarray, rgb: bool = True) -> bytes:
     """PNG bytes of an H×W×3 uint8 image (RGB, or BGR with `rgb=False`) or an H×W grey one."""
+    cv2 = _cv2()
     if rgb and pixels.ndim == 3:
         pixels = cv2.cvtColor(pixels, cv2.COLOR_RGB2BGR)
     ok, buf = cv2.imencode(".png", pixels, [cv2.IMWRITE_PNG_COMPRESSION, PNG_LEVEL])
@@ -24,6 +33,7 @@ def encode_png(pixels: np.ndarray, rgb: bool = True) -> bytes:
 
 def decode_image(data: bytes, what: str = "image") -> np.ndarray:
     """PNG/JPEG bytes → H×W×3 uint8 RGB."""
+    cv2 = _cv2()
     arr = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_COLOR)
     if arr is None:
         raise ValueError(f"{what} does not decode as an image")

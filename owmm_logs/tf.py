@@ -74,6 +74,8 @@ class TfBuffer:
             return samples[0]
         if i >= len(stamps):
             return samples[-1]
+        if stamps[i] == stamp_ns:       # a sample's own stamp (most look-ups): no interpolation
+            return samples[i]
         s0, s1 = stamps[i - 1], stamps[i]
         (p0, t0), (p1, t1) = samples[i - 1], samples[i]
         if p0 != p1 or s1 == s0:
@@ -82,7 +84,8 @@ class TfBuffer:
 
     def _to_root(self, frame: str, stamp_ns: int | None) -> tuple[str, np.ndarray]:
         """(root, T_root_frame): walk parent edges from `frame` up to its root."""
-        acc = np.eye(4)
+        acc: np.ndarray | None = None      # None: identity; the first edge is taken as is
+        stored = False                     # acc is a buffer's own matrix (copy before handing out)
         seen = {frame}
         cur = frame
         while (edge := self._edge(cur, stamp_ns)) is not None:
@@ -90,16 +93,20 @@ class TfBuffer:
             if parent in seen:  # a cycle: stop rather than loop
                 break
             seen.add(parent)
-            acc = t @ acc
+            acc, stored = (t, True) if acc is None else (t @ acc, False)
             cur = parent
-        return cur, acc
+        if acc is None:
+            return cur, np.eye(4)
+        return cur, acc.copy() if stored else acc
 
     def lookup(self, target: str, source: str, stamp_ns: int | None = None) -> np.ndarray | None:
         """`T_target_source` (maps source coordinates into target), or None if unconnected."""
         if target == source:
             return np.eye(4)
-        root_t, t_root_target = self._to_root(target, stamp_ns)
         root_s, t_root_source = self._to_root(source, stamp_ns)
+        if root_s == target and target not in self._static and not self._stamps.get(target):
+            return t_root_source      # the usual case, a pose in the root frame ("map")
+        root_t, t_root_target = self._to_root(target, stamp_ns)
         if root_t != root_s:
             return None
         return invert(t_root_target) @ t_root_source
