@@ -2,15 +2,18 @@
 baseline (target ≤ 2.0; the view turns every step into camera, scene-frame, 3D, robot,
 text and plot entities where the converter maps ROS messages one to one).
 
-Two seeded synthetic episodes of 200 steps at 512²: flat-shaded frames (small PNGs: per-step
-work and process start-up dominate) and incompressible frames (large PNGs: bytes
-dominate). Each is timed as the command a user types (a fresh process each, Python and
-rerun-sdk start-up included), and the second also as a library call in a warm process
-(`replayers.view.export`, start-up excluded) against the same converter run.
+Seeded synthetic episodes at 512²: 200 steps of flat-shaded frames (small PNGs: per-step
+work and process start-up dominate), 200 steps of incompressible frames (157 MiB: bytes
+dominate) and, with ``--big``, 1,300 steps of them (1 GB). Each is timed as the command a
+user types (a fresh process each, Python start-up included); the two commands alternate,
+round after round, so that the machine's drift reaches both alike, and the best round of
+each counts. The 157 MiB log is also timed as a library call in a warm process
+(`replayers.view.export`, start-up excluded) against the same converter runs.
 """
 
 from __future__ import annotations
 
+import argparse
 import resource
 import subprocess
 import sys
@@ -26,19 +29,25 @@ from bench._common import report, synthetic_log  # noqa: E402
 BIN = Path(sys.executable).parent
 
 
-def best_wall_and_cpu(fn: Callable[[], object], repeat: int = 5) -> tuple[float, float]:
-    """Best wall time and best CPU time (user + system, this process and its children) of
-    `repeat` runs: on a shared machine the CPU time is the steadier of the two."""
-    wall = cpu = float("inf")
-    for _ in range(repeat):
-        r0, c0, t0 = resource.getrusage(resource.RUSAGE_CHILDREN), resource.getrusage(resource.RUSAGE_SELF), \
-            time.perf_counter()
-        fn()
-        t1, r1, c1 = time.perf_counter(), resource.getrusage(resource.RUSAGE_CHILDREN), \
-            resource.getrusage(resource.RUSAGE_SELF)
-        used = sum(getattr(b, f) - getattr(a, f) for a, b in ((r0, r1), (c0, c1)) for f in ("ru_utime", "ru_stime"))
-        wall, cpu = min(wall, t1 - t0), min(cpu, used)
-    return wall, cpu
+def wall_and_cpu(fn: Callable[[], object]) -> tuple[float, float]:
+    """Wall time and CPU time (user + system, this process and its children) of one run."""
+    r0, c0, t0 = resource.getrusage(resource.RUSAGE_CHILDREN), resource.getrusage(resource.RUSAGE_SELF), \
+        time.perf_counter()
+    fn()
+    t1, r1, c1 = time.perf_counter(), resource.getrusage(resource.RUSAGE_CHILDREN), \
+        resource.getrusage(resource.RUSAGE_SELF)
+    used = sum(getattr(b, f) - getattr(a, f) for a, b in ((r0, r1), (c0, c1)) for f in ("ru_utime", "ru_stime"))
+    return t1 - t0, used
+
+
+def alternate(fns: dict[str, Callable[[], object]], rounds: int) -> dict[str, tuple[float, float]]:
+    """Best wall and best CPU time of each function, running them in turn for `rounds` rounds."""
+    best = {k: (float("inf"), float("inf")) for k in fns}
+    for _ in range(rounds):
+        for k, fn in fns.items():
+            w, c = wall_and_cpu(fn)
+            best[k] = (min(best[k][0], w), min(best[k][1], c))
+    return best
 
 
 def ours(log: Path, out: Path) -> None:
@@ -55,22 +64,32 @@ def in_process(log: Path, out: Path) -> None:
     export(log, FileSink(out))
 
 
-def main() -> list[dict[str, object]]:
+def main(argv: list[str] | None = None) -> list[dict[str, object]]:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--big", action="store_true", help="also the 1,300-step (1 GB) log")
+    ap.add_argument("--rounds", type=int, default=7)
+    args = ap.parse_args(argv if argv is not None else [])
+    cases = [("read_200", 200, False), ("view_200_noise", 200, True)] + ([("big_1300_noise", 1300, True)]
+                                                                         if args.big else [])
     results = []
     with tempfile.TemporaryDirectory() as tmp:
         a, b = Path(tmp) / "ours.rrd", Path(tmp) / "base.rrd"
-        for name, noise in (("read_200", False), ("view_200_noise", True)):
-            log = synthetic_log(name, steps=200, noise=noise)
-            label = f"200 steps 512² {'noise' if noise else 'flat'} ({log.stat().st_size / 2**20:.0f} MiB)"
-            w_ours, c_ours = best_wall_and_cpu(partial(ours, log, a))
-            w_base, c_base = best_wall_and_cpu(partial(baseline, log, b))
+        for name, steps, noise in cases:
+            log = synthetic_log(name, steps=steps, noise=noise)
+            label = f"{steps} steps 512² {'noise' if noise else 'flat'} ({log.stat().st_size / 2**20:.0f} MiB)"
+            fns: dict[str, Callable[[], object]] = {"ours": partial(ours, log, a), "base": partial(baseline, log, b)}
+            if name == "view_200_noise":
+                in_process(log, a)      # warm: imports, the URDF, the page cache
+                fns["lib"] = partial(in_process, log, a)
+            rounds = max(2, args.rounds // 3) if steps > 200 else args.rounds
+            best = alternate(fns, rounds)
+            (w_ours, c_ours), (w_base, c_base) = best["ours"], best["base"]
             results.append(report(f"owmm view --save vs rerun mcap convert, {label}, wall",
                                   w_ours, w_base, "≤ 2.0×", w_ours / w_base))
             results.append(report(f"owmm view --save vs rerun mcap convert, {label}, CPU",
                                   c_ours, c_base, "≤ 2.0×", c_ours / c_base))
-            if noise:
-                in_process(log, a)      # warm: imports, the URDF, the page cache
-                w_lib, c_lib = best_wall_and_cpu(partial(in_process, log, a))
+            if "lib" in best:
+                w_lib, c_lib = best["lib"]
                 results.append(report(f"export() in a warm process vs rerun mcap convert, {label}, wall",
                                       w_lib, w_base, "≤ 2.0×", w_lib / w_base))
                 results.append(report(f"export() in a warm process vs rerun mcap convert, {label}, CPU",
@@ -79,4 +98,4 @@ def main() -> list[dict[str, object]]:
 
 
 if __name__ == "__main__":
-    main()
+    main(sys.argv[1:])

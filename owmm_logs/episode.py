@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -83,7 +83,7 @@ class JointSample:
         """From a decoded sensor_msgs/JointState (ROS 1 or ROS 2), stamped `stamp_ns`."""
         def arr(v: Any) -> np.ndarray:
             return np.asarray(v, dtype=np.float64)
-        return cls(int(stamp_ns), tuple(str(n) for n in msg.name), arr(msg.position), arr(msg.velocity),
+        return cls(int(stamp_ns), tuple(map(str, msg.name)), arr(msg.position), arr(msg.velocity),
                    arr(msg.effort))
 
     def to_msg(self) -> Any:
@@ -94,8 +94,8 @@ class JointSample:
         return dict(zip(self.names, (float(v) for v in self.positions)))
 
 
-@dataclass(frozen=True)
-class RawMessage:
+class RawMessage(NamedTuple):
+    """One logged message, undecoded (a tuple: a log holds thousands per step range)."""
     topic: str
     log_time: int
     data: bytes

@@ -143,15 +143,19 @@ class Series:
         return len(self.times)
 
     def add(self, step: int, t_ns: int, n: int = 1, **fields: Sequence[Any]) -> None:
+        held = self.fields
         for name, values in fields.items():
             if len(values) != n:
                 raise ValueError(f"{self.path}: field {name} has {len(values)} values for {n} instances")
-            self.fields.setdefault(name, []).extend(values)
+            column = held.get(name)
+            if column is None:
+                column = held[name] = []
+            column += values
             if name in BLOB_FIELDS:
                 self.nbytes += sum(len(v) for v in values)
-        self.steps.append(int(step))
-        self.times.append(int(t_ns))
-        self.lengths.append(int(n))
+        self.steps.append(step)
+        self.times.append(t_ns)
+        self.lengths.append(n)
 
     def clear(self, step: int, t_ns: int) -> None:
         """A row with no instances."""

@@ -73,19 +73,16 @@ class TransformRows:
 def transform_rows(joints: Sequence[JointModel], values: np.ndarray) -> TransformRows:
     """The joints' transforms from a samples × joints value matrix (NaN: the sample does not
     name the joint, so it gets no row)."""
-    keys: list[tuple[int, int]] = []
-    trans, quats = [np.zeros((0, 3))], [np.zeros((0, 4))]
+    samples, which = np.nonzero(~np.isnan(values))      # row-major: by sample, then joint
+    trans, quats = np.zeros((len(samples), 3)), np.zeros((len(samples), 4))
     for k, j in enumerate(joints):
-        have = np.flatnonzero(~np.isnan(values[:, k]))
-        t, q = joint_transforms(j, values[have, k])
-        trans.append(t)
-        quats.append(q)
-        keys += [(int(s), k) for s in have]
-    order = sorted(range(len(keys)), key=lambda r: keys[r])
-    ordered = [keys[r] for r in order]
-    return TransformRows(np.concatenate(trans)[order], np.concatenate(quats)[order],
-                         [FRAME_PREFIX + joints[k].parent for _s, k in ordered],
-                         [FRAME_PREFIX + joints[k].child for _s, k in ordered], [s for s, _k in ordered])
+        rows = which == k
+        if rows.any():
+            trans[rows], quats[rows] = joint_transforms(j, values[samples[rows], k])
+    parents = [FRAME_PREFIX + j.parent for j in joints]
+    children = [FRAME_PREFIX + j.child for j in joints]
+    return TransformRows(trans, quats, [parents[k] for k in which.tolist()], [children[k] for k in which.tolist()],
+                         samples.tolist())
 
 
 class RobotLayer(Layer):

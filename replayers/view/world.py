@@ -109,7 +109,7 @@ class WorldLayer(Layer):
                     rosmsg.deserialize(m.data, OCCUPANCY_TYPE)))
                 self.seen.add("occupancy")
 
-        samples = [[float(v) for v in pose[:3, 3]] for _t, pose in view.base_samples]
+        samples = [pose[:3, 3].tolist() for _t, pose in view.base_samples]
         if samples:
             self.seen.add("trajectory")
         strip = ([self.last_base] if self.last_base is not None else []) + samples
@@ -136,10 +136,12 @@ class WorldLayer(Layer):
         self.seen.add("path")
         msg = rosmsg.deserialize(msgs[0].data, contract.TOPICS[contract.PATH].type)
         frame = msg.header.frame_id or contract.MAP_FRAME
-        t_map = np.eye(4) if frame == contract.MAP_FRAME else step.tf.lookup(contract.MAP_FRAME, frame, stamp)
+        if frame == contract.MAP_FRAME:
+            return [[float(p.pose.position.x), float(p.pose.position.y), float(p.pose.position.z)] for p in msg.poses]
+        t_map = step.tf.lookup(contract.MAP_FRAME, frame, stamp)
         if t_map is None:
             return []
-        return [[float(v) for v in (t_map @ rosmsg.matrix_of_pose(p.pose))[:3, 3]] for p in msg.poses]
+        return [(t_map @ rosmsg.matrix_of_pose(p.pose))[:3, 3].tolist() for p in msg.poses]
 
     def drain(self, ctx: ViewContext) -> Iterable[Chunk]:
         if self.occupancy is not None:
