@@ -5,19 +5,25 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import typer
-from rich.console import Console
-from rich.table import Table
 
 from owmm_logs.cli.main import app, print_report
+
+if TYPE_CHECKING:
+    from rich.console import Console
 
 # The log modules (and the ROS type store behind them) load when a command runs, so
 # that `owmm --help` stays quick.
 
-# Wide enough for the longest contract topic when piped (rich defaults to 80 columns).
-_out = Console(highlight=False, soft_wrap=True, width=None if sys.stdout.isatty() else 140)
+
+
+def _console() -> Console:
+    """Where tables go; rich loads only for the commands that print one."""
+    from rich.console import Console
+    # Wide enough for the longest contract topic when piped (rich defaults to 80 columns).
+    return Console(highlight=False, soft_wrap=True, width=None if sys.stdout.isatty() else 140)
 
 
 def _human_bytes(n: int) -> str:
@@ -48,28 +54,30 @@ def log_info(path: Path) -> dict[str, Any]:
 
 
 def _print_info(d: dict[str, Any]) -> None:
-    _out.print(f"[bold]{d['path']}[/bold]")
+    out = _console()
+    out.print(f"[bold]{d['path']}[/bold]")
     rows = [("episode", d["episode_id"]), ("task", d["task"]), ("scene", f"{d['scene']} ({d['split']} split, seed {d['seed']})"),
             ("source", f"{d['source']} · robot {d['robot']} · owmm-logs {d['tool_version']} · contract {d['contract_version']}"),
             ("steps", f"{d['steps']} · {d['scene_frames']} scene frames"),
             ("duration", f"{d['duration_s']:.3f} s (sim time)"), ("size", _human_bytes(d["size_bytes"]))]
     for k, v in rows:
-        _out.print(f"  {k:<9} {v}")
+        out.print(f"  {k:<9} {v}")
+    from rich.table import Table
     t = Table(title=None, show_edge=False, pad_edge=False)
     t.add_column("topic")
     t.add_column("type")
     t.add_column("messages", justify="right")
     for c in d["channels"]:
         t.add_row(c["topic"], c["type"], str(c["count"]))
-    _out.print(t)
+    out.print(t)
     res = d["result"]
     if res is None:
-        _out.print("  result    none recorded (the episode did not finish)")
+        out.print("  result    none recorded (the episode did not finish)")
     else:
-        _out.print(f"  result    {res.get('outcome')}" + (f" — {res['reason']}" if res.get("reason") else ""))
+        out.print(f"  result    {res.get('outcome')}" + (f" — {res['reason']}" if res.get("reason") else ""))
         metrics = res.get("metrics") or {}
         for k in sorted(metrics):
-            _out.print(f"    {k:<32} {metrics[k]}")
+            out.print(f"    {k:<32} {metrics[k]}")
 
 
 @app.command("info")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -81,10 +82,12 @@ def view_cmd(
 
 def _run(log: Path, sink: Sink, options: ViewOptions) -> ViewReport:
     """Export with a progress bar on stderr (shown only on a terminal)."""
+    from replayers.view import export
+
+    if not sys.stderr.isatty():       # no bar to draw: do not load rich for it
+        return export(log, sink, options)
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-    from replayers.view import export
 
     console = Console(stderr=True)
     with Progress(TextColumn("[bold]view[/bold] {task.description}"), BarColumn(), MofNCompleteColumn(),
