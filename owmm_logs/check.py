@@ -273,6 +273,6 @@ def _check_foreign(v: _Collector, r: EpisodeReader, channels: list[Any]) -> None
         if dec is None:
             continue
         try:
-            dec(msg.data)
+            dec(bytes(msg.data))
         except Exception as e:  # noqa: BLE001
             v.add("decode", f"{msg.topic} at {msg.log_time} ns does not decode ({type(e).__name__})")

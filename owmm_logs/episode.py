@@ -98,7 +98,7 @@ class RawMessage(NamedTuple):
     """One logged message, undecoded (a tuple: a log holds thousands per step range)."""
     topic: str
     log_time: int
-    data: bytes
+    data: bytes | memoryview      # the CDR bytes (a reader gives a view into its chunk)
 
 
 class Step:

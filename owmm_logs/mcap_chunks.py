@@ -5,7 +5,9 @@ per message; on a log of a few thousand messages that costs more than decompress
 chunks. Here a chunk is decompressed once (zstd, lz4 or none, with the CRC checked when
 asked, as mcap does) and its Message records (opcode 0x05: channel id u16, sequence u32,
 log time u64, publish time u64, data) are unpacked in place; other records inside a chunk
-(schemas, channels) are skipped, since the reader takes those from the summary.
+(schemas, channels) are skipped, since the reader takes those from the summary. A
+message's data is a view into the decompressed chunk, not a copy: a 512² episode carries
+over a megabyte of image bytes per step, and most readers pass them on or decode them.
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ class ChunkMessage(NamedTuple):
     sequence: int
     log_time: int
     publish_time: int
-    data: bytes
+    data: memoryview              # a view into the chunk's bytes
 
 
 def chunk_bytes(chunk: Chunk, validate_crc: bool = False) -> bytes:
@@ -65,6 +67,7 @@ def chunk_messages(chunk: Chunk, validate_crc: bool = False) -> Iterator[ChunkMe
     """The chunk's Message records in order. Raises ValueError on a record that runs past
     the chunk (a damaged chunk)."""
     data = chunk_bytes(chunk, validate_crc)
+    view = memoryview(data)
     end = len(data)
     pos = 0
     head, msg = _RECORD.size, _MESSAGE.size
@@ -80,4 +83,4 @@ def chunk_messages(chunk: Chunk, validate_crc: bool = False) -> Iterator[ChunkMe
             if length < msg:
                 raise ValueError("message record too short")
             channel_id, sequence, log_time, publish_time = _MESSAGE.unpack_from(data, body)
-            yield ChunkMessage(channel_id, sequence, log_time, publish_time, data[body + msg:pos])
+            yield ChunkMessage(channel_id, sequence, log_time, publish_time, view[body + msg:pos])

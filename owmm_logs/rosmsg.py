@@ -94,7 +94,7 @@ def deserialize(data: bytes | memoryview, typename: str) -> Any:
     """The message in `data` (CDR): the contract's common types through `cdr_decode`,
     everything else through the type store."""
     msg = cdr_decode.decode(data, typename)
-    return msg if msg is not None else typestore().deserialize_cdr(data, typename)
+    return msg if msg is not None else typestore().deserialize_cdr(bytes(data), typename)
 
 
 # --- time -------------------------------------------------------------------

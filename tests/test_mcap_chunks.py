@@ -33,7 +33,7 @@ def test_same_messages_as_mcap(compression: CompressionType) -> None:
     for chunk in chunks:
         theirs = [(m.channel_id, m.sequence, m.log_time, m.publish_time, m.data)
                   for m in breakup_chunk(chunk, validate_crc=True) if isinstance(m, Message)]
-        assert [tuple(m) for m in chunk_messages(chunk, validate_crc=True)] == theirs
+        assert [(*m[:4], bytes(m.data)) for m in chunk_messages(chunk, validate_crc=True)] == theirs
 
 
 def test_damage_is_an_error() -> None:

@@ -70,7 +70,7 @@ def test_batching_does_not_change_the_content(synthetic_log: Path, tmp_path: Pat
     """Chunk boundaries (and so row ids) differ with the batch size; the rows do not."""
     a, b = tmp_path / "a.rrd", tmp_path / "b.rrd"
     export(synthetic_log, FileSink(a), ViewOptions(batch_steps=3))
-    export(synthetic_log, FileSink(b), ViewOptions(batch_steps=64))
+    export(synthetic_log, FileSink(b), ViewOptions(batch_steps=256))
     assert a.read_bytes() != b.read_bytes()
     ra, rb = read_rrd(a), read_rrd(b)
     assert content(ra) == content(rb)

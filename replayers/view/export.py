@@ -39,7 +39,7 @@ PROPERTIES = "/__properties"
 class ViewOptions:
     replay: Path | None = None        # a replay run directory (or its replay .mcap)
     urdf: Path | None = None          # the robot model; default: `robot.find_urdf()`
-    batch_steps: int = 64             # steps per chunk of each entity
+    batch_steps: int = 256            # steps per chunk of each entity
 
 
 @dataclass

@@ -82,7 +82,11 @@ class FileSink:
                 canonicalise_store_ids(self.partial, recording_id)
             except RrdLayoutError:
                 self.deterministic = False
-        os.replace(self.partial, self.path)
+        # Renaming over an existing file makes ext4 write the new file's data out first
+        # (auto_da_alloc: ~60 ms per 160 MB). A view is derived data, so the old one goes
+        # first; the path still never holds a partly written file.
+        self.path.unlink(missing_ok=True)
+        os.rename(self.partial, self.path)
 
 
 def viewer_executable() -> str | None:
