@@ -9,6 +9,7 @@ the log, the replay and the robot model, so the same inputs give the same record
 
 from __future__ import annotations
 
+import gc
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -83,7 +84,18 @@ def _properties(ctx: ViewContext) -> list[Chunk]:
 def export(log: Path, sink: Sink, options: ViewOptions = ViewOptions(),
            on_step: Callable[[int, int], None] | None = None) -> ViewReport:
     """Send the view of `log` to `sink`; `on_step(done, total)` reports progress."""
-    log = Path(log)
+    # The export makes many short-lived objects and no cycles worth collecting: the cyclic
+    # collector's passes cost it ~8%, so it is paused meanwhile (and restored after).
+    collecting = gc.isenabled()
+    gc.disable()
+    try:
+        return _export(Path(log), sink, options, on_step)
+    finally:
+        if collecting:
+            gc.enable()
+
+
+def _export(log: Path, sink: Sink, options: ViewOptions, on_step: Callable[[int, int], None] | None) -> ViewReport:
     with EpisodeReader(log) as reader:
         replay = load_replay(options.replay, reader.episode.episode_id) if options.replay is not None else None
         layers: list[Layer] = [CameraLayer(), SceneLayer(), WorldLayer(), RobotLayer(find_urdf(options.urdf)),
