@@ -37,6 +37,9 @@ def view_cmd(
     save: Path | None = typer.Option(
         None, "--save", metavar="OUT.rrd", help="Write the recording here (default: LOG.rrd next to the log)."),
     serve_web: bool = typer.Option(False, "--serve-web", help="Serve a web viewer instead of saving (until Ctrl-C)."),
+    web_port: int = typer.Option(9090, "--web-port", help="With --serve-web: the web viewer's HTTP port."),
+    grpc_port: int = typer.Option(9876, "--grpc-port",
+                                  help="With --serve-web: the gRPC port the viewer streams the recording from."),
     spawn: bool = typer.Option(False, "--spawn", help="Open a native Rerun viewer instead of saving."),
     urdf: Path | None = typer.Option(
         None, "--urdf", help="Robot model to draw (default: the project's fetch.urdf)."),
@@ -53,7 +56,7 @@ def view_cmd(
         raise ViewError("choose one of --save, --serve-web, --spawn")
     sink: FileSink | SpawnSink | WebSink
     if serve_web:
-        sink = WebSink()
+        sink = WebSink(web_port=web_port, grpc_port=grpc_port)
     elif spawn:
         sink = SpawnSink()
     else:

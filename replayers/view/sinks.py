@@ -98,13 +98,20 @@ def viewer_executable() -> str | None:
 
 @dataclass
 class SpawnSink:
-    """Stream to a native viewer spawned for it (rerun-sdk's `rerun` viewer)."""
+    """Stream to a native viewer spawned for it (rerun-sdk's `rerun` viewer; `headless`: no
+    window, `viewer_args`: more of its command-line options)."""
     port: int = 9876
+    headless: bool = False
+    viewer_args: Sequence[str] = ()
+    pid: int | None = None            # the viewer's process, once spawned
 
     def open(self, recording_id: str, blueprint_chunks: Sequence[Chunk]) -> Recording:
         rec = new_recording(recording_id)
         try:     # start it, see that it listens, then connect: a viewer that died gets no stream
-            bindings.spawn(port=self.port, executable_path=viewer_executable())
+            # rerun-sdk's own `rr.spawn` settings: the viewer may use 75% of memory, its gRPC server 1 GiB.
+            self.pid = bindings.spawn(port=self.port, memory_limit="75%", server_memory_limit="1GiB", detach_process=True,
+                           executable_path=viewer_executable(), extra_args=list(self.viewer_args),
+                           headless=self.headless)
         except RuntimeError as e:    # no viewer binary
             raise ViewerError(f"cannot start the Rerun viewer: {str(e).strip().splitlines()[0]}") from None
         if not _listening(self.port):
@@ -116,23 +123,25 @@ class SpawnSink:
 
     def close(self, rec: Recording, recording_id: str, ok: bool) -> None:
         _flush_live(rec)
+        bindings.disconnect(recording=rec)     # the viewer has it all; nothing left to send
 
 
 @dataclass
 class WebSink:
     """Serve the recording over gRPC and a web viewer connected to it (until interrupted)."""
     web_port: int = 9090
+    grpc_port: int = 9876
     url: str = ""
 
     def open(self, recording_id: str, blueprint_chunks: Sequence[Chunk]) -> Recording:
         rec = new_recording(recording_id)
         try:
-            uri = bindings.serve_grpc(None, GRPC_MEMORY_LIMIT,
+            uri = bindings.serve_grpc(self.grpc_port, GRPC_MEMORY_LIMIT,
                                       default_blueprint=blueprint_storage(blueprint_chunks, APPLICATION_ID),
                                       recording=rec)
             bindings.serve_web_viewer(web_port=self.web_port, open_browser=False, connect_to=uri)
         except RuntimeError as e:    # a port in use, typically
-            raise ViewerError(f"cannot serve the web viewer on port {self.web_port}: "
+            raise ViewerError(f"cannot serve the viewer on ports {self.web_port} (web) and {self.grpc_port} (gRPC): "
                               f"{str(e).strip().splitlines()[0]}") from None
         self.url = f"http://localhost:{self.web_port}/?url={urllib.parse.quote(uri, safe='')}"
         return rec

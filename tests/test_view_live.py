@@ -1,0 +1,85 @@
+"""`owmm view --serve-web`: a real gRPC server and web viewer on 127.0.0.1, read back by
+rerun's own viewer binary saving what it receives."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+from owmm_logs.reader import EpisodeReader
+from replayers.view import entities as E
+from tests.view_support import RERUN, read_rrd
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _wait_written(out: Path, timeout: float = 30.0) -> None:
+    """Until `out` exists and has stopped growing for two seconds."""
+    deadline, size, still = time.monotonic() + timeout, -1, 0
+    while time.monotonic() < deadline and still < 4:
+        time.sleep(0.5)
+        now = out.stat().st_size if out.exists() else -1
+        still = still + 1 if now == size and now > 0 else 0
+        size = now
+
+
+def _receive(grpc: int, out: Path) -> None:
+    """Run the rerun viewer as a client of `grpc`, saving the stream to `out`."""
+    client = subprocess.Popen([str(RERUN), "--port", str(_free_port()), f"rerun+http://127.0.0.1:{grpc}/proxy",
+                               "--save", str(out)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        _wait_written(out)
+    finally:
+        client.terminate()
+        client.wait(timeout=10)
+
+
+def test_serve_web_streams_the_recording_and_the_layout(synthetic_log: Path, tmp_path: Path) -> None:
+    web, grpc = _free_port(), _free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "owmm_logs.cli", "view", str(synthetic_log), "--serve-web",
+                             "--web-port", str(web), "--grpc-port", str(grpc)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = proc.stdout.readline() if proc.stdout else ""
+        assert f"http://localhost:{web}/?url=" in line and f"127.0.0.1%3A{grpc}" in line, line
+        with urllib.request.urlopen(f"http://127.0.0.1:{web}/", timeout=10) as page:
+            assert page.status == 200 and b"<html" in page.read(4096).lower()
+        out = tmp_path / "live.rrd"
+        _receive(grpc, out)
+        rec = read_rrd(out)
+        with EpisodeReader(synthetic_log) as r:
+            assert rec.recording_id == r.episode.episode_id
+            steps = len(r)
+        assert len(rec[E.EGO_RGB].rows_on("step", "EncodedImage:blob")) == steps
+        assert {"/viewport", "/time_panel"} <= rec.blueprint_entities
+    finally:
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=20) == 0
+
+
+def test_spawned_viewer_receives_the_recording(synthetic_log: Path, tmp_path: Path) -> None:
+    """`--spawn`'s sink with a headless viewer that saves what it is sent."""
+    from replayers.view import SpawnSink, export
+
+    out = tmp_path / "spawned.rrd"
+    sink = SpawnSink(port=_free_port(), headless=True, viewer_args=["--save", str(out)])
+    try:
+        report = export(synthetic_log, sink)
+        _wait_written(out)
+    finally:
+        if sink.pid is not None:
+            os.killpg(sink.pid, signal.SIGTERM)    # the viewer and the native binary it runs
+    rec = read_rrd(out)
+    assert rec.recording_id == report.recording_id
+    assert len(rec[E.EGO_RGB].rows_on("step", "EncodedImage:blob")) == report.steps
+    assert "/viewport" in rec.blueprint_entities
