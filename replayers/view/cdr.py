@@ -20,9 +20,8 @@ import struct
 from collections.abc import Callable
 from dataclasses import dataclass
 
-_CDR_LE = b"\x00\x01"
-_U32 = struct.Struct("<I")
-_I32U32 = struct.Struct("<iI")
+from owmm_logs.cdr_decode import CDR_LE, CdrReader
+
 
 
 @dataclass(frozen=True)
@@ -38,63 +37,22 @@ class ImageBytes:
     step: int = 0
 
 
-class _Cursor:
-    def __init__(self, buf: memoryview) -> None:
-        self.buf = buf
-        self.pos = 4
-
-    def align(self, n: int) -> None:
-        self.pos += (-(self.pos - 4)) % n
-
-    def u32(self) -> int:
-        self.align(4)
-        (v,) = _U32.unpack_from(self.buf, self.pos)
-        self.pos += 4
-        return int(v)
-
-    def string(self) -> str:
-        n = self.u32()
-        if n == 0 or self.pos + n > len(self.buf):
-            raise ValueError("bad string")
-        s = bytes(self.buf[self.pos:self.pos + n - 1]).decode("utf-8")
-        self.pos += n
-        return s
-
-    def u8(self) -> int:
-        v = self.buf[self.pos]
-        self.pos += 1
-        return int(v)
-
-    def blob(self) -> memoryview:
-        n = self.u32()
-        if self.pos + n > len(self.buf):
-            raise ValueError("array runs past the message")
-        view = self.buf[self.pos:self.pos + n]
-        self.pos += n
-        return view
-
-    def header(self) -> tuple[int, str]:
-        sec, nsec = _I32U32.unpack_from(self.buf, self.pos)
-        self.pos += 8
-        return int(sec) * 1_000_000_000 + int(nsec), self.string()
-
-
-def _read(data: bytes | memoryview, body: Callable[[_Cursor, int, str], ImageBytes]) -> ImageBytes | None:
+def _read(data: bytes | memoryview, body: Callable[[CdrReader, int, str], ImageBytes]) -> ImageBytes | None:
     """Run `body` on a little-endian CDR message after its header; None if it is not one."""
     buf = memoryview(data).cast("B")
-    if bytes(buf[:2]) != _CDR_LE:
+    if bytes(buf[:2]) != CDR_LE:
         return None
     try:
-        c = _Cursor(buf)
-        stamp, frame = c.header()
-        return body(c, stamp, frame)
+        c = CdrReader(buf)
+        sec, nsec = c.time()
+        return body(c, sec * 1_000_000_000 + nsec, c.string())
     except (ValueError, struct.error, IndexError, UnicodeDecodeError):
         return None
 
 
 def compressed_image(data: bytes | memoryview) -> ImageBytes | None:
     """A sensor_msgs/msg/CompressedImage's stamp, frame, format and encoded bytes."""
-    def body(c: _Cursor, stamp: int, frame: str) -> ImageBytes:
+    def body(c: CdrReader, stamp: int, frame: str) -> ImageBytes:
         fmt = c.string()
         return ImageBytes(stamp, frame, c.blob(), format=fmt)
     return _read(data, body)
@@ -102,7 +60,7 @@ def compressed_image(data: bytes | memoryview) -> ImageBytes | None:
 
 def image(data: bytes | memoryview) -> ImageBytes | None:
     """A sensor_msgs/msg/Image's stamp, frame, geometry, encoding and pixel bytes."""
-    def body(c: _Cursor, stamp: int, frame: str) -> ImageBytes:
+    def body(c: CdrReader, stamp: int, frame: str) -> ImageBytes:
         height, width = c.u32(), c.u32()
         encoding = c.string()
         big = bool(c.u8())
