@@ -174,10 +174,6 @@ def _pose(r: CdrReader) -> Any:
     return T["Pose"](T["Point"](px, py, pz), T["Quaternion"](qx, qy, qz, qw))
 
 
-def _bytes(r: CdrReader) -> np.ndarray:
-    return np.frombuffer(r.blob(), dtype=np.uint8).copy()
-
-
 def _tf(r: CdrReader) -> Any:
     out = []
     for _ in range(r.u32()):
@@ -211,17 +207,34 @@ def _path(r: CdrReader) -> Any:
     return T["Path"](h, [_pose_stamped(r) for _ in range(r.u32())])
 
 
-def _compressed_image(r: CdrReader) -> Any:
-    return T["CompressedImage"](_header(r), r.string(), _bytes(r))
+def compressed_image_fields(r: CdrReader) -> tuple[str, memoryview]:
+    """After its header: a CompressedImage's (format, data viewed in place)."""
+    return r.string(), r.blob()
 
 
-def _image(r: CdrReader) -> Any:
-    h = _header(r)
+def image_fields(r: CdrReader) -> tuple[int, int, str, int, int, memoryview]:
+    """After its header: an Image's (height, width, encoding, is_bigendian, step, data viewed in place)."""
     height, width = r.u32(), r.u32()
     encoding = r.string()
     big = r.u8()
     step = r.u32()
-    return T["Image"](h, height, width, encoding, big, step, _bytes(r))
+    return height, width, encoding, big, step, r.blob()
+
+
+def _copy(view: memoryview) -> np.ndarray:
+    return np.frombuffer(view, dtype=np.uint8).copy()
+
+
+def _compressed_image(r: CdrReader) -> Any:
+    h = _header(r)
+    fmt, data = compressed_image_fields(r)
+    return T["CompressedImage"](h, fmt, _copy(data))
+
+
+def _image(r: CdrReader) -> Any:
+    h = _header(r)
+    *fields, data = image_fields(r)
+    return T["Image"](h, *fields, _copy(data))
 
 
 def _camera_info(r: CdrReader) -> Any:
@@ -271,8 +284,13 @@ DECODERS: dict[str, Callable[[CdrReader], Any]] = {
 
 def decode(data: bytes | memoryview, typename: str) -> Any | None:
     """The message, or None when `typename` or the encoding has no decoder here. Raises
-    ValueError / struct.error / UnicodeDecodeError on a damaged message."""
+    ValueError / struct.error / UnicodeDecodeError on a damaged message, and ValueError on
+    one with bytes left over (another type's body), as the type store does."""
     fn = DECODERS.get(typename)
     if fn is None or bytes(data[:2]) != CDR_LE:
         return None
-    return fn(CdrReader(data))
+    r = CdrReader(data)
+    msg = fn(r)
+    if r.pos + 3 < len(r.buf):        # CDR pads the end to 4 bytes; more is not this type
+        raise ValueError(f"{len(r.buf) - r.pos} bytes left over after a {typename}")
+    return msg

@@ -18,8 +18,8 @@ from collections.abc import Iterator
 from typing import NamedTuple
 
 from mcap.exceptions import UnsupportedCompressionError
-from mcap.stream_reader import CRCValidationError
 from mcap.records import Chunk
+from mcap.stream_reader import CRCValidationError
 
 try:
     import zstandard
@@ -45,7 +45,11 @@ class ChunkMessage(NamedTuple):
 
 
 def chunk_bytes(chunk: Chunk, validate_crc: bool = False) -> bytes:
-    """The chunk's records, decompressed; CRCValidationError if asked to check and it fails."""
+    """The chunk's records, decompressed; CRCValidationError if asked to check and it fails.
+
+    The same steps as mcap's `get_chunk_data_stream`, which hands the bytes back wrapped in
+    a stream: reading them out of it again would copy every chunk once more.
+    """
     if chunk.compression == "zstd":
         if zstandard is None:
             raise UnsupportedCompressionError("zstandard")

@@ -238,7 +238,10 @@ class EpisodeReader:
             self._episode_msgs.setdefault(ch.topic, []).append(RawMessage(ch.topic, m.log_time, m.data))
             if ch.topic not in (contract.SCENE_IMAGES, contract.SCENE_POSES, contract.TF_STATIC):
                 continue
-            msg = rosmsg.deserialize(m.data, contract.TOPICS[ch.topic].type)
+            try:
+                msg = rosmsg.deserialize(m.data, contract.TOPICS[ch.topic].type)
+            except rosmsg.MessageDecodeError as e:
+                raise self._corrupt(f"{ch.topic} at {m.log_time} ns does not decode", e) from None
             if ch.topic == contract.SCENE_IMAGES:
                 idx = contract.scene_frame_index(msg.header.frame_id)
                 images.append((idx if idx is not None else len(images) + 1, m.log_time, msg))
@@ -276,8 +279,11 @@ class EpisodeReader:
             if ranges is None:   # no index record: read the step records (small, one topic)
                 ranges = []
                 for _ch, m in self._iter([contract.STEP]) if contract.STEP in self._topics else ():
-                    rec = json.loads(rosmsg.deserialize(m.data, "std_msgs/msg/String").data)
-                    ranges.append((int(rec["start_ns"]), int(rec["end_ns"])))
+                    try:
+                        rec = json.loads(rosmsg.deserialize(m.data, "std_msgs/msg/String").data)
+                        ranges.append((int(rec["start_ns"]), int(rec["end_ns"])))
+                    except (ValueError, KeyError, TypeError) as e:
+                        raise self._corrupt("malformed step record", e) from None
             self._ranges = ranges
         return self._ranges
 

@@ -8,6 +8,7 @@ directly (`cdr_decode`); the store loads on first need.
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Iterable, Sequence
 from functools import lru_cache
 from typing import Any
@@ -17,31 +18,7 @@ import numpy as np
 from owmm_logs import cdr_decode
 from owmm_logs.geometry import Intrinsics, Transform, matrix_to_quat
 
-_TYPES = {
-    "Time": "builtin_interfaces/msg/Time",
-    "Duration": "builtin_interfaces/msg/Duration",
-    "Header": "std_msgs/msg/Header",
-    "String": "std_msgs/msg/String",
-    "CompressedImage": "sensor_msgs/msg/CompressedImage",
-    "Image": "sensor_msgs/msg/Image",
-    "CameraInfo": "sensor_msgs/msg/CameraInfo",
-    "RegionOfInterest": "sensor_msgs/msg/RegionOfInterest",
-    "JointState": "sensor_msgs/msg/JointState",
-    "TFMessage": "tf2_msgs/msg/TFMessage",
-    "TransformStamped": "geometry_msgs/msg/TransformStamped",
-    "GTransform": "geometry_msgs/msg/Transform",
-    "Vector3": "geometry_msgs/msg/Vector3",
-    "Quaternion": "geometry_msgs/msg/Quaternion",
-    "Point": "geometry_msgs/msg/Point",
-    "Pose": "geometry_msgs/msg/Pose",
-    "PoseStamped": "geometry_msgs/msg/PoseStamped",
-    "PointStamped": "geometry_msgs/msg/PointStamped",
-    "Path": "nav_msgs/msg/Path",
-    "JointTrajectory": "trajectory_msgs/msg/JointTrajectory",
-    "JointTrajectoryPoint": "trajectory_msgs/msg/JointTrajectoryPoint",
-    "OccupancyGrid": "nav_msgs/msg/OccupancyGrid",
-    "MapMetaData": "nav_msgs/msg/MapMetaData",
-}
+_TYPES = {("GTransform" if name == "Transform" else name): cls.__msgtype__ for name, cls in cdr_decode.T.items()}
 """The message classes of the contract (module attributes: ``rosmsg.Header`` …)."""
 
 
@@ -90,11 +67,25 @@ def serialize_string(text: str) -> bytes:
     return _CDR_LE + (len(raw) + 1).to_bytes(4, "little") + raw + b"\x00"
 
 
+class MessageDecodeError(ValueError):
+    """A message's bytes are not a valid CDR message of its type."""
+
+
 def deserialize(data: bytes | memoryview, typename: str) -> Any:
     """The message in `data` (CDR): the contract's common types through `cdr_decode`,
-    everything else through the type store."""
-    msg = cdr_decode.decode(data, typename)
-    return msg if msg is not None else typestore().deserialize_cdr(bytes(data), typename)
+    everything else through the type store. MessageDecodeError when it does not decode."""
+    try:
+        msg = cdr_decode.decode(data, typename)
+    except (ValueError, IndexError, struct.error, UnicodeDecodeError) as e:
+        raise MessageDecodeError(f"{typename}: {e}") from e
+    if msg is not None:
+        return msg
+    store = typestore()
+    from rosbags.serde import SerdeError
+    try:
+        return store.deserialize_cdr(bytes(data), typename)
+    except (SerdeError, ValueError, IndexError, struct.error) as e:
+        raise MessageDecodeError(f"{typename}: {e}") from e
 
 
 # --- time -------------------------------------------------------------------

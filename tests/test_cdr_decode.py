@@ -118,6 +118,26 @@ def test_a_truncated_message_raises(cut: int) -> None:
         cdr_decode.decode(data[:-cut], "sensor_msgs/msg/JointState")
 
 
+def test_another_types_body_or_left_over_bytes_are_errors_as_in_the_type_store() -> None:
+    pose = bytes(rosmsg.serialize(rosmsg.pose_stamped(5, "map", np.eye(4)), "geometry_msgs/msg/PoseStamped"))
+    js = bytes(rosmsg.serialize(rosmsg.joint_state(5, ["a"], [1.0]), "sensor_msgs/msg/JointState"))
+    for data, typename in ((pose, "geometry_msgs/msg/PointStamped"), (js + bytes(12), "sensor_msgs/msg/JointState")):
+        with pytest.raises(ValueError):
+            cdr_decode.decode(data, typename)
+        with pytest.raises(rosmsg.MessageDecodeError):
+            rosmsg.deserialize(data, typename)
+        with pytest.raises(Exception, match="size mismatch|deserialize"):      # the type store agrees
+            rosmsg.typestore().deserialize_cdr(data, typename)
+    assert cdr_decode.decode(js + bytes(3), "sensor_msgs/msg/JointState") is not None   # end padding
+
+
+def test_damage_through_the_type_store_is_a_decode_error_too() -> None:
+    data = bytes(rosmsg.serialize(rosmsg.header(5, "map"), "std_msgs/msg/Header"))   # no direct decoder
+    assert rosmsg.deserialize(data, "std_msgs/msg/Header").frame_id == "map"
+    with pytest.raises(rosmsg.MessageDecodeError):
+        rosmsg.deserialize(data[:-3], "std_msgs/msg/Header")
+
+
 def test_other_types_and_big_endian_go_to_the_type_store() -> None:
     data = bytes(rosmsg.serialize(rosmsg.string("hi"), "std_msgs/msg/String"))
     assert cdr_decode.decode(data, "std_msgs/msg/Header") is None

@@ -209,3 +209,15 @@ def test_blueprint_matches_rerun_blueprint(model: str | None) -> None:
         assert _columns(chunk.to_record_batch()) == _sdk(*entities), path
         assert chunk.timeline_names == [bp.BLUEPRINT_TIMELINE]
     assert any(p.endswith(f"overrides{E.TRAJECTORY}/visualizers") for p, _ in capture.logged)
+
+
+def test_time_ranges_of_every_boundary_kind_match_the_sdk() -> None:
+    from replayers.view.components import INFINITE
+    ours = archetype("VisibleTimeRanges", ranges=[("step", ("absolute", 3), ("cursor", -2)),
+                                                  ("sim_time", INFINITE, ("absolute", 7)),
+                                                  ("other", ("cursor", 4), INFINITE)])
+    b = rr.TimeRangeBoundary
+    sdk = rrb.VisibleTimeRanges([rr.VisibleTimeRange("step", start=b.absolute(seq=3), end=b.cursor_relative(seq=-2)),
+                                 rr.VisibleTimeRange("sim_time", start=b.infinite(), end=b.absolute(seq=7)),
+                                 rr.VisibleTimeRange("other", start=b.cursor_relative(seq=4), end=b.infinite())])
+    assert _ours(ours) == _sdk(sdk)

@@ -4,6 +4,7 @@ rerun's own viewer binary saving what it receives."""
 from __future__ import annotations
 
 import os
+import select
 import signal
 import socket
 import subprocess
@@ -26,11 +27,20 @@ def _free_port() -> int:
 def _wait_written(out: Path, timeout: float = 30.0) -> None:
     """Until `out` exists and has stopped growing for two seconds."""
     deadline, size, still = time.monotonic() + timeout, -1, 0
-    while time.monotonic() < deadline and still < 4:
+    while still < 4:
+        assert time.monotonic() < deadline, f"{out}: nothing (more) received in {timeout:.0f} s"
         time.sleep(0.5)
         now = out.stat().st_size if out.exists() else -1
         still = still + 1 if now == size and now > 0 else 0
         size = now
+
+
+def _line(proc: subprocess.Popen[str], timeout: float = 120.0) -> str:
+    """The next line the process prints, waiting at most `timeout` seconds."""
+    assert proc.stdout is not None
+    ready, _, _ = select.select([proc.stdout], [], [], timeout)
+    assert ready, f"no output in {timeout:.0f} s"
+    return proc.stdout.readline()
 
 
 def _receive(grpc: int, out: Path) -> None:
@@ -48,9 +58,9 @@ def test_serve_web_streams_the_recording_and_the_layout(synthetic_log: Path, tmp
     web, grpc = _free_port(), _free_port()
     proc = subprocess.Popen([sys.executable, "-m", "owmm_logs.cli", "view", str(synthetic_log), "--serve-web",
                              "--web-port", str(web), "--grpc-port", str(grpc)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=(tmp_path / "server.err").open("w"), text=True)
     try:
-        line = proc.stdout.readline() if proc.stdout else ""
+        line = _line(proc)
         assert f"http://localhost:{web}/?url=" in line and f"127.0.0.1%3A{grpc}" in line, line
         with urllib.request.urlopen(f"http://127.0.0.1:{web}/", timeout=10) as page:
             assert page.status == 200 and b"<html" in page.read(4096).lower()
@@ -64,7 +74,24 @@ def test_serve_web_streams_the_recording_and_the_layout(synthetic_log: Path, tmp
         assert {"/viewport", "/time_panel"} <= rec.blueprint_entities
     finally:
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=20) == 0
+        try:
+            code = proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            raise
+    assert code == 0, (tmp_path / "server.err").read_text()
+
+
+def test_a_port_in_use_is_one_line_exit_2(synthetic_log: Path) -> None:
+    with socket.socket() as busy:
+        busy.bind(("0.0.0.0", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        proc = subprocess.run([sys.executable, "-m", "owmm_logs.cli", "view", str(synthetic_log), "--serve-web",
+                               "--web-port", str(_free_port()), "--grpc-port", str(port)],
+                              capture_output=True, text=True, timeout=120, check=False)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [f"owmm: error: cannot serve the viewer: the gRPC port {port} is in use"]
 
 
 def test_spawned_viewer_receives_the_recording(synthetic_log: Path, tmp_path: Path) -> None:

@@ -3,15 +3,19 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
-from rich.console import Console
-from rich.table import Table
 
 from owmm_logs.cli.main import app
 
+if TYPE_CHECKING:   # rich loads when a table is printed
+    from rich.console import Console
+
 
 def print_episodic(table: dict, console: Console) -> None:
+    from rich.table import Table
+
     from recorders.record import table_rows
     t = Table(title=f"episodic metrics · {table['policy']} · {table['split']} · "
                     f"{table['rates']['episodes']} episodes", show_edge=False)
@@ -51,8 +55,13 @@ def record_cmd(
         raise OwmmError(f"--split must be train or test, not {split!r}")
     if output.exists() and not output.is_dir():
         raise OwmmError(f"{output}: exists and is not a folder")
-    from recorders.record import EPISODIC_JSON, RecordSpec, record_episodes   # loads the simulator
+    from recorders.record import (  # loads the simulator
+        EPISODIC_JSON,
+        RecordSpec,
+        record_episodes,
+    )
     table = record_episodes(RecordSpec(policy, split, scene_seed, episodes, max_steps, width, height, hfov), output)
+    from rich.console import Console
     console = Console(highlight=False, width=None if __import__("sys").stdout.isatty() else 120)
     print_episodic(table, console)
     console.print(f"logs and {EPISODIC_JSON} in {output}")

@@ -37,8 +37,9 @@ def view_cmd(
     save: Path | None = typer.Option(
         None, "--save", metavar="OUT.rrd", help="Write the recording here (default: LOG.rrd next to the log)."),
     serve_web: bool = typer.Option(False, "--serve-web", help="Serve a web viewer instead of saving (until Ctrl-C)."),
-    web_port: int = typer.Option(9090, "--web-port", help="With --serve-web: the web viewer's HTTP port."),
-    grpc_port: int = typer.Option(9876, "--grpc-port",
+    web_port: int = typer.Option(9090, "--web-port", min=1, max=65535,
+                                 help="With --serve-web: the web viewer's HTTP port."),
+    grpc_port: int = typer.Option(9876, "--grpc-port", min=1, max=65535,
                                   help="With --serve-web: the gRPC port the viewer streams the recording from."),
     spawn: bool = typer.Option(False, "--spawn", help="Open a native Rerun viewer instead of saving."),
     urdf: Path | None = typer.Option(
@@ -90,7 +91,13 @@ def _run(log: Path, sink: Sink, options: ViewOptions) -> ViewReport:
     if not sys.stderr.isatty():       # no bar to draw: do not load rich for it
         return export(log, sink, options)
     from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeRemainingColumn,
+    )
 
     console = Console(stderr=True)
     with Progress(TextColumn("[bold]view[/bold] {task.description}"), BarColumn(), MofNCompleteColumn(),

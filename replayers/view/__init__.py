@@ -14,11 +14,21 @@ same log gives the same .rrd, byte for byte (see `rrdfile` for how).
     report = export(Path("ep.mcap"), FileSink(Path("ep.rrd")), ViewOptions(replay=Path("runs/r1")))
 """
 
+import atexit
 import os
 
 # A saved view has no footer on purpose (see `rrdfile`): keep rerun's warning about that off
 # the terminal unless the user configured rerun's logging. rerun reads RUST_LOG on import.
 os.environ.setdefault("RUST_LOG", "warn,re_log_encoding::rrd::file_sink=error")
+
+import rerun_bindings as _bindings  # noqa: E402
+
+# The view talks to rerun-sdk's native layer without importing its Python package, so it
+# installs what `import rerun` would: a clean shutdown at exit, and the cleanup a forked
+# child needs of the parent's recording streams.
+atexit.register(_bindings.shutdown)
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_bindings.cleanup_if_forked_child)
 
 from replayers.view.blueprint import default_blueprint  # noqa: E402
 from replayers.view.export import ViewOptions, ViewReport, default_output, export  # noqa: E402

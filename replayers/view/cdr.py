@@ -20,8 +20,12 @@ import struct
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from owmm_logs.cdr_decode import CDR_LE, CdrReader
-
+from owmm_logs.cdr_decode import (
+    CDR_LE,
+    CdrReader,
+    compressed_image_fields,
+    image_fields,
+)
 
 
 @dataclass(frozen=True)
@@ -53,18 +57,15 @@ def _read(data: bytes | memoryview, body: Callable[[CdrReader, int, str], ImageB
 def compressed_image(data: bytes | memoryview) -> ImageBytes | None:
     """A sensor_msgs/msg/CompressedImage's stamp, frame, format and encoded bytes."""
     def body(c: CdrReader, stamp: int, frame: str) -> ImageBytes:
-        fmt = c.string()
-        return ImageBytes(stamp, frame, c.blob(), format=fmt)
+        fmt, blob = compressed_image_fields(c)
+        return ImageBytes(stamp, frame, blob, format=fmt)
     return _read(data, body)
 
 
 def image(data: bytes | memoryview) -> ImageBytes | None:
     """A sensor_msgs/msg/Image's stamp, frame, geometry, encoding and pixel bytes."""
     def body(c: CdrReader, stamp: int, frame: str) -> ImageBytes:
-        height, width = c.u32(), c.u32()
-        encoding = c.string()
-        big = bool(c.u8())
-        step = c.u32()
-        return ImageBytes(stamp, frame, c.blob(), height=height, width=width, encoding=encoding,
-                          bigendian=big, step=step)
+        height, width, encoding, big, step, blob = image_fields(c)
+        return ImageBytes(stamp, frame, blob, height=height, width=width, encoding=encoding,
+                          bigendian=bool(big), step=step)
     return _read(data, body)

@@ -63,8 +63,13 @@ def replay_path(run: Path, episode_id: str) -> Path:
 
 
 def _decode(step: Step, topic: str) -> Any | None:
+    """The step's first message on `topic`; None without one, or when it does not decode
+    (a damaged replay record is shown as none)."""
     msgs = step.topic_messages(topic)
-    return rosmsg.deserialize(msgs[0].data, contract.REPLAY_TOPICS[topic]) if msgs else None
+    try:
+        return rosmsg.deserialize(msgs[0].data, contract.REPLAY_TOPICS[topic]) if msgs else None
+    except rosmsg.MessageDecodeError:
+        return None
 
 
 def _json(step: Step, topic: str) -> dict[str, Any] | None:

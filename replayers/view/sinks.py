@@ -83,8 +83,10 @@ class FileSink:
             except RrdLayoutError:
                 self.deterministic = False
         # Renaming over an existing file makes ext4 write the new file's data out first
-        # (auto_da_alloc: ~60 ms per 160 MB). A view is derived data, so the old one goes
-        # first; the path still never holds a partly written file.
+        # (auto_da_alloc: ~60 ms per 160 MB). A view is derived data, regenerated from its
+        # log at will, so the old one goes first and nothing waits for the disk: the path
+        # never holds a partly written file while this runs, though a power loss right after
+        # may leave it short, as it may any file not yet written out.
         self.path.unlink(missing_ok=True)
         os.rename(self.partial, self.path)
 
@@ -134,6 +136,10 @@ class WebSink:
     url: str = ""
 
     def open(self, recording_id: str, blueprint_chunks: Sequence[Chunk]) -> Recording:
+        # The SDK reports a gRPC port in use only in its log, after the export: ask first.
+        for what, port in (("web", self.web_port), ("gRPC", self.grpc_port)):
+            if not _free(port):
+                raise ViewerError(f"cannot serve the viewer: the {what} port {port} is in use")
         rec = new_recording(recording_id)
         try:
             uri = bindings.serve_grpc(self.grpc_port, GRPC_MEMORY_LIMIT,
@@ -154,6 +160,16 @@ GRPC_MEMORY_LIMIT = "1GiB"
 """What the web sink's gRPC server buffers for viewers (rerun-sdk's default)."""
 LIVE_FLUSH_S = 300.0
 """How long a live sink may take to accept the last of the data."""
+
+
+def _free(port: int) -> bool:
+    """Whether a server could listen on `port` (as rerun's do, on every interface)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        try:
+            sock.bind(("0.0.0.0", port))
+        except OSError:
+            return False
+    return True
 
 
 def _listening(port: int) -> bool:
