@@ -23,14 +23,8 @@ from mcap.records import Channel, Chunk
 
 from owmm_logs import contract, rosmsg
 from owmm_logs.episode import EpisodeInfo, RawMessage, SceneFrame, Step
-from owmm_logs.errors import (
-    CorruptLogError,
-    LogNotFoundError,
-    NotAnMcapError,
-    NotRos2ProfileError,
-    StepIndexError,
-    TruncatedLogError,
-)
+from owmm_logs.errors import (CorruptLogError, LogNotFoundError, NotAnMcapError,
+                              NotRos2ProfileError, StepIndexError, TruncatedLogError)
 from owmm_logs.mcap_chunks import ChunkMessage, chunk_messages
 from owmm_logs.tf import TfBuffer
 

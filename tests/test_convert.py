@@ -16,18 +16,8 @@ from owmm_logs.cli.main import main
 from owmm_logs.digest import sha256_hex
 from owmm_logs.reader import EpisodeReader
 from recorders.rosbag import ConvertOptions, convert
-from tests.bagmaker import (
-    AGENT_FRAMES,
-    CAMERA_FRAME,
-    NS,
-    T0,
-    BagSpec,
-    camera_pose,
-    depth_mm,
-    jpeg_of,
-    rgb_pixels,
-    write_bag,
-)
+from tests.bagmaker import (AGENT_FRAMES, CAMERA_FRAME, NS, T0, BagSpec, camera_pose, depth_mm, jpeg_of,
+                            rgb_pixels, write_bag)
 from tests.conftest import run_owmm
 
 FORMATS = ("ros1", "ros2-mcap", "ros2-sqlite3")

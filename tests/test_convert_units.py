@@ -15,22 +15,10 @@ from rosbags.typesys import Stores, get_typestore
 from owmm_logs.geometry import Transform, make_transform
 from recorders.rosbag import images
 from recorders.rosbag.bag import header_of
-from recorders.rosbag.errors import (
-    LabelsError,
-    ScheduleError,
-    TopicMapError,
-    UnsupportedImageError,
-)
+from recorders.rosbag.errors import LabelsError, ScheduleError, TopicMapError, UnsupportedImageError
 from recorders.rosbag.labels import load_labels
 from recorders.rosbag.poses import TfStore
-from recorders.rosbag.schedule import (
-    TimePoint,
-    nearest,
-    parse_scene_frames,
-    parse_steps,
-    pick,
-    read_times,
-)
+from recorders.rosbag.schedule import TimePoint, nearest, parse_scene_frames, parse_steps, pick, read_times
 from recorders.rosbag.topicmap import FETCH, load_topic_map
 from tests.bagmaker import compressed_depth
 

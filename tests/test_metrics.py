@@ -8,17 +8,8 @@ import pytest
 
 from owmm_logs.agent.parse import Action, format_answer, parse_action
 from owmm_logs.agent.types import GroundTruth
-from owmm_logs.metrics import (
-    DIAG,
-    EPISODE_FACT_KEYS,
-    EPISODIC_TOLERANCES,
-    MetricsError,
-    StepScore,
-    episode_passes,
-    episodic_rates,
-    score_step,
-    single_step_metrics,
-)
+from owmm_logs.metrics import (DIAG, EPISODE_FACT_KEYS, EPISODIC_TOLERANCES, MetricsError, StepScore,
+                               episode_passes, episodic_rates, score_step, single_step_metrics)
 
 PICK_GT = GroundTruth("pick", box=(100, 200, 300, 400))          # centre (200, 300)
 

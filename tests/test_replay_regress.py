@@ -10,13 +10,7 @@ from typing import Any
 import pytest
 
 from owmm_logs.agent.parse import format_answer
-from replayers.replay import (
-    ReplayOptions,
-    compare_runs,
-    load_baseline,
-    parse_tolerances,
-    replay,
-)
+from replayers.replay import ReplayOptions, compare_runs, load_baseline, parse_tolerances, replay
 from replayers.replay.regress import DEFAULT_TOLERANCES, ToleranceError
 from tests.conftest import run_owmm
 from tests.replay_support import lines, make_logs, rewrite_log, set_cassette_answer

@@ -9,17 +9,8 @@ import pybullet as p
 import pytest
 
 from recorders.pybullet_fetch.scenes import (
-    DOOR_WIDTH_RANGE,
-    OBJECT_CATALOGUE,
-    RECEPTACLE_DESIGNS,
-    RECEPTACLE_KINDS,
-    ReceptacleLayout,
-    _build_object,
-    _build_receptacle,
-    generate_layout,
-    make_scene,
-    objects_of_split,
-)
+    DOOR_WIDTH_RANGE, OBJECT_CATALOGUE, RECEPTACLE_DESIGNS, RECEPTACLE_KINDS, ReceptacleLayout,
+    _build_object, _build_receptacle, generate_layout, make_scene, objects_of_split)
 
 
 @pytest.fixture()

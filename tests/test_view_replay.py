@@ -12,12 +12,7 @@ from owmm_logs.reader import EpisodeReader
 from replayers.view import entities as E
 from replayers.view.ids import recording_id_for
 from tests.conftest import run_owmm
-from tests.view_support import (
-    Recording,
-    owmm_in_process,
-    read_rrd,
-    write_layer_from_log,
-)
+from tests.view_support import Recording, owmm_in_process, read_rrd, write_layer_from_log
 
 MODEL = "fake-vlm"
 

@@ -31,18 +31,10 @@ CHAT_TEMPLATE = (
 
 def build_tiny_llava(out: Path) -> None:
     from tokenizers import Tokenizer, decoders, models, pre_tokenizers
-    from transformers import (
-        CLIPVisionConfig,
-        LlamaConfig,
-        LlavaConfig,
-        LlavaForConditionalGeneration,
-        LlavaProcessor,
-        PreTrainedTokenizerFast,
-    )
+    from transformers import (CLIPVisionConfig, LlamaConfig, LlavaConfig, LlavaForConditionalGeneration,
+                              LlavaProcessor, PreTrainedTokenizerFast)
     try:   # transformers 5: the PIL backend needs no torchvision
-        from transformers.models.clip.image_processing_pil_clip import (
-            CLIPImageProcessorPil,
-        )
+        from transformers.models.clip.image_processing_pil_clip import CLIPImageProcessorPil
     except ImportError:   # transformers 4: the slow processor is the PIL one
         from transformers import CLIPImageProcessor as CLIPImageProcessorPil
 

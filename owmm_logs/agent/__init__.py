@@ -10,9 +10,9 @@ from owmm_logs.agent.backproject import (
     back_project,
     box_from_pixels,
     norm_to_pixel,
+    unproject,
     pixel_to_norm,
     project,
-    unproject,
 )
 from owmm_logs.agent.parse import MAX_ANSWER_CHARS, Action, format_answer, parse_action
 from owmm_logs.agent.prompt import (

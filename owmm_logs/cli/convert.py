@@ -8,6 +8,7 @@ import typer
 
 from owmm_logs.cli.main import app, print_report
 
+
 _HELP = (
     "Convert a real robot recording into an episode log that `owmm check`, `replay` and `view` take.\n\n"
     "Each step is one head-camera frame with the nearest depth image, the camera info, the tf tree "

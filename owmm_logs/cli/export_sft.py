@@ -20,13 +20,7 @@ def _progress(enabled: bool) -> tuple[list[Any], Any]:
 
     def start(total: int) -> Any:
         from rich.console import Console
-        from rich.progress import (
-            BarColumn,
-            MofNCompleteColumn,
-            Progress,
-            TextColumn,
-            TimeRemainingColumn,
-        )
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
         bar = Progress(TextColumn("[bold]export-sft[/bold]"), BarColumn(), MofNCompleteColumn(), TextColumn("steps"),
                        TimeRemainingColumn(), console=Console(stderr=True), transient=False)
         task = bar.add_task("export", total=total)

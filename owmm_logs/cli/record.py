@@ -55,11 +55,7 @@ def record_cmd(
         raise OwmmError(f"--split must be train or test, not {split!r}")
     if output.exists() and not output.is_dir():
         raise OwmmError(f"{output}: exists and is not a folder")
-    from recorders.record import (  # loads the simulator
-        EPISODIC_JSON,
-        RecordSpec,
-        record_episodes,
-    )
+    from recorders.record import EPISODIC_JSON, RecordSpec, record_episodes   # loads the simulator
     table = record_episodes(RecordSpec(policy, split, scene_seed, episodes, max_steps, width, height, hfov), output)
     from rich.console import Console
     console = Console(highlight=False, width=None if __import__("sys").stdout.isatty() else 120)

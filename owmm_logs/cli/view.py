@@ -91,13 +91,7 @@ def _run(log: Path, sink: Sink, options: ViewOptions) -> ViewReport:
     if not sys.stderr.isatty():       # no bar to draw: do not load rich for it
         return export(log, sink, options)
     from rich.console import Console
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeRemainingColumn,
-    )
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
     console = Console(stderr=True)
     with Progress(TextColumn("[bold]view[/bold] {task.description}"), BarColumn(), MofNCompleteColumn(),

@@ -38,9 +38,7 @@ class OracleModel:
     """`Model` that turns `request.ground_truth` into an answer text."""
 
     def __init__(self) -> None:
-        from owmm_logs.agent.parse import (
-            format_answer,  # the one canonical answer writer
-        )
+        from owmm_logs.agent.parse import format_answer   # the one canonical answer writer
         self._format = format_answer
 
     @property

@@ -19,12 +19,7 @@ one job each:
         sample.prompt, sample.ground_truth
 """
 
-from replayers.export.dataset import (
-           DatasetEpisode,
-           DatasetSample,
-           dataset_episodes,
-           iter_dataset_steps,
-)
+from replayers.export.dataset import DatasetEpisode, DatasetSample, dataset_episodes, iter_dataset_steps
 from replayers.export.export import ExportError, ExportOptions, ExportResult, export_sft
 from replayers.export.layout import DatasetError
 from replayers.export.select import REASONS, Rules

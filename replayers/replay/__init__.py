@@ -16,15 +16,8 @@ and, given a baseline run, fail on regressions. Modules, one job each:
 """
 
 from replayers.replay.inputs import ReplayInputError
-from replayers.replay.regress import (
-                                      DEFAULT_BOX_THRESHOLD,
-                                      DEFAULT_TOLERANCES,
-                                      BaselineError,
-                                      ToleranceError,
-                                      compare_runs,
-                                      load_baseline,
-                                      parse_tolerances,
-)
+from replayers.replay.regress import (DEFAULT_BOX_THRESHOLD, DEFAULT_TOLERANCES, BaselineError, ToleranceError,
+                                      compare_runs, load_baseline, parse_tolerances)
 from replayers.replay.runner import ReplayError, ReplayOptions, ReplayResult, replay
 from replayers.replay.step import replay_step
 

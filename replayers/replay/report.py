@@ -15,7 +15,7 @@ from xml.etree import ElementTree as ET
 
 from owmm_logs.metrics import GROUNDING_ORDER
 from replayers.replay.regress import DEFAULT_BOX_THRESHOLD, DEFAULT_TOLERANCES
-from replayers.replay.summary import TABLE_HEADERS, mean_std, pct, table_rows
+from replayers.replay.summary import mean_std, pct, table_rows, TABLE_HEADERS
 
 
 def _md_table(headers: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:

@@ -41,27 +41,12 @@ from owmm_logs.errors import OwmmError
 from owmm_logs.vlm import Model, load_model
 from owmm_logs.vlm.spec import parse_spec
 from replayers.replay.episode import EpisodeJob, EpisodeOutcome, Progress, run_episode
-from replayers.replay.inputs import (
-    LogEntry,
-    ReplayInputError,
-    Skipped,
-    discover_logs,
-    probe_logs,
-)
+from replayers.replay.inputs import LogEntry, ReplayInputError, Skipped, discover_logs, probe_logs
 from replayers.replay.regress import DEFAULT_BOX_THRESHOLD, compare_runs, load_baseline
 from replayers.replay.report import render_junit, render_report
-from replayers.replay.rundir import (
-    RUN_SCHEMA,
-    RunDir,
-    episode_key,
-    json_line,
-    latest_by_step,
-    read_jsonl,
-    write_atomic,
-    write_json,
-)
+from replayers.replay.rundir import (RUN_SCHEMA, RunDir, episode_key, json_line, latest_by_step,
+                                     read_jsonl, write_atomic, write_json)
 from replayers.replay.summary import summarize
-
 
 class ReplayError(OwmmError):
     """The run cannot go on as asked (a run directory in the way, Ray missing, …)."""
@@ -269,13 +254,7 @@ def _progress_bar(total: int, enabled: bool) -> tuple[ContextManager[Any], Progr
     if not enabled:
         return nullcontext(), lambda n: None
     from rich.console import Console
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        TextColumn,
-        TimeRemainingColumn,
-    )
-    from rich.progress import Progress as Bar
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress as Bar, TextColumn, TimeRemainingColumn
     bar = Bar(TextColumn("replay"), BarColumn(), MofNCompleteColumn(), TextColumn("steps"),
               TimeRemainingColumn(), console=Console(stderr=True), transient=False)
     tid = bar.add_task("replay", total=total)

@@ -13,11 +13,12 @@ that depends on the wall clock or the machine; timings go to a separate dict.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import math
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
-from pathlib import Path
 from typing import Any
 
 from owmm_logs import contract, rosmsg

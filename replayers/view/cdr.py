@@ -20,12 +20,7 @@ import struct
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from owmm_logs.cdr_decode import (
-    CDR_LE,
-    CdrReader,
-    compressed_image_fields,
-    image_fields,
-)
+from owmm_logs.cdr_decode import CDR_LE, CdrReader, compressed_image_fields, image_fields
 
 
 @dataclass(frozen=True)

@@ -24,13 +24,7 @@ import numpy as np
 from owmm_logs import contract, rosmsg
 from replayers.view import entities as E
 from replayers.view.columns import Chunk
-from replayers.view.components import (
-    COLORMAP_RVIZ_MAP,
-    RIGHT_HAND_Z_UP,
-    ImageFormat,
-    Instances,
-    archetype,
-)
+from replayers.view.components import COLORMAP_RVIZ_MAP, RIGHT_HAND_Z_UP, ImageFormat, Instances, archetype
 from replayers.view.context import LOGGED, REPLAYED, TRUTH, Layer, StepView, ViewContext
 
 OCCUPANCY_TOPIC = contract.MAP
