@@ -185,6 +185,24 @@ def _tf(r: CdrReader) -> Any:
     return T["TFMessage"](out)
 
 
+def tf_poses(data: bytes | memoryview) -> list[tuple[int, str, str, tuple[float, ...]]] | None:
+    """A TFMessage's transforms as (stamp ns, parent, child, (tx, ty, tz, qx, qy, qz, qw)),
+    without building message objects (a log's tf carries every link at every stamp); None
+    when it is not little-endian CDR. Raises as `decode` does."""
+    if bytes(data[:2]) != CDR_LE:
+        return None
+    r = CdrReader(data)
+    out = []
+    for _ in range(r.u32()):
+        sec, nsec = r.time()
+        parent = r.string()
+        child = r.string()
+        out.append((sec * 1_000_000_000 + nsec, parent, child, r.f64x(_F64X7)))
+    if r.pos + 3 < len(r.buf):
+        raise ValueError(f"{len(r.buf) - r.pos} bytes left over after a tf2_msgs/msg/TFMessage")
+    return out
+
+
 def _joint_state(r: CdrReader) -> Any:
     return T["JointState"](_header(r), r.strings(), r.f64_seq(), r.f64_seq(), r.f64_seq())
 

@@ -149,8 +149,11 @@ class Step:
         try:
             return rosmsg.deserialize(m.data, contract.TOPICS[m.topic].type)
         except Exception as e:  # noqa: BLE001 - a message that does not decode is damaged data
-            raise CorruptLogError(self.source or "log", f"step {self.record.get('index', '?')}: {m.topic} at "
-                                  f"{m.log_time} ns does not decode ({type(e).__name__})") from None
+            raise self._damaged(m, e) from None
+
+    def _damaged(self, m: RawMessage, e: BaseException) -> CorruptLogError:
+        return CorruptLogError(self.source or "log", f"step {self.record.get('index', '?')}: {m.topic} at "
+                               f"{m.log_time} ns does not decode ({type(e).__name__})")
 
     # --- the camera --------------------------------------------------------
     @cached_property
@@ -202,9 +205,13 @@ class Step:
             buf.with_static_of(self._static_tf)
         for m in self.messages:
             if m.topic in (contract.TF, contract.TF_STATIC):
-                msg = self._decode(m)
-                for stamp, tr in rosmsg.transforms_of(msg):
-                    buf.add(stamp, tr, static=m.topic == contract.TF_STATIC)
+                try:
+                    poses = rosmsg.tf_poses(m.data)
+                except rosmsg.MessageDecodeError as e:
+                    raise self._damaged(m, e) from None
+                static = m.topic == contract.TF_STATIC
+                for stamp, parent, child, pose in poses:
+                    buf.add_pose(stamp, parent, child, pose, static=static)
         return buf
 
     @cached_property

@@ -180,6 +180,22 @@ def tf_message(stamp_ns: int, transforms: Iterable[Transform]) -> Any:
         for tr in transforms])
 
 
+def tf_poses(data: bytes | memoryview) -> list[tuple[int, str, str, tuple[float, ...]]]:
+    """The transforms of a TFMessage's CDR bytes as (stamp ns, parent, child, (tx, ty, tz,
+    qx, qy, qz, qw)); MessageDecodeError when they do not decode."""
+    try:
+        out = cdr_decode.tf_poses(data)
+    except (ValueError, IndexError, struct.error, UnicodeDecodeError) as e:
+        raise MessageDecodeError(f"tf2_msgs/msg/TFMessage: {e}") from e
+    if out is None:
+        msg = deserialize(data, "tf2_msgs/msg/TFMessage")
+        out = [(from_time(ts.header.stamp), ts.header.frame_id, ts.child_frame_id,
+                (ts.transform.translation.x, ts.transform.translation.y, ts.transform.translation.z,
+                 ts.transform.rotation.x, ts.transform.rotation.y, ts.transform.rotation.z,
+                 ts.transform.rotation.w)) for ts in msg.transforms]
+    return out
+
+
 def transforms_of(msg: Any) -> list[tuple[int, Transform]]:
     return [(from_time(ts.header.stamp),
              Transform(ts.header.frame_id, ts.child_frame_id, matrix_of_transform(ts.transform)))

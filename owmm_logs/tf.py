@@ -33,11 +33,34 @@ def interpolate(t0: np.ndarray, t1: np.ndarray, a: float) -> np.ndarray:
     return make_transform(p, q)
 
 
+Pose = tuple[float, float, float, float, float, float, float]
+"""A transform as logged: translation x, y, z and quaternion x, y, z, w."""
+
+
+class _Sample:
+    """One edge sample: its parent and transform, the matrix made on first use (a log's
+    tf carries every link of the robot at every stamp; a look-up needs a few of them)."""
+
+    __slots__ = ("_m", "_pose", "parent")
+
+    def __init__(self, parent: str, matrix: np.ndarray | None, pose: Pose | None = None) -> None:
+        self.parent = parent
+        self._m = matrix
+        self._pose = pose
+
+    @property
+    def matrix(self) -> np.ndarray:
+        if self._m is None:
+            assert self._pose is not None
+            self._m = make_transform(self._pose[:3], self._pose[3:])
+        return self._m
+
+
 class TfBuffer:
     def __init__(self) -> None:
-        self._static: dict[str, tuple[str, np.ndarray]] = {}          # child → (parent, T)
+        self._static: dict[str, _Sample] = {}                         # child → its edge
         self._stamps: dict[str, list[int]] = defaultdict(list)        # child → sorted stamps
-        self._samples: dict[str, list[tuple[str, np.ndarray]]] = defaultdict(list)
+        self._samples: dict[str, list[_Sample]] = defaultdict(list)
 
     def with_static_of(self, other: "TfBuffer") -> "TfBuffer":
         """This buffer, also holding `other`'s static edges (a step's tf over the log's)."""
@@ -45,42 +68,53 @@ class TfBuffer:
         return self
 
     def add(self, stamp_ns: int, tr: Transform, static: bool = False) -> None:
+        self._put(stamp_ns, tr.child, _Sample(tr.parent, tr.matrix), static)
+
+    def add_pose(self, stamp_ns: int, parent: str, child: str, pose: Pose, static: bool = False) -> None:
+        """An edge as logged (translation + quaternion); its matrix is made when looked up."""
+        self._put(stamp_ns, child, _Sample(parent, None, pose), static)
+
+    def _put(self, stamp_ns: int, child: str, sample: _Sample, static: bool) -> None:
         if static:
-            self._static[tr.child] = (tr.parent, tr.matrix)
+            self._static[child] = sample
             return
-        stamps = self._stamps[tr.child]
+        stamps = self._stamps[child]
+        if not stamps or stamps[-1] <= stamp_ns:      # in time order, as logged
+            stamps.append(stamp_ns)
+            self._samples[child].append(sample)
+            return
         i = bisect.bisect_right(stamps, stamp_ns)
         stamps.insert(i, stamp_ns)
-        self._samples[tr.child].insert(i, (tr.parent, tr.matrix))
+        self._samples[child].insert(i, sample)
 
     def frames(self) -> set[str]:
         out = set(self._static) | set(self._stamps)
-        out |= {p for p, _ in self._static.values()}
-        out |= {p for s in self._samples.values() for p, _ in s}
+        out |= {s.parent for s in self._static.values()}
+        out |= {s.parent for samples in self._samples.values() for s in samples}
         return out
 
     def _edge(self, child: str, stamp_ns: int | None) -> tuple[str, np.ndarray] | None:
         """(parent, T_parent_child) of `child` at `stamp_ns`."""
-        if child in self._static:
-            return self._static[child]
+        s = self._static.get(child)
+        if s is not None:
+            return s.parent, s.matrix
         stamps = self._stamps.get(child)
         if not stamps:
             return None
         samples = self._samples[child]
         if stamp_ns is None or len(stamps) == 1:
-            return samples[-1] if stamp_ns is None else samples[0]
+            s = samples[-1] if stamp_ns is None else samples[0]
+            return s.parent, s.matrix
         i = bisect.bisect_left(stamps, stamp_ns)
         if i <= 0:
-            return samples[0]
+            return samples[0].parent, samples[0].matrix
         if i >= len(stamps):
-            return samples[-1]
-        if stamps[i] == stamp_ns:       # a sample's own stamp (most look-ups): no interpolation
-            return samples[i]
+            return samples[-1].parent, samples[-1].matrix
+        a, b = samples[i - 1], samples[i]
         s0, s1 = stamps[i - 1], stamps[i]
-        (p0, t0), (p1, t1) = samples[i - 1], samples[i]
-        if p0 != p1 or s1 == s0:
-            return samples[i]
-        return p0, interpolate(t0, t1, (stamp_ns - s0) / (s1 - s0))
+        if s1 == stamp_ns or a.parent != b.parent or s1 == s0:   # a sample's own stamp: no interpolation
+            return b.parent, b.matrix
+        return a.parent, interpolate(a.matrix, b.matrix, (stamp_ns - s0) / (s1 - s0))
 
     def _to_root(self, frame: str, stamp_ns: int | None) -> tuple[str, np.ndarray]:
         """(root, T_root_frame): walk parent edges from `frame` up to its root."""

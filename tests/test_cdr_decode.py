@@ -53,8 +53,17 @@ def roundtrip(msg: Any, typename: str) -> None:
 @settings(max_examples=60, deadline=None)
 @given(stamp=stamps, edges=st.lists(st.tuples(names, names, vec3, angles), max_size=5))
 def test_tf_message(stamp: int, edges: list) -> None:
-    roundtrip(rosmsg.tf_message(stamp, [Transform(p, c, _pose(t, ab)) for p, c, t, ab in edges]),
-              "tf2_msgs/msg/TFMessage")
+    msg = rosmsg.tf_message(stamp, [Transform(p, c, _pose(t, ab)) for p, c, t, ab in edges])
+    roundtrip(msg, "tf2_msgs/msg/TFMessage")
+    data = bytes(rosmsg.serialize(msg, "tf2_msgs/msg/TFMessage"))
+    ref = rosmsg.typestore().deserialize_cdr(data, "tf2_msgs/msg/TFMessage")
+    expected = [(rosmsg.from_time(ts.header.stamp), ts.header.frame_id, ts.child_frame_id,
+                 (ts.transform.translation.x, ts.transform.translation.y, ts.transform.translation.z,
+                  ts.transform.rotation.x, ts.transform.rotation.y, ts.transform.rotation.z, ts.transform.rotation.w))
+                for ts in ref.transforms]
+    assert rosmsg.tf_poses(data) == expected                      # the direct path
+    with pytest.raises(rosmsg.MessageDecodeError):
+        rosmsg.tf_poses(data + bytes(8))
 
 
 @settings(max_examples=60, deadline=None)
