@@ -2,9 +2,11 @@
 baseline (target ≤ 2.0; the view turns every step into camera, scene-frame, 3D, robot,
 text and plot entities where the converter maps ROS messages one to one).
 
-Seeded synthetic episodes at 512²: 200 steps of flat-shaded frames (small PNGs: per-step
-work and process start-up dominate), 200 steps of incompressible frames (157 MiB: bytes
-dominate) and, with ``--big``, 1,300 steps of them (1 GB). Each is timed as the command a
+The logs: the committed recorded episode (`sample_logs/demo_episode.mcap`: 6 steps of the
+simulator at 512², 0.5 MB, with its ~100 Hz tf and joint states), and seeded synthetic
+episodes at 512²: 200 steps of flat-shaded frames (small PNGs: per-step work and process
+start-up dominate), 200 steps of incompressible frames (157 MiB: bytes dominate) and,
+with ``--big``, 1,300 steps of them (1 GB). Each is timed as the command a
 user types (a fresh process each, Python start-up included); the two commands alternate,
 round after round, so that the machine's drift reaches both alike, and the best round of
 each counts. The 157 MiB log is also timed as a library call in a warm process
@@ -27,6 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from bench._common import report, synthetic_log  # noqa: E402
 
 BIN = Path(sys.executable).parent
+SAMPLE = Path(__file__).resolve().parent.parent / "sample_logs" / "demo_episode.mcap"
 
 
 def wall_and_cpu(fn: Callable[[], object]) -> tuple[float, float]:
@@ -69,14 +72,18 @@ def main(argv: list[str] | None = None) -> list[dict[str, object]]:
     ap.add_argument("--big", action="store_true", help="also the 1,300-step (1 GB) log")
     ap.add_argument("--rounds", type=int, default=7)
     args = ap.parse_args(argv if argv is not None else [])
-    cases = [("read_200", 200, False), ("view_200_noise", 200, True)] + ([("big_1300_noise", 1300, True)]
-                                                                         if args.big else [])
+    cases = [("demo_episode", 0, False), ("read_200", 200, False), ("view_200_noise", 200, True)] + (
+        [("big_1300_noise", 1300, True)] if args.big else [])
     results = []
     with tempfile.TemporaryDirectory() as tmp:
         a, b = Path(tmp) / "ours.rrd", Path(tmp) / "base.rrd"
         for name, steps, noise in cases:
-            log = synthetic_log(name, steps=steps, noise=noise)
-            label = f"{steps} steps 512² {'noise' if noise else 'flat'} ({log.stat().st_size / 2**20:.0f} MiB)"
+            if name == "demo_episode":
+                log = SAMPLE
+                label = f"recorded episode, 6 steps 512² ({log.stat().st_size / 2**20:.1f} MiB)"
+            else:
+                log = synthetic_log(name, steps=steps, noise=noise)
+                label = f"{steps} steps 512² {'noise' if noise else 'flat'} ({log.stat().st_size / 2**20:.0f} MiB)"
             fns: dict[str, Callable[[], object]] = {"ours": partial(ours, log, a), "base": partial(baseline, log, b)}
             if name == "view_200_noise":
                 in_process(log, a)      # warm: imports, the URDF, the page cache
