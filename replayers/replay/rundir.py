@@ -26,6 +26,8 @@ from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import IO, Any
 
+import orjson
+
 from owmm_logs.files import json_line, write_atomic  # noqa: F401  (re-exported)
 
 RUN_SCHEMA = "owmm.replay_run/1"
@@ -119,8 +121,8 @@ def read_jsonl(path: Path) -> Iterator[dict[str, Any]]:
         if not line.strip():
             continue
         try:
-            value = json.loads(line)
-        except json.JSONDecodeError:
+            value = orjson.loads(line)      # a run directory holds a line per step: orjson reads ~4× faster
+        except orjson.JSONDecodeError:
             continue
         if isinstance(value, dict):
             yield value
