@@ -31,7 +31,6 @@ _U32 = struct.Struct("<I")
 _I32U32 = struct.Struct("<iI")
 _F32 = struct.Struct("<f")
 _F64X3 = struct.Struct("<3d")
-_F64X4 = struct.Struct("<4d")
 _F64X7 = struct.Struct("<7d")
 
 

@@ -233,17 +233,18 @@ class EpisodeReader:
             if ch.topic not in (contract.SCENE_IMAGES, contract.SCENE_POSES, contract.TF_STATIC):
                 continue
             try:
+                if ch.topic == contract.TF_STATIC:
+                    for stamp, parent, child, pose in rosmsg.tf_poses(m.data):
+                        self.static_tf.add_pose(stamp, parent, child, pose, static=True)
+                    continue
                 msg = rosmsg.deserialize(m.data, contract.TOPICS[ch.topic].type)
             except rosmsg.MessageDecodeError as e:
                 raise self._corrupt(f"{ch.topic} at {m.log_time} ns does not decode", e) from None
             if ch.topic == contract.SCENE_IMAGES:
                 idx = contract.scene_frame_index(msg.header.frame_id)
                 images.append((idx if idx is not None else len(images) + 1, m.log_time, msg))
-            elif ch.topic == contract.SCENE_POSES:
-                poses.append((m.log_time, msg))
             else:
-                for stamp, tr in rosmsg.transforms_of(msg):
-                    self.static_tf.add(stamp, tr, static=True)
+                poses.append((m.log_time, msg))
         frames = []
         # Poses pair with images by order of writing (each image is written with its pose).
         for i, (idx, stamp, img) in enumerate(images):

@@ -30,6 +30,7 @@ def typestore() -> Any:
     return get_typestore(Stores.ROS2_HUMBLE)
 
 
+@lru_cache(maxsize=None)
 def _cls(name: str) -> Any:
     return typestore().types[_TYPES[name]]
 

@@ -18,7 +18,7 @@ import numpy as np
 import pyarrow as pa
 import rerun_bindings as bindings
 
-from replayers.view.components import Column, Instances, component
+from replayers.view.components import Column, Instances, component, offsets
 from replayers.view.ids import IdSource
 
 Chunk = bindings.ChunkInternal
@@ -49,9 +49,7 @@ def _index(name: str, values: pa.Array) -> tuple[pa.Field, pa.Array]:
 
 def _lists(flat: pa.Array, lengths: Sequence[int]) -> pa.Array:
     """`flat` cut into consecutive per-row lists of `lengths`."""
-    offsets = np.zeros(len(lengths) + 1, dtype=np.int32)
-    np.cumsum(lengths, out=offsets[1:])
-    return pa.ListArray.from_arrays(pa.array(offsets), flat)
+    return pa.ListArray.from_arrays(offsets(lengths), flat)
 
 
 class ChunkFactory:

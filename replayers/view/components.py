@@ -102,14 +102,20 @@ def _colors(values: Sequence[Sequence[int]]) -> pa.Array:
     return pa.array(packed, type=pa.uint32())
 
 
+def offsets(lengths: Sequence[int]) -> pa.Array:
+    """Arrow list offsets (int32) for consecutive lists of `lengths`."""
+    out = np.zeros(len(lengths) + 1, dtype=np.int32)
+    np.cumsum(lengths, out=out[1:])
+    return pa.array(out)
+
+
 def blob_array(items: Sequence[Any]) -> pa.Array:
     """Byte strings (or buffers) as one Arrow array of Rerun's Blob type: one
     concatenation, where converting item by item would dominate an image column's cost."""
     views = [x if isinstance(x, bytes) else memoryview(x).cast("B") for x in items]
-    offsets = np.zeros(len(views) + 1, dtype=np.int32)
-    np.cumsum([len(v) for v in views], out=offsets[1:])
-    inner = pa.Array.from_buffers(pa.uint8(), int(offsets[-1]), [None, pa.py_buffer(b"".join(views))])
-    return pa.ListArray.from_arrays(pa.array(offsets), inner, type=BLOB)
+    joined = b"".join(views)
+    inner = pa.Array.from_buffers(pa.uint8(), len(joined), [None, pa.py_buffer(joined)])
+    return pa.ListArray.from_arrays(offsets([len(v) for v in views]), inner, type=BLOB)
 
 
 def _formats(values: Sequence[ImageFormat]) -> pa.Array:
@@ -118,10 +124,8 @@ def _formats(values: Sequence[ImageFormat]) -> pa.Array:
 
 def _strips(values: Sequence[Sequence[Sequence[float]]]) -> pa.Array:
     """Line strips (each a list of 3D points)."""
-    offsets = np.zeros(len(values) + 1, dtype=np.int32)
-    np.cumsum([len(s) for s in values], out=offsets[1:])
     points = _floats(3)([p for s in values for p in s])
-    return pa.ListArray.from_arrays(pa.array(offsets), points, type=LINE_STRIP3D)
+    return pa.ListArray.from_arrays(offsets([len(s) for s in values]), points, type=LINE_STRIP3D)
 
 
 def _uuids(values: Sequence[bytes]) -> pa.Array:
