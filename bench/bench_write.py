@@ -21,6 +21,7 @@ from mcap.writer import Writer
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from bench._common import best_of, report, synthetic_log  # noqa: E402
 from owmm_logs import contract, rosmsg  # noqa: E402
+from owmm_logs.geometry import Transform, make_transform  # noqa: E402
 from owmm_logs.reader import EpisodeReader  # noqa: E402
 from owmm_logs.writer import EpisodeWriter  # noqa: E402
 
@@ -35,8 +36,9 @@ def load_payloads(path: Path) -> tuple[object, list[object], list[tuple[str, int
                 "start": s.start_ns, "end": s.end_ns, "record": s.record, "rgb": s.rgb_bytes,
                 "depth": (s.depth * 1000).round().astype("uint16"), "k": s.intrinsics,
                 # one entry per logged /tf message, so both sides write the same messages
-                "tf": [(m.log_time, [tr for _stamp, tr in rosmsg.transforms_of(
-                    rosmsg.deserialize(m.data, "tf2_msgs/msg/TFMessage"))]) for m in s.topic_messages(contract.TF)],
+                "tf": [(m.log_time, [Transform(parent, child, make_transform(pose[:3], pose[3:]))
+                                     for _stamp, parent, child, pose in rosmsg.tf_poses(m.data)])
+                       for m in s.topic_messages(contract.TF)],
                 "js": s.joint_states, "request": s.request, "response": s.response, "action": s.action,
                 "path": s.path, "target": s.target, "arm": s.arm_trajectory,
             })

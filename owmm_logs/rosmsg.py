@@ -168,12 +168,6 @@ def matrix_of_pose(p: Any) -> np.ndarray:
                           (p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w))
 
 
-def matrix_of_transform(t: Any) -> np.ndarray:
-    from owmm_logs.geometry import make_transform
-    return make_transform((t.translation.x, t.translation.y, t.translation.z),
-                          (t.rotation.x, t.rotation.y, t.rotation.z, t.rotation.w))
-
-
 def tf_message(stamp_ns: int, transforms: Iterable[Transform]) -> Any:
     return _cls("TFMessage")(transforms=[
         _cls("TransformStamped")(header=header(stamp_ns, tr.parent), child_frame_id=tr.child,
@@ -195,12 +189,6 @@ def tf_poses(data: bytes | memoryview) -> list[tuple[int, str, str, tuple[float,
                  ts.transform.rotation.x, ts.transform.rotation.y, ts.transform.rotation.z,
                  ts.transform.rotation.w)) for ts in msg.transforms]
     return out
-
-
-def transforms_of(msg: Any) -> list[tuple[int, Transform]]:
-    return [(from_time(ts.header.stamp),
-             Transform(ts.header.frame_id, ts.child_frame_id, matrix_of_transform(ts.transform)))
-            for ts in msg.transforms]
 
 
 def pose_stamped(stamp_ns: int, frame_id: str, m: np.ndarray) -> Any:
