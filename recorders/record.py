@@ -17,6 +17,7 @@ from owmm_logs.vlm import load_model
 from owmm_logs.vlm.base import Model
 
 from .pybullet_fetch.agent_loop import EpisodeResult, episode_id, record_episode
+from .pybullet_fetch.oracle import MAX_HOP_M
 
 EPISODIC_JSON = "episodic.json"
 
@@ -31,6 +32,7 @@ class RecordSpec:
     width: int = 512
     height: int = 512
     hfov: float = 90.0
+    max_hop_m: float = MAX_HOP_M
 
 
 def record_episodes(spec: RecordSpec, out_dir: Path, model: Model | None = None,
@@ -50,7 +52,7 @@ def record_episodes(spec: RecordSpec, out_dir: Path, model: Model | None = None,
                 bar.update(task, description=eid)
                 results.append(record_episode(spec.split, seed, model, out_dir / f"{eid}.mcap",
                                               max_steps=spec.max_steps, width=spec.width,
-                                              height=spec.height, hfov=spec.hfov))
+                                              height=spec.height, hfov=spec.hfov, max_hop_m=spec.max_hop_m))
                 bar.advance(task)
     finally:
         if owned:
@@ -64,7 +66,7 @@ def record_episodes(spec: RecordSpec, out_dir: Path, model: Model | None = None,
                          "facts": {k: r.metrics[k] for k in EPISODE_FACT_KEYS}})
     table = {"schema": "owmm.episodic/1", "policy": model.model_id, "split": spec.split,
              "scene_seeds": [spec.scene_seed, spec.scene_seed + spec.episodes - 1],
-             "max_steps": spec.max_steps,
+             "max_steps": spec.max_steps, "max_hop_m": spec.max_hop_m,
              "rates": episodic_rates(e["facts"] for e in episodes), "episodes": episodes}
     write_atomic(out_dir / EPISODIC_JSON, (json.dumps(json.loads(dumps(table)), indent=2) + "\n").encode())
     return table

@@ -35,7 +35,8 @@ def print_episodic(table: dict, console: Console) -> None:
 @app.command("record")
 def record_cmd(
     policy: str = typer.Option("oracle", "--policy", help="Model spec driving the robot: oracle, "
-                               "openai:BASE_URL[#MODEL], hf:PATH, cassette:DIR."),
+                               "baseline:center, baseline:random[?seed=N], openai:BASE_URL[#MODEL], hf:PATH, "
+                               "cassette:DIR."),
     split: str = typer.Option("test", "--split", help="Scene and object split: train or test."),
     scene_seed: int = typer.Option(0, "--scene-seed", min=0, help="Seed of the first episode's scene."),
     episodes: int = typer.Option(1, "--episodes", min=1, help="Episodes to record (seeds N, N+1, …)."),
@@ -44,6 +45,9 @@ def record_cmd(
     width: int = typer.Option(512, min=16, max=4096, help="Head-camera width (px)."),
     height: int = typer.Option(512, min=16, max=4096, help="Head-camera height (px)."),
     hfov: float = typer.Option(90.0, min=1.0, max=170.0, help="Head-camera horizontal field of view (degrees)."),
+    max_hop: float = typer.Option(2.0, "--max-hop", min=0.6, max=10.0, metavar="METRES", help="Longest navigation "
+                                  "hop of the expert: each approach is asked at steps at most this far apart "
+                                  "(hop lengths are drawn between 0.6 m and this)."),
 ) -> int:
     """Record simulated episodes: the policy answers each step, our planners execute it,
     and every step is logged. Prints the episodic metrics table (strict and lenient) and
@@ -56,7 +60,8 @@ def record_cmd(
     if output.exists() and not output.is_dir():
         raise OwmmError(f"{output}: exists and is not a folder")
     from recorders.record import EPISODIC_JSON, RecordSpec, record_episodes   # loads the simulator
-    table = record_episodes(RecordSpec(policy, split, scene_seed, episodes, max_steps, width, height, hfov), output)
+    table = record_episodes(RecordSpec(policy, split, scene_seed, episodes, max_steps, width, height, hfov, max_hop),
+                            output)
     from rich.console import Console
     console = Console(highlight=False, width=None if __import__("sys").stdout.isatty() else 120)
     print_episodic(table, console)

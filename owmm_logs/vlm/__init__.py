@@ -1,6 +1,8 @@
 """Model backends behind one `Model` interface, named by one spec string.
 
     load_model("oracle")
+    load_model("baseline:center")                                     # the trivial floors
+    load_model("baseline:random?seed=3")
     load_model("openai:http://127.0.0.1:23333/v1#owmm-vlm", max_inflight=8)
     load_model("hf:checkpoints/owmm-vlm", max_new_tokens=512)
     load_model("cassette:cas/run1")                                   # replay only
@@ -9,7 +11,7 @@
 
 Keyword options by kind (anything else is a `ModelSpecError`):
 
-* oracle — none.
+* oracle, baseline — none.
 * openai — `model` (served name; overrides ``#<model>``), `api_key_env`, `seed`,
   `max_tokens`, `layout`, `connect_timeout_s`, `read_timeout_s`, `retries`, `backoff_s`,
   `max_backoff_s`, `max_retry_after_s`, `max_inflight` (see `OpenAIModel`).
@@ -52,6 +54,12 @@ def load_model(spec: str, **options: Any) -> Model:
         _check_options("oracle", options, ())
         from owmm_logs.vlm.oracle import OracleModel
         return OracleModel()
+    if parsed.kind == "baseline":
+        _check_options("baseline", options, ())
+        from owmm_logs.vlm.baseline import CenterBaseline, RandomBaseline
+        if parsed.target == "center":
+            return CenterBaseline()
+        return RandomBaseline(int(parsed.options.get("seed", "0")))
     if parsed.kind == "openai":
         _check_options("openai", options, _OPENAI_OPTIONS)
         from owmm_logs.vlm.openai_compat import OpenAIModel

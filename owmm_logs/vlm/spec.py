@@ -3,6 +3,7 @@
 Grammar::
 
     oracle
+    baseline:center | baseline:random[?seed=<int>]
     openai:<base-url>[#<model>]        base-url includes the API root, e.g. http://127.0.0.1:23333/v1
     hf:<path>                          a local transformers checkpoint directory
     cassette:<dir>[?<key>=<value>[&<key>=<value>...]]
@@ -26,12 +27,13 @@ from urllib.parse import urlsplit
 
 from owmm_logs.errors import ModelSpecError
 
-Kind = Literal["oracle", "openai", "hf", "cassette"]
+Kind = Literal["oracle", "baseline", "openai", "hf", "cassette"]
 
 CASSETTE_MODES = ("replay", "record-new", "record-all")
 CASSETTE_OPTIONS = ("mode", "model")
 
-SPEC_FORMS = "oracle, openai:<base-url>[#<model>], hf:<path>, cassette:<dir>[?mode=…&model=<spec>]"
+SPEC_FORMS = ("oracle, baseline:center, baseline:random[?seed=N], openai:<base-url>[#<model>], hf:<path>, "
+              "cassette:<dir>[?mode=…&model=<spec>]")
 
 
 @dataclass(frozen=True)
@@ -39,7 +41,7 @@ class ModelSpec:
     """A parsed spec.
 
     `target` is the base URL (openai), the checkpoint path (hf), the cassette
-    directory (cassette) or "" (oracle). `model` is the served model name for openai
+    directory (cassette), the baseline's name (baseline) or "" (oracle). `model` is the served model name for openai
     (None: ask the server). `options` holds cassette options as strings.
     """
     kind: Kind
@@ -75,6 +77,8 @@ def parse_spec(spec: str) -> ModelSpec:
         return ModelSpec("oracle")
     if not sep:
         raise _fail(spec, f"unknown kind {head!r}; expected one of {SPEC_FORMS}")
+    if kind == "baseline":
+        return _parse_baseline(spec, rest)
     if kind == "openai":
         return _parse_openai(spec, rest)
     if kind == "hf":
@@ -84,6 +88,29 @@ def parse_spec(spec: str) -> ModelSpec:
     if kind == "cassette":
         return _parse_cassette(spec, rest)
     raise _fail(spec, f"unknown kind {head!r}; expected one of {SPEC_FORMS}")
+
+
+def _parse_baseline(spec: str, rest: str) -> ModelSpec:
+    name, qsep, query = rest.strip().partition("?")
+    if name == "center":
+        if qsep:
+            raise _fail(spec, "baseline:center takes no options")
+        return ModelSpec("baseline", target="center")
+    if name != "random":
+        raise _fail(spec, "unknown baseline; expected baseline:center or baseline:random[?seed=N]")
+    options: dict[str, str] = {}
+    for item in query.split("&") if qsep else ():
+        key, eq, value = item.partition("=")
+        if key != "seed" or not eq:
+            raise _fail(spec, f"baseline:random takes only seed=<int>, not {item!r}")
+        if key in options:
+            raise _fail(spec, "seed given twice")
+        try:
+            int(value)
+        except ValueError:
+            raise _fail(spec, f"seed must be an integer, not {value!r}") from None
+        options[key] = value
+    return ModelSpec("baseline", target="random", options=MappingProxyType(options))
 
 
 def _parse_openai(spec: str, rest: str) -> ModelSpec:

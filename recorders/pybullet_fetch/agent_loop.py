@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from owmm_logs import contract
+from owmm_logs.contract import OUTCOME_IN_PROGRESS as IN_PROGRESS
 from owmm_logs.agent.backproject import Target, back_project
 from owmm_logs.agent.parse import Action, parse_action
 from owmm_logs.agent.prompt import build_prompt
@@ -33,7 +34,7 @@ from owmm_logs.metrics import EPISODIC_TOLERANCES, episode_passes
 from owmm_logs.vlm.base import Model, ModelRequest
 from owmm_logs.writer import EpisodeWriter, NullEpisodeWriter, StepWriter
 
-from .oracle import SEARCH_GOAL, SEARCH_SOURCE, Oracle, View
+from .oracle import MAX_HOP_M, SEARCH_GOAL, SEARCH_SOURCE, Oracle, View
 from .planners import STRICT_GRASP_RADIUS
 from .sim import Sim
 
@@ -43,9 +44,6 @@ STEP_GAP_NS = 1_000_000            # sim time between one step's end and the nex
 DEAD_LOOP_REPEATS = 3              # the same search answer more than twice in a row
 MODEL_ERRORS_IN_A_ROW = 3          # then the model is unavailable, not merely wrong
 FLOOR_Z = 0.2                      # targets below this are floor waypoints
-CAMERA_HEIGHT_M = 1.04             # head camera height with the torso down (our Fetch)
-TORSO_MAX_M = 0.386                # torso_lift_joint upper limit
-TORSO_LOOK_MARGIN_M = 0.25         # how far above a target the camera should be
 
 
 @dataclass
@@ -93,10 +91,10 @@ class _Episode:
     """One episode's state; `run` drives it."""
 
     def __init__(self, sim: Sim, model: Model, writer: EpisodeWriter | NullEpisodeWriter,
-                 eid: str, max_steps: int, grasp_radius: float) -> None:
+                 eid: str, max_steps: int, grasp_radius: float, max_hop_m: float = MAX_HOP_M) -> None:
         self.sim, self.model, self.w, self.eid = sim, model, writer, eid
         self.max_steps, self.grasp_radius = max_steps, grasp_radius
-        self.oracle = Oracle(sim)
+        self.oracle = Oracle(sim, max_hop_m)
         self.facts = EpisodeFacts()
         self.k = sim.intrinsics
         self.scene_images: list[PromptImage] = []
@@ -141,6 +139,10 @@ class _Episode:
 
     def execute(self, s: StepWriter, action: Action, target: Target | None) -> str:
         sim = self.sim
+        if sim.manipulator.in_progress and not (action.valid and action.kind == sim.manipulator.in_progress):
+            stowed = sim.stow_arm()          # another answer ends a staged pick / place
+            if stowed is not None:
+                self._log_arm(s, stowed)
         if not action.valid:
             return "invalid_action"
         if action.kind == "search_scene_frame":
@@ -162,25 +164,21 @@ class _Episode:
             return "invalid_target: " + (target.reason if target is not None and target.reason else "no target")
         p = np.asarray(target.point, dtype=float)
         if action.kind == "nav_to_point":
-            if p[2] < FLOOR_Z:
-                plan = sim.plan_base_to(p, d_min=0.0, d_pref=0.0, d_max=0.35)
-            else:
-                plan = sim.plan_base_to(p)
+            # A floor point is driven to and arrived at along the way; a point on furniture
+            # is approached to within reach, facing it. The head keeps its navigation pose:
+            # what the robot sees next is what lies where it stopped.
+            plan = sim.plan_base_to_floor(p) if p[2] < FLOOR_Z else sim.plan_base_to(p)
             outcome = self._drive(s, plan)
-            if p[2] >= FLOOR_Z:
-                # Raise the torso for high targets, so the camera sees over their top, and look.
-                torso = float(np.clip(p[2] + TORSO_LOOK_MARGIN_M - CAMERA_HEIGHT_M, 0.0, TORSO_MAX_M))
-                sim.robot.set_joint_positions({"torso_lift_joint": torso})
-                sim.look_at(p)
-            else:
-                sim.robot.set_joint_positions({"head_pan_joint": 0.0, "head_tilt_joint": 0.35})
+            sim.drive_head()
             return outcome
         if action.kind == "pick":
             obj = sim.object_position()
             self.facts.base_to_object_at_pick = _min(self.facts.base_to_object_at_pick, sim.base_distance_to(obj))
-            res = sim.pick(p, radius=self.grasp_radius)
+            res = sim.pick_stage(p, radius=self.grasp_radius)
             self._log_arm(s, res)
-            if res.ee_position is not None:
+            if res.ok and not res.complete:
+                return IN_PROGRESS
+            if res.ee_position is not None and res.complete:
                 ee_d = float(np.linalg.norm(np.asarray(res.ee_position) - obj))
                 self.facts.ee_to_object_at_pick = _min(self.facts.ee_to_object_at_pick, ee_d)
             if res.ok and res.object_id == self.oracle.object_id:
@@ -191,8 +189,10 @@ class _Episode:
         if action.kind == "place":
             self.facts.base_to_goal_at_place = _min(self.facts.base_to_goal_at_place,
                                                     sim.base_distance_to(sim.goal_position()))
-            res = sim.place(p)
+            res = sim.place_stage(p)
             self._log_arm(s, res)
+            if res.ok and not res.complete:
+                return IN_PROGRESS
             return "ok" if res.ok else f"place failed: {res.reason}"
         return "invalid_action"  # pragma: no cover - parse_action only yields the four kinds
 
@@ -258,7 +258,7 @@ class _Episode:
         sim.time_ns = max(sim.time_ns, s.end_ns) + STEP_GAP_NS
         if action.valid and action.summarization:
             self.history = action.summarization
-        if outcome == "ok":
+        if outcome in ("ok", IN_PROGRESS):
             self.oracle.remember(gt)
         return action, gt, outcome
 
@@ -297,7 +297,7 @@ def _pose(p: Any) -> np.ndarray:
     return planar_pose(x, y, yaw)
 
 
-def episode_info(sim: Sim, eid: str, model_id: str, grasp_radius: float) -> EpisodeInfo:
+def episode_info(sim: Sim, eid: str, model_id: str, grasp_radius: float, max_hop_m: float = MAX_HOP_M) -> EpisodeInfo:
     ep = sim.scene.episode
     pm = sim.premap()
     k = sim.intrinsics
@@ -311,21 +311,23 @@ def episode_info(sim: Sim, eid: str, model_id: str, grasp_radius: float) -> Epis
                "goal_position": [round(float(v), 6) for v in sim.goal_position()],
                "scene_frame_base_poses": {str(f.index): [round(float(v), 6) for v in f.base_pose] for f in pm.frames},
                "camera": {"width": k.width, "height": k.height, "hfov_deg": round(k.hfov_deg, 6)},
-               "policy": model_id, "grasp_radius_m": grasp_radius, "renderer": sim.renderer})
+               "policy": model_id, "grasp_radius_m": grasp_radius, "renderer": sim.renderer,
+               "head_tilt_rad": sim.head_tilt, "max_hop_m": max_hop_m})
 
 
 def record_episode(split: str, seed: int, model: Model, output: str | Path | None, *,
                    max_steps: int = 30, width: int = 512, height: int = 512, hfov: float = 90.0,
-                   grasp_radius: float = STRICT_GRASP_RADIUS, renderer: str = "auto") -> EpisodeResult:
+                   grasp_radius: float = STRICT_GRASP_RADIUS, renderer: str = "auto",
+                   max_hop_m: float = MAX_HOP_M) -> EpisodeResult:
     """Run one episode of scene `seed` of `split` with `model` and log it to `output`
     (None: run with a null sink, nothing written)."""
     eid = episode_id(split, seed)
     with Sim(split, seed, width, height, hfov, renderer=renderer) as sim:
-        info = episode_info(sim, eid, model.model_id, grasp_radius)
+        info = episode_info(sim, eid, model.model_id, grasp_radius, max_hop_m)
         writer: EpisodeWriter | NullEpisodeWriter = (EpisodeWriter(output, info) if output is not None
                                                      else NullEpisodeWriter())
         with writer as w:
-            ep = _Episode(sim, model, w, eid, max_steps, grasp_radius)
+            ep = _Episode(sim, model, w, eid, max_steps, grasp_radius, max_hop_m)
             ep.write_preamble()
             outcome, reason, steps = ep.run()
             metrics = ep.facts.metrics(eid)

@@ -23,7 +23,7 @@ from __future__ import annotations
 import heapq
 import math
 from collections.abc import Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
@@ -50,6 +50,12 @@ READY_ARM = {"shoulder_pan_joint": 0.0, "shoulder_lift_joint": -0.4, "upperarm_r
              "wrist_roll_joint": 0.0}
 #: Arm pose while carrying an object: folded at the robot's left, gripper down, out of the
 #: head camera's view.
+#: How near a floor waypoint the base must stop.
+FLOOR_GOAL_TOLERANCE_M = 0.35
+#: Agent steps of a staged pick or place (the paper keeps the first three frames of each).
+MANIP_STAGES = 3
+#: How much higher than the pre-grasp pose the first stage reaches.
+HIGH_APPROACH_M = 0.18
 CARRY_ARM = {"shoulder_pan_joint": 1.5, "shoulder_lift_joint": -1.0, "upperarm_roll_joint": 0.0,
              "elbow_flex_joint": 2.25, "forearm_roll_joint": 0.0, "wrist_flex_joint": 0.3,
              "wrist_roll_joint": 0.0}
@@ -258,6 +264,20 @@ class BasePlanner:
                     return plan
         return BasePlan(False, "no reachable free pose near the target", target=tuple(float(v) for v in target))
 
+
+    def plan_to_floor_point(self, start: Sequence[float], point: Sequence[float],
+                            tolerance: float = FLOOR_GOAL_TOLERANCE_M) -> BasePlan:
+        """A path to (within `tolerance` of) a floor point, arriving the way it drives: the goal
+        yaw is the heading of the path's last leg (the robot does not turn to face anything)."""
+        plan = self.plan_to_point(start, point, 0.0, 0.0, tolerance)
+        if not plan.ok or plan.goal is None:
+            return plan
+        if len(plan.path) >= 2:
+            leg = plan.path[-1] - plan.path[-2]
+            yaw = math.atan2(float(leg[1]), float(leg[0]))
+        else:
+            yaw = float(start[2])
+        return replace(plan, goal=(plan.goal[0], plan.goal[1], wrap_angle(yaw)), target=None)
 
 # ================================================================== path following
 @dataclass(frozen=True)
@@ -541,6 +561,17 @@ class ManipulationResult:
     end_ns: int = 0
     trajectory: ArmTrajectory | None = None
     states: tuple[tuple[int, JointState], ...] = ()
+    stage: int = 0                               # staged: the stage this step did (0: not staged)
+    complete: bool = True                        # False for the stages before the grasp / release
+
+
+def _failed(action: str, reason: str, start_ns: int, stowed: ManipulationResult | None = None,
+            object_id: int = -1, object_name: str = "") -> ManipulationResult:
+    """A manipulation that could not go on; the arm motion back to its stowed pose, if any."""
+    if stowed is None:
+        return ManipulationResult(False, action, reason, object_id, object_name, start_ns=start_ns, end_ns=start_ns)
+    return ManipulationResult(False, action, reason, object_id, object_name, start_ns=start_ns,
+                              end_ns=stowed.end_ns, trajectory=stowed.trajectory, states=stowed.states)
 
 
 
@@ -553,6 +584,9 @@ class Manipulator:
         self.tick_hz = float(tick_hz)
         self.held: int = -1
         self._constraint: int | None = None
+        self._stage = 0                          # stages done of the staged manipulation
+        self._staged: str | None = None          # its kind
+        self._target = np.zeros(3)               # its target (map)
 
     # ---- motion ---------------------------------------------------------------------------
     def _run(self, goals: Sequence[Mapping[str, float]], start_ns: int):
@@ -571,20 +605,116 @@ class Manipulator:
         x, y, z = (float(v) for v in self.robot.ee_pose()[:3, 3])
         return (x, y, z)
 
+    # ---- staged pick and place ---------------------------------------------------------------
+    # A pick or place spans MANIP_STAGES agent steps, as the paper's skills span several frames:
+    # reach high above the target, then just above it, then grasp (or release) and stow. The
+    # target is the one of the first stage: later answers continue the skill (their boxes,
+    # seen past the reaching arm, would back-project onto the arm).
+    @property
+    def in_progress(self) -> str | None:
+        """"pick" or "place" while a staged manipulation has begun and not ended."""
+        return self._staged if self._stage > 0 else None
+
+    @property
+    def stage(self) -> int:
+        """How many stages of the current manipulation are done (0: none in progress)."""
+        return self._stage
+
+    def stow(self, start_ns: int) -> ManipulationResult | None:
+        """End a staged manipulation early: the arm goes back to its stowed pose (carrying
+        or tucked). None when nothing is in progress."""
+        if self._stage == 0:
+            return None
+        action = self._staged or "pick"
+        self._stage, self._staged = 0, None
+        traj, states = self._run([dict(CARRY_ARM if self.held >= 0 else TUCKED_ARM)], start_ns)
+        end = states[-1][0] if states else start_ns
+        return ManipulationResult(True, action, "stowed", start_ns=start_ns, end_ns=end, trajectory=traj,
+                                  states=states, stage=0)
+
+    def _aim(self, goal: np.ndarray, approach_height: float) -> tuple[list[dict], str]:
+        """IK goals of the next stage before the last, towards `goal` (the gripper's final
+        position): first high above it, then just above it."""
+        at = solve_ik(self.robot, goal)
+        if not at.ok:
+            return [], at.reason
+        lift = approach_height + (HIGH_APPROACH_M if self._stage == 0 else 0.0)
+        above = solve_ik(self.robot, goal + (0, 0, lift), seeds=[at.positions])
+        return [above.positions if above.ok else at.positions], ""
+
+    def _restart_if(self, action: str) -> None:
+        """A staged manipulation of the other kind is abandoned where its arm stands."""
+        if self._stage > 0 and self._staged != action:
+            self._stage, self._staged = 0, None
+
+    def _stage_target(self, target: Sequence[float]) -> np.ndarray:
+        """The first stage's target, kept for the later ones."""
+        if self._stage == 0:
+            self._target = np.asarray(target, float)[:3].copy()
+        return self._target
+
+    def pick_stage(self, target: Sequence[float], start_ns: int, radius: float = STRICT_GRASP_RADIUS,
+                   approach_height: float = 0.12) -> ManipulationResult:
+        """The next stage of a staged pick of `target` (see `pick` for the last stage)."""
+        self._restart_if("pick")
+        if self.held >= 0:
+            return ManipulationResult(False, "pick", "already holding an object", self.held,
+                                      self.scene.bodies[self.held].name, start_ns=start_ns, end_ns=start_ns)
+        target = self._stage_target(target)
+        if self._stage >= MANIP_STAGES - 1:
+            res = self.pick(target, start_ns, radius, approach_height, from_stage=True)
+            self._stage, self._staged = 0, None
+            return replace(res, stage=MANIP_STAGES)
+        target = np.asarray(target, float)[:3]
+        goals, reason = self._aim(target + (0, 0, 0.02), approach_height)
+        if not goals:
+            stowed = self.stow(start_ns)
+            return _failed("pick", reason, start_ns, stowed)
+        traj, states = self._run(goals, start_ns)
+        self._stage, self._staged = self._stage + 1, "pick"
+        end = states[-1][0] if states else start_ns
+        return ManipulationResult(True, "pick", "", ee_position=self._ee(), start_ns=start_ns, end_ns=end,
+                                  trajectory=traj, states=states, stage=self._stage, complete=False)
+
+    def place_stage(self, target: Sequence[float], start_ns: int, release_height: float = 0.04,
+                    approach_height: float = 0.12, settle_steps: int = 0) -> ManipulationResult:
+        """The next stage of a staged place onto `target` (see `place` for the last stage)."""
+        self._restart_if("place")
+        if self.held < 0:
+            return ManipulationResult(False, "place", "not holding an object", start_ns=start_ns, end_ns=start_ns)
+        target = self._stage_target(target)
+        if self._stage >= MANIP_STAGES - 1:
+            res = self.place(target, start_ns, release_height, approach_height, settle_steps, from_stage=True)
+            self._stage, self._staged = 0, None
+            return replace(res, stage=MANIP_STAGES)
+        target = np.asarray(target, float)[:3]
+        goals, reason = self._aim(self._release_goal(target, release_height), approach_height)
+        if not goals:
+            stowed = self.stow(start_ns)
+            return _failed("place", reason, start_ns, stowed, self.held, self.scene.bodies[self.held].name)
+        traj, states = self._run(goals, start_ns)
+        self._stage, self._staged = self._stage + 1, "place"
+        end = states[-1][0] if states else start_ns
+        return ManipulationResult(True, "place", "", self.held, self.scene.bodies[self.held].name,
+                                  ee_position=self._ee(), start_ns=start_ns, end_ns=end, trajectory=traj,
+                                  states=states, stage=self._stage, complete=False)
+
     # ---- pick -----------------------------------------------------------------------------
     def pick(self, target: Sequence[float], start_ns: int, radius: float = STRICT_GRASP_RADIUS,
-             approach_height: float = 0.12, stow: Mapping[str, float] | None = None) -> ManipulationResult:
+             approach_height: float = 0.12, stow: Mapping[str, float] | None = None,
+             from_stage: bool = False) -> ManipulationResult:
         """Reach `target` from above, grasp the nearest object if its centre lies within `radius`
-        of the gripper, lift and stow the arm (CARRY_ARM). Unreachable: no motion, ok False."""
+        of the gripper, lift and stow the arm (CARRY_ARM). Unreachable: no motion, ok False.
+        `from_stage`: the arm is already above the target (the last stage of `pick_stage`)."""
         target = np.asarray(target, float)[:3]
         if self.held >= 0:
             return ManipulationResult(False, "pick", "already holding an object", self.held,
                                       self.scene.bodies[self.held].name, start_ns=start_ns, end_ns=start_ns)
         grasp = solve_ik(self.robot, target + (0, 0, 0.02))
         if not grasp.ok:
-            return ManipulationResult(False, "pick", grasp.reason, start_ns=start_ns, end_ns=start_ns)
+            return _failed("pick", grasp.reason, start_ns, self.stow(start_ns) if from_stage else None)
         pre = solve_ik(self.robot, target + (0, 0, 0.02 + approach_height), seeds=[grasp.positions])
-        goals = ([pre.positions] if pre.ok else []) + [grasp.positions]
+        goals = ([pre.positions] if pre.ok and not from_stage else []) + [grasp.positions]
         traj1, states1 = self._run(goals, start_ns)
         t = states1[-1][0] if states1 else start_ns
         ee = np.array(self._ee())
@@ -629,25 +759,29 @@ class Manipulator:
         self.held, self._constraint = oid, cid
 
     # ---- place ----------------------------------------------------------------------------
+    def _release_goal(self, target: np.ndarray, release_height: float) -> np.ndarray:
+        """Where the gripper goes so that the held object hangs `release_height` above `target`."""
+        lo, _ = self.scene.aabb(self.held)
+        below = max(float(self._ee()[2] - lo[2]), 0.0)      # how far the object hangs below the gripper
+        return target + (0, 0, release_height + below)
+
     def place(self, target: Sequence[float], start_ns: int, release_height: float = 0.04,
               approach_height: float = 0.12, settle_steps: int = 0,
-              stow: Mapping[str, float] | None = None) -> ManipulationResult:
+              stow: Mapping[str, float] | None = None, from_stage: bool = False) -> ManipulationResult:
         """Move the held object above `target`, release it there and set it down on the surface
-        below (kinematically; `settle_steps` > 0 adds physics steps), then stow the arm."""
+        below (kinematically; `settle_steps` > 0 adds physics steps), then stow the arm.
+        `from_stage`: the arm is already above the target (the last stage of `place_stage`)."""
         target = np.asarray(target, float)[:3]
         if self.held < 0:
             return ManipulationResult(False, "place", "not holding an object", start_ns=start_ns, end_ns=start_ns)
         oid = self.held
-        lo, _ = self.scene.aabb(oid)
-        ee = np.array(self._ee())
-        below = max(float(ee[2] - lo[2]), 0.0)      # how far the object hangs below the gripper
-        goal = target + (0, 0, release_height + below)
+        goal = self._release_goal(target, release_height)
         at = solve_ik(self.robot, goal)
         if not at.ok:
-            return ManipulationResult(False, "place", at.reason, oid, self.scene.bodies[oid].name,
-                                      start_ns=start_ns, end_ns=start_ns)
+            return _failed("place", at.reason, start_ns, self.stow(start_ns) if from_stage else None,
+                           oid, self.scene.bodies[oid].name)
         pre = solve_ik(self.robot, goal + (0, 0, approach_height), seeds=[at.positions])
-        goals = ([pre.positions] if pre.ok else []) + [at.positions]
+        goals = ([pre.positions] if pre.ok and not from_stage else []) + [at.positions]
         traj1, states1 = self._run(goals, start_ns)
         t = states1[-1][0] if states1 else start_ns
         self._release(settle_steps)

@@ -24,7 +24,7 @@ from owmm_logs.geometry import Intrinsics
 
 from .occupancy import OccupancyGrid, segment_crosses
 from .planners import BasePlanner
-from .robot import DEFAULT_HEAD, ROBOT_RADIUS, TORSO_JOINT, TUCKED_ARM, FetchRobot
+from .robot import DEFAULT_HEAD, ROBOT_RADIUS, TORSO_JOINT, TUCKED_ARM, FetchRobot, driving_head
 from .sensors import HeadCamera
 
 PREMAP_SALT = 0x5CE9E
@@ -33,7 +33,8 @@ MIN_RANDOM_DISTANCE = 2.0          # m from both receptacles
 #: A ground-truth receptacle must cover this share of the image (and at most the upper bound).
 GT_MIN_FRACTION = 0.02
 GT_MAX_FRACTION = 0.65
-GT_DISTANCE_RANGE = (1.1, 2.8)     # m from the receptacle surface centre
+GT_DISTANCE_RANGE = (2.0, 5.0)     # m from the receptacle surface centre
+GT_BEARING_RAD = 0.6               # the receptacle's bearing off the optical axis, at most
 GT_MIN_OBJECT_FRACTION = 2e-4      # the target object in the source frame (~50 px at 512²)
 GT_TRIES = 10                      # renders per ground-truth frame at most
 
@@ -93,9 +94,10 @@ class _Pose:
 
 def capture_premap(scene, robot: FetchRobot, camera: HeadCamera, grid: OccupancyGrid,
                    seed: int | None = None, n_random: int = N_RANDOM_FRAMES,
-                   max_renders: int = 48) -> Premap:
+                   max_renders: int = 48, head_tilt: float = DEFAULT_HEAD["head_tilt_joint"]) -> Premap:
     """Render the episode's scene frames (see the module doc). Deterministic for a seed
-    (default: the scene's seed, salted per split)."""
+    (default: the scene's seed, salted per split). The ground-truth frames are taken with the
+    driving head (`head_tilt`), as a touring robot would see the receptacle."""
     seed = int(scene.seed if seed is None else seed)
     rng = np.random.default_rng(premap_seed(scene.split, seed))
     ep = scene.episode
@@ -113,9 +115,10 @@ def capture_premap(scene, robot: FetchRobot, camera: HeadCamera, grid: Occupancy
     n_pix = camera.width * camera.height
 
     def shoot(x, y, yaw, look=None, tilt=None):
+        """Render from base pose (x, y, yaw) with the driving head (`head_tilt`), or aimed."""
         nonlocal renders
         robot.set_base_pose(x, y, yaw)
-        robot.set_joint_positions({**TUCKED_ARM, TORSO_JOINT: 0.0, **DEFAULT_HEAD})
+        robot.set_joint_positions({**TUCKED_ARM, TORSO_JOINT: 0.0, **driving_head(head_tilt)})
         if look is not None:
             robot.look_at(look)
         elif tilt is not None:
@@ -142,9 +145,9 @@ def capture_premap(scene, robot: FetchRobot, camera: HeadCamera, grid: Occupancy
             centre = surf.center
             d = np.hypot(cells_xy[:, 0] - centre[0], cells_xy[:, 1] - centre[1])
             cand = np.nonzero((d >= GT_DISTANCE_RANGE[0]) & (d <= GT_DISTANCE_RANGE[1]))[0]
-            # prefer a distance that frames the receptacle (further for big ones), jittered
-            d_pref = 1.3 + 0.6 * max(surf.half_extents)
-            cand = cand[np.argsort(np.abs(d[cand] - d_pref) + rng.uniform(0.0, 0.8, cand.size), kind="stable")]
+            # Where a robot touring the house could stand: any distance of the range, any
+            # bearing that keeps the receptacle in view (so it falls anywhere in the frame).
+            cand = cand[rng.permutation(cand.size)]
             best = None
             tried = 0
             for k in cand:
@@ -154,9 +157,8 @@ def capture_premap(scene, robot: FetchRobot, camera: HeadCamera, grid: Occupancy
                 if segment_crosses(walls, grid, (x, y), centre[:2]):
                     continue
                 tried += 1
-                yaw = math.atan2(centre[1] - y, centre[0] - x)
-                look = centre if role == "goal" else scene.position(obj_id)
-                img = shoot(x, y, yaw, look=look)
+                yaw = math.atan2(centre[1] - y, centre[0] - x) + float(rng.uniform(-GT_BEARING_RAD, GT_BEARING_RAD))
+                img = shoot(x, y, yaw)
                 vis = shares(img.seg, [rid, obj_id] if role == "source" else [rid])
                 frac = vis[rid]
                 good = GT_MIN_FRACTION <= frac <= GT_MAX_FRACTION

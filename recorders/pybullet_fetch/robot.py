@@ -64,6 +64,14 @@ TUCKED_ARM = {
 }
 #: Head pose used while driving: straight ahead, tilted down a little.
 DEFAULT_HEAD = {"head_pan_joint": 0.0, "head_tilt_joint": 0.35}
+#: The range an episode's driving tilt is drawn from (rad, down): how far ahead Fetch looks
+#: while it drives varies between set-ups, and with it where floor and furniture fall in view.
+NAV_TILT_RANGE = (0.25, 0.6)
+
+
+def driving_head(tilt: float) -> dict[str, float]:
+    """The head pose while driving: straight ahead, tilted down by `tilt` rad."""
+    return {"head_pan_joint": 0.0, "head_tilt_joint": float(tilt)}
 
 
 def wrap_angle(a: float) -> float:

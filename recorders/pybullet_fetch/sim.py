@@ -38,9 +38,12 @@ from .planners import (
 )
 from .premap import Premap, capture_premap
 from .quiet import quiet_fds
-from .robot import ROBOT_RADIUS, FetchRobot, JointState, TfEdge
-from .scenes import Scene, make_scene
+from .robot import NAV_TILT_RANGE, ROBOT_RADIUS, FetchRobot, JointState, TfEdge, driving_head
+from .scenes import SPLIT_SALT, Scene, make_scene
 from .sensors import DEFAULT_FAR, DEFAULT_NEAR, CameraImage, HeadCamera
+
+
+HEAD_SALT = 0x4EAD
 
 
 class Sim:
@@ -69,6 +72,10 @@ class Sim:
         self._planner: BasePlanner | None = None
         self.manipulator = Manipulator(self.robot, self.scene, self.tick_hz)
         self._premap: Premap | None = None
+        # The episode's driving tilt, from its own stream (the scene's is not disturbed).
+        tilt_rng = np.random.default_rng(np.random.SeedSequence([HEAD_SALT, SPLIT_SALT[split], int(seed)]))
+        self.head_tilt = round(float(tilt_rng.uniform(*NAV_TILT_RANGE)), 4)
+        self.drive_head()
 
     # ---- facts ---------------------------------------------------------------------------
     @property
@@ -147,10 +154,15 @@ class Sim:
         """Point the head camera at a map point; returns (pan, tilt)."""
         return self.robot.look_at(point)
 
+    def drive_head(self) -> None:
+        """Put the head in the episode's driving pose (straight ahead, `head_tilt` down)."""
+        self.robot.set_joint_positions({**driving_head(self.head_tilt), "torso_lift_joint": 0.0})
+
     def premap(self) -> Premap:
         """The episode's 8 scene frames (computed once; the robot is put back afterwards)."""
         if self._premap is None:
-            self._premap = capture_premap(self.scene, self.robot, self.camera, self.occupancy)
+            self._premap = capture_premap(self.scene, self.robot, self.camera, self.occupancy,
+                                          head_tilt=self.head_tilt)
         return self._premap
 
     # ---- motion --------------------------------------------------------------------------
@@ -168,6 +180,10 @@ class Sim:
                      d_max: float = 0.95) -> BasePlan:
         """A collision-free base path to a free pose within reach of map `point`, facing it."""
         return self.planner.plan_to_point(self.base_pose(), point, d_min, d_pref, d_max)
+
+    def plan_base_to_floor(self, point: Sequence[float]) -> BasePlan:
+        """A base path to a floor point, arriving along its last leg (`BasePlanner.plan_to_floor_point`)."""
+        return self.planner.plan_to_floor_point(self.base_pose(), point)
 
     def plan_base_to_pose(self, pose: Sequence[float]) -> BasePlan:
         """A base path to pose (x, y, yaw) — e.g. a scene frame's recorded base pose."""
@@ -188,6 +204,24 @@ class Sim:
         """Reach `target_point`, grasp (suction) the nearest object within `radius` of the
         gripper, lift and carry. Time advances by the arm motion."""
         res = self.manipulator.pick(target_point, self.time_ns, radius)
+        self.time_ns = max(self.time_ns, res.end_ns)
+        return res
+
+    def pick_stage(self, target_point: Sequence[float], radius: float = STRICT_GRASP_RADIUS) -> ManipulationResult:
+        """One agent step's share of a staged pick (`Manipulator.pick_stage`): the arm reaches
+        towards `target_point`; the last stage grasps. Time advances by the arm motion."""
+        return self._timed(self.manipulator.pick_stage(target_point, self.time_ns, radius))
+
+    def place_stage(self, target_point: Sequence[float]) -> ManipulationResult:
+        """One agent step's share of a staged place; the last stage releases."""
+        return self._timed(self.manipulator.place_stage(target_point, self.time_ns))
+
+    def stow_arm(self) -> ManipulationResult | None:
+        """Abandon a staged pick or place: the arm goes back to its stowed pose."""
+        res = self.manipulator.stow(self.time_ns)
+        return None if res is None else self._timed(res)
+
+    def _timed(self, res: ManipulationResult) -> ManipulationResult:
         self.time_ns = max(self.time_ns, res.end_ns)
         return res
 

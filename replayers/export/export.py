@@ -115,6 +115,8 @@ def export_sft(inputs: Sequence[str | Path], options: ExportOptions,
                 stats.add_step(c.facts.action, why)
                 if why is None and c.sample is not None:
                     kept.append(c.sample)
+                    stats.validity.add_label(c.sample.ground_truth)
+            stats.validity.add_episode(len(candidates), len(kept))
             if kept:
                 writer.write_episode(ep, kept, Path(entry.log).name)
                 stats.episodes["exported"] += 1

@@ -31,11 +31,11 @@ Step rules, in order:
 
    * ``not_phase_start`` — a ``search_scene_frame`` step that does not start its phase
      (the search is learnt at each phase start; repeats of it are not);
-   * ``not_first_frame`` — a ``pick`` / ``place`` step that does not start its phase (the
-     first frame of each pick and place is kept);
+   * ``not_first_frame`` — a ``pick`` / ``place`` step after the first `Rules.manip_frames`
+     (default 3, as the paper) of its phase (a staged pick or place spans several steps);
    * ``nav_to_point`` steps are all candidates (waypoints along the path), see 9.
-7. ``unreachable`` — the target could not be reached: the step's own outcome is not
-   ``ok`` (when the robot executed the ground-truth action, so the outcome is about that
+7. ``unreachable`` — the target could not be reached: the step's own outcome is neither
+   ``ok`` nor ``in_progress`` (a stage of a pick or place before its last) (when the robot executed the ground-truth action, so the outcome is about that
    target; a step without an outcome is not judged); or the step belongs to the object
    side of the task (search_source, nav_source, pick) and the episode never picked the
    object, or to the goal side (search_goal, nav_goal, place) and it never placed it (a
@@ -64,6 +64,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from owmm_logs.contract import OUTCOME_IN_PROGRESS, OUTCOME_OK
+
 SEARCH, NAV, PICK, PLACE = "search_scene_frame", "nav_to_point", "pick", "place"
 
 OBJECT_SIDE = frozenset({"search_source", "nav_source", "pick"})
@@ -83,8 +85,11 @@ class Rules:
     all_steps: bool = False
     nav_per_phase: int | None = None
     depth_tolerance_m: float = 0.25
+    manip_frames: int = 3
 
     def __post_init__(self) -> None:
+        if self.manip_frames < 1:
+            raise ValueError(f"the pick / place frames kept must be ≥ 1, not {self.manip_frames}")
         if self.nav_per_phase is not None and self.nav_per_phase < 1:
             raise ValueError(f"the waypoints per phase must be ≥ 1, not {self.nav_per_phase}")
         if not self.depth_tolerance_m > 0:
@@ -115,9 +120,9 @@ def _completed(facts: Sequence[StepFacts]) -> tuple[bool | None, bool | None]:
     """Whether the episode picked / placed the object; None when its steps have no outcome."""
     if all(f.outcome is None for f in facts):
         return None, None
-    picked = any(f.outcome == "ok" and (f.phase == "pick" or (f.phase is None and f.action == PICK))
+    picked = any(f.outcome == OUTCOME_OK and (f.phase == "pick" or (f.phase is None and f.action == PICK))
                  for f in facts)
-    placed = any(f.outcome == "ok" and (f.phase == "place" or (f.phase is None and f.action == PLACE))
+    placed = any(f.outcome == OUTCOME_OK and (f.phase == "place" or (f.phase is None and f.action == PLACE))
                  for f in facts)
     return picked, placed
 
@@ -138,11 +143,12 @@ def select(facts: Sequence[StepFacts], rules: Rules, same_receptacle: bool = Fal
     picked, placed = _completed(facts)
     out: list[str | None] = []
     previous: str | None = None
+    run = 0                                   # the step's position in its phase's run (0: starts it)
     for i, f in enumerate(facts):
         phase = _phase_key(f)
-        starts = i == 0 or phase != previous
+        run = 0 if i == 0 or phase != previous else run + 1
         previous = phase
-        out.append(f.problem or (None if rules.all_steps else _step_reason(f, starts, picked, placed)))
+        out.append(f.problem or (None if rules.all_steps else _step_reason(f, run, rules, picked, placed)))
     if rules.nav_per_phase is not None and not rules.all_steps:
         by_phase: dict[str | None, list[int]] = {}
         for i, f in enumerate(facts):
@@ -156,12 +162,12 @@ def select(facts: Sequence[StepFacts], rules: Rules, same_receptacle: bool = Fal
     return out
 
 
-def _step_reason(f: StepFacts, starts: bool, picked: bool | None, placed: bool | None) -> str | None:
-    if f.action == SEARCH and not starts:
+def _step_reason(f: StepFacts, run: int, rules: Rules, picked: bool | None, placed: bool | None) -> str | None:
+    if f.action == SEARCH and run > 0:
         return "not_phase_start"
-    if f.action in (PICK, PLACE) and not starts:
+    if f.action in (PICK, PLACE) and run >= rules.manip_frames:
         return "not_first_frame"
-    if f.executed_gt and f.outcome is not None and f.outcome != "ok":
+    if f.executed_gt and f.outcome is not None and f.outcome not in (OUTCOME_OK, OUTCOME_IN_PROGRESS):
         return "unreachable"
     if (f.phase in OBJECT_SIDE and picked is False) or (f.phase in GOAL_SIDE and placed is False):
         return "unreachable"

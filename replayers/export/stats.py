@@ -12,8 +12,10 @@ from collections.abc import Mapping
 from typing import Any
 
 from owmm_logs.contract import ACTIONS
+from owmm_logs.metrics import GROUNDING_KINDS
 from replayers.export.layout import STATS_SCHEMA
 from replayers.export.select import REASONS
+from replayers.export.validity import ValidityStats
 
 NO_LABEL = "no_label"
 """The action column of steps without ground truth."""
@@ -28,6 +30,7 @@ class ExportStats:
         self.dropped: dict[str, Counter[str]] = {r: Counter() for r in REASONS}
         self.episodes: Counter[str] = Counter()
         self.skipped: list[dict[str, str]] = []
+        self.validity = ValidityStats()
 
     def add_step(self, action: str | None, reason: str | None) -> None:
         col = action if action in ACTIONS else NO_LABEL
@@ -52,6 +55,7 @@ class ExportStats:
             "dropped_by_action": {r: {a: self.dropped[r][a] for a in _COLUMNS} for r in REASONS},
             "episodes": {k: self.episodes[k] for k in sorted(self.episodes)},
             "skipped_logs": sorted(self.skipped, key=lambda s: (s["log"], s["reason"])),
+            "validity": self.validity.to_json(),
         }
 
 
@@ -81,7 +85,25 @@ def print_tables(stats: Mapping[str, Any], console: Any) -> None:
             d.add_row(reason, *(str(row[a]) for a in _COLUMNS), str(stats["dropped"][reason]))
     if any(stats["dropped"].values()):
         console.print(d)
+    v = stats.get("validity")
+    if v is not None:
+        t = Table(title="label spread and the centre baseline's floor (0–1000 units)", show_edge=False)
+        for col in ("action", "labels", "centre x (mean ± std)", "centre y (mean ± std)", "baseline:center grounding"):
+            t.add_column(col, justify="left" if col == "action" else "right")
+        for action, kind in GROUNDING_KINDS.items():
+            lab, floor = v["labels"][action], v["center_baseline_grounding"][kind]
+            t.add_row(action, str(lab["count"]), _mean_std_text(lab["center_x"], 0), _mean_std_text(lab["center_y"], 0),
+                      _mean_std_text(floor, 3))
+        console.print(t)
+        if v["navigation_on_floor"] is not None:
+            console.print(f"navigation labels on the floor: {100.0 * v['navigation_on_floor']:.1f}%")
     e = stats["episodes"]
     console.print(f"{e.get('exported', 0)} of {e.get('read', 0)} episode(s) exported, "
                   f"{stats['images']} image(s), {len(stats['skipped_logs'])} log(s) skipped"
                   + (f", {e['other_split']} of another split" if e.get("other_split") else ""))
+
+
+def _mean_std_text(m: Mapping[str, Any], digits: int) -> str:
+    if m["mean"] is None:
+        return "—"
+    return f"{m['mean']:.{digits}f} ± {m['std']:.{digits}f}"
