@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from owmm_logs.agent.backproject import project
 from owmm_logs.episode import EpisodeInfo, Step
 from owmm_logs.reader import EpisodeReader
 from replayers.export.export import same_receptacle
@@ -31,13 +32,26 @@ def test_a_clean_expert_episode_is_kept_whole() -> None:
     assert select(EXPERT, Rules()) == [None] * 7
 
 
-def test_searches_are_kept_at_phase_starts_and_picks_places_at_their_first_frame() -> None:
+def test_searches_are_kept_at_phase_starts_and_picks_places_at_their_first_three_frames() -> None:
     steps = episode((S, "search_source", "ok"), (S, "search_source", "ok"), (N, "nav_source", "ok"),
                     (S, "search_source", "ok"),            # lost sight: a new start of the phase
-                    (N, "nav_source", "ok"), (P, "pick", "pick failed: out of reach"), (P, "pick", "ok"),
-                    (S, "search_goal", "ok"), (N, "nav_goal", "ok"), (L, "place", "ok"), (L, "place", "ok"))
+                    (N, "nav_source", "ok"), (P, "pick", "pick failed: out of reach"),
+                    (P, "pick", "in_progress"), (P, "pick", "in_progress"), (P, "pick", "ok"),
+                    (S, "search_goal", "ok"), (N, "nav_goal", "ok"),
+                    (L, "place", "in_progress"), (L, "place", "in_progress"), (L, "place", "ok"))
     assert select(steps, Rules()) == [None, "not_phase_start", None, None, None, "unreachable",
-                                      "not_first_frame", None, None, None, "not_first_frame"]
+                                      None, None, "not_first_frame", None, None, None, None, None]
+    # the paper keeps three; a rule of one keeps each phase's first frame only
+    assert select(steps, Rules(manip_frames=1))[6:9] == ["not_first_frame"] * 3
+    assert select(steps, Rules(manip_frames=1))[11:] == [None, "not_first_frame", "not_first_frame"]
+
+
+def test_a_stage_in_progress_is_not_an_unreachable_target_but_does_not_complete_a_pick() -> None:
+    staged = episode((S, "search_source", "ok"), (N, "nav_source", "ok"), (P, "pick", "in_progress"),
+                     (P, "pick", "in_progress"), (P, "pick", "pick failed: no object within 0.15 m"))
+    assert select(staged, Rules()) == ["unreachable"] * 5       # the object was never picked
+    with pytest.raises(ValueError, match="frames kept"):
+        Rules(manip_frames=0)
 
 
 def test_a_phase_never_completed_makes_its_side_unreachable() -> None:
@@ -109,10 +123,19 @@ def _box_step(steps: list[Step], action: str) -> Step:
 
 def test_logged_expert_steps_are_visible_with_the_logged_prompt(logged) -> None:
     ep, steps, _ = logged
+    hidden = 0
     for st in steps:
         c = extract(ep, st, 0.25)
-        assert c.facts.problem is None and c.facts.visibility is None and c.facts.executed_gt
+        assert c.facts.problem is None and c.facts.executed_gt
         assert c.sample is not None and c.sample.prompt.fingerprint == st.request["input_fingerprint"]
+        if c.facts.visibility is not None:
+            # only the reaching arm of a staged pick / place may hide its target: the view's
+            # depth at the target is then nearer than the target
+            assert c.facts.visibility == "not_visible" and st.ground_truth.action in ("pick", "place")
+            u, v, z = project(st.ground_truth.point, st.intrinsics, st.camera_pose)
+            assert st.depth[int(v), int(u)] < z - 0.25
+            hidden += 1
+    assert hidden < sum(st.ground_truth.action in ("pick", "place") for st in steps)
 
 
 @pytest.mark.parametrize("action", ["nav_to_point", "pick", "place"])

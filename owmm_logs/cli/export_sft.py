@@ -53,6 +53,11 @@ def export_sft_cmd(
     root: Optional[str] = typer.Option(None, "--root", help="DATASET_DIR as the training job will see it, "
                                        "for meta.json's root and annotation (default: paths relative to "
                                        "DATASET_DIR)."),
+    shuffle_frames: Optional[int] = typer.Option(None, "--shuffle-frames", metavar="SEED", help="Give every "
+                                                 "sample of annotation.jsonl its own order of the 8 scene frames "
+                                                 "(the ground-truth frame and every Image-N reference follow), "
+                                                 "drawn from SEED, as the authors' training data; --split train "
+                                                 "only (evaluation keeps the logged order)."),
     strict: bool = typer.Option(False, "--strict", help="Stop on an unreadable log (exit 2) instead of "
                                 "skipping it."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar on stderr."),
@@ -62,7 +67,7 @@ def export_sft_cmd(
 
     Key steps are selected as in the paper's pipeline — the search at each phase start,
     navigation waypoints where the receptacle and the waypoint are visible, the first
-    frame of each pick and place — and steps whose target is unreachable or not visible,
+    three frames of each pick and place — and steps whose target is unreachable or not visible,
     and episodes whose source and goal receptacles coincide, are dropped. Each sample is
     the exact prompt the model saw (9 images, each as an `<image>` placeholder) and the ground truth as the
     paper's JSON answer. DATASET_DIR gets annotation.jsonl, meta.json (InternVL's meta
@@ -75,8 +80,13 @@ def export_sft_cmd(
     from replayers.export import ExportOptions, Rules, export_sft
     from replayers.export.stats import print_tables
 
+    from owmm_logs.errors import OwmmError
+    if shuffle_frames is not None and split != "train":
+        raise OwmmError("--shuffle-frames is for training sets: give --split train (a test set keeps the "
+                        "logged frame order)")
     rules = Rules(all_steps=all_steps, nav_per_phase=nav_per_phase, depth_tolerance_m=depth_tolerance)
-    opts = ExportOptions(output=output, split=split, rules=rules, name=name, root=root, strict=strict)
+    opts = ExportOptions(output=output, split=split, rules=rules, name=name, root=root, strict=strict,
+                         shuffle_frames=shuffle_frames)
     bars, start = _progress(progress)
     try:
         result = export_sft(logs, opts, progress=start)

@@ -34,8 +34,9 @@ def replay_cmd(
                                                 show_default=False),
     dataset: Optional[Path] = typer.Option(None, "--dataset", metavar="DATASET_DIR", help="Score the samples "
                                            "of an `owmm export-sft` dataset instead of logs."),
-    model: str = typer.Option(..., "--model", "-m", help="Model spec: oracle, openai:BASE_URL[#MODEL], "
-                              "hf:PATH, cassette:DIR[?mode=…&model=SPEC]."),
+    model: str = typer.Option(..., "--model", "-m", help="Model spec: oracle, baseline:center, "
+                              "baseline:random[?seed=N], openai:BASE_URL[#MODEL], hf:PATH, "
+                              "cassette:DIR[?mode=…&model=SPEC]."),
     output: Path = typer.Option(..., "-o", "--output", help="Run folder (RUN_DIR) to write; must be new or "
                                 "empty unless --resume."),
     baseline: Optional[Path] = typer.Option(None, "--baseline", help="A finished run folder to compare with; "
@@ -58,6 +59,9 @@ def replay_cmd(
                                         "errors (default 0) or box (step box-centre move, default 50 units)."),
     model_option: list[str] = typer.Option([], "--model-option", metavar="KEY=VALUE", help="Backend option, "
                                            "e.g. read_timeout_s=30 or retries=0 for openai."),
+    floor: bool = typer.Option(False, "--floor", help="Also replay the trivial baselines (baseline:center, "
+                               "baseline:random) on the same inputs and print their scores beside the "
+                               "model's (RUN_DIR/floor.json, RUN_DIR/floor/)."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar on stderr."),
     as_json: bool = typer.Option(False, "--json", help="Print summary.json instead of the table."),
 ) -> int:
@@ -88,8 +92,13 @@ def replay_cmd(
         typer.echo(f"owmm: interrupted; finished steps are kept in {output} — rerun with --resume "
                    f"to continue", err=True)
         return 130
+    floor_table = None
+    if floor:
+        from replayers.replay.floor import replay_floor
+        floor_table = replay_floor(logs or [], opts, result.summary)
     if as_json:
-        typer.echo(json.dumps(result.summary, indent=2, sort_keys=True))
+        typer.echo(json.dumps(result.summary if floor_table is None else {**result.summary, "floor": floor_table},
+                              indent=2, sort_keys=True))
     else:
         from replayers.replay.summary import print_table
         print_table(result.summary, Console(highlight=False, soft_wrap=True,
@@ -99,7 +108,12 @@ def replay_cmd(
             s = result.regression["steps"]
             typer.echo(f"baseline {result.regression['baseline']['run']}: {verdict} "
                        f"({s['changed']} step(s) changed, {s['regressed']} regressed)")
-        typer.echo(f"wrote {output}/summary.json, steps.jsonl, report.md, junit.xml")
+        if floor_table is not None:
+            from replayers.replay.floor import print_floor
+            print_floor(floor_table, Console(highlight=False, soft_wrap=True,
+                                             width=None if sys.stdout.isatty() else 160))
+        typer.echo(f"wrote {output}/summary.json, steps.jsonl, report.md, junit.xml"
+                   + (", floor.json" if floor_table is not None else ""))
     for line in result.problems:
         typer.echo(f"owmm: {line}", err=True)
     return result.exit_code

@@ -54,8 +54,11 @@ READY_ARM = {"shoulder_pan_joint": 0.0, "shoulder_lift_joint": -0.4, "upperarm_r
 FLOOR_GOAL_TOLERANCE_M = 0.35
 #: Agent steps of a staged pick or place (the paper keeps the first three frames of each).
 MANIP_STAGES = 3
-#: How much higher than the pre-grasp pose the first stage reaches.
-HIGH_APPROACH_M = 0.18
+#: The first stage's arm pose: unfolded low at the robot's side, clear of the head camera's view
+#: of what lies ahead.
+UNFOLD_ARM = {"shoulder_pan_joint": -1.2, "shoulder_lift_joint": 0.4, "upperarm_roll_joint": 0.0,
+              "elbow_flex_joint": 1.6, "forearm_roll_joint": 0.0, "wrist_flex_joint": 1.2,
+              "wrist_roll_joint": 0.0}
 CARRY_ARM = {"shoulder_pan_joint": 1.5, "shoulder_lift_joint": -1.0, "upperarm_roll_joint": 0.0,
              "elbow_flex_joint": 2.25, "forearm_roll_joint": 0.0, "wrist_flex_joint": 0.3,
              "wrist_roll_joint": 0.0}
@@ -638,8 +641,9 @@ class Manipulator:
         at = solve_ik(self.robot, goal)
         if not at.ok:
             return [], at.reason
-        lift = approach_height + (HIGH_APPROACH_M if self._stage == 0 else 0.0)
-        above = solve_ik(self.robot, goal + (0, 0, lift), seeds=[at.positions])
+        if self._stage == 0:
+            return [dict(UNFOLD_ARM)], ""
+        above = solve_ik(self.robot, goal + (0, 0, approach_height), seeds=[at.positions])
         return [above.positions if above.ok else at.positions], ""
 
     def _restart_if(self, action: str) -> None:

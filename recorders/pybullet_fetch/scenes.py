@@ -56,6 +56,12 @@ FRONT_STRIP = 0.38
 Rgba = tuple[float, float, float, float]
 
 
+FLOOR = -1
+"""`ObjectLayout.receptacle` of an object lying on the floor."""
+FLOOR_DISTRACTORS = (1, 4)                  # floor objects per scene: 1 to 3
+FLOOR_DISTRACTOR_CLEARANCE_M = 0.9          # open floor only: no passage narrows
+
+
 def _c(r: float, g: float, b: float, a: float = 1.0) -> Rgba:
     return (r, g, b, a)
 
@@ -570,7 +576,7 @@ class ReceptacleLayout:
 class ObjectLayout:
     key: str
     name: str
-    receptacle: int                             # index into SceneLayout.receptacles
+    receptacle: int                             # index into SceneLayout.receptacles; FLOOR: on the floor
     x: float
     y: float
     yaw: float
@@ -866,8 +872,27 @@ def _try_layout(rng, split: str, seed: int) -> SceneLayout | None:
         (pos,) = _place_objects_on(rng, recs[ri], [spec], taken[ri])
         if pos is not None:
             objects.append(ObjectLayout(spec.key, spec.name, ri, pos[0], pos[1], _u(rng, -math.pi, math.pi)))
-    # robot start: a free cell of the main component
+    # distractors on the way: objects lying on open floor, where the robot drives by them
+    # (only where the floor is wide open, so that no passage closes)
+    clear = grid.clearance()
+    open_rows, open_cols = np.nonzero(main & (clear >= FLOOR_DISTRACTOR_CLEARANCE_M))
+    floor_taken: list[tuple[float, float, float]] = []
+    if open_rows.size:
+        for i in rng.permutation(len(others))[:int(rng.integers(*FLOOR_DISTRACTORS))]:
+            spec = others[int(i)]
+            k = int(rng.integers(open_rows.size))
+            fx, fy = (float(v) for v in grid.cell_to_world(open_rows[k], open_cols[k]))
+            if all(math.hypot(fx - tx, fy - ty) >= 1.0 for tx, ty, _ in floor_taken):
+                floor_taken.append((fx, fy, spec.radius))
+                objects.append(ObjectLayout(spec.key, spec.name, FLOOR, round(fx, 3), round(fy, 3),
+                                            _u(rng, -math.pi, math.pi)))
+    # robot start: a free cell of the main component, clear of the floor objects
     rows, cols = np.nonzero(main & grid.inflated_free(ROBOT_RADIUS + 0.1))
+    if floor_taken and rows.size:
+        xy = grid.cells_to_world(np.stack([rows, cols], 1))
+        keep = np.all([np.hypot(xy[:, 0] - fx, xy[:, 1] - fy) >= ROBOT_RADIUS + 0.3 for fx, fy, _ in floor_taken],
+                      axis=0)
+        rows, cols = rows[keep], cols[keep]
     if rows.size == 0:
         return None
     k = int(rng.integers(rows.size))
@@ -1060,7 +1085,7 @@ class Scene:
             self.surfaces[bid] = Surface(bid, r.name, x0, y0, x1, y1, z)
         for o in lay.objects:
             spec = OBJECTS_BY_KEY[o.key]
-            z_top = self.surfaces[self.receptacle_ids[o.receptacle]].z
+            z_top = 0.0 if o.receptacle == FLOOR else self.surfaces[self.receptacle_ids[o.receptacle]].z
             bid = _build_object(c, spec, o.x, o.y, z_top, o.yaw)
             self.object_ids.append(bid)
             self._add(bid, o.name, o.key, "object")

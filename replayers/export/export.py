@@ -47,6 +47,7 @@ class ExportOptions:
     name: str | None = None
     root: str | None = None
     strict: bool = False
+    shuffle_frames: int | None = None   # seed of the per-sample scene-frame order (training sets)
 
 
 @dataclass(frozen=True)
@@ -96,7 +97,7 @@ def export_sft(inputs: Sequence[str | Path], options: ExportOptions,
         raise ExportError("no episode log to export" + (f" ({len(skipped)} unreadable)" if skipped else ""))
     tick = progress(sum(e.steps for e in wanted)) if progress is not None else (lambda n: None)
     problems = [f"{s.log}: {s.reason}" for s in skipped]
-    with DatasetWriter(o.output, o.name or dataset_name(o.split), o.root) as writer:
+    with DatasetWriter(o.output, o.name or dataset_name(o.split), o.root, o.shuffle_frames) as writer:
         for entry in wanted:
             try:
                 ep, candidates = _read_episode(entry.log, o.rules, tick)

@@ -21,6 +21,7 @@ import numpy as np
 from owmm_logs.agent.types import PromptImage
 from owmm_logs.files import json_line, write_atomic
 from replayers.export.extract import EpisodeInputs, Sample
+from replayers.export.shuffle import shuffle_sample
 from replayers.export.layout import (ANNOTATION, EPISODE_SCHEMA, EPISODES, IMAGES, META, SAMPLE_SCHEMA, SAMPLES,
                                      STATS, DatasetError, image_relpath, sample_id)
 
@@ -45,9 +46,11 @@ def check_output(root: Path) -> None:
 class DatasetWriter:
     """Appends episodes' samples to a dataset folder; `finish` writes stats and meta."""
 
-    def __init__(self, root: Path, name: str, root_prefix: str | None = None) -> None:
+    def __init__(self, root: Path, name: str, root_prefix: str | None = None,
+                 shuffle_seed: int | None = None) -> None:
         check_output(root)
         self.root, self.name, self.root_prefix = root, name, root_prefix
+        self.shuffle_seed = shuffle_seed         # per-sample scene-frame order in annotation.jsonl
         (root / IMAGES).mkdir(parents=True, exist_ok=True)
         self._files: dict[str, IO[bytes]] = {n: open(root / n, "wb") for n in (ANNOTATION, SAMPLES, EPISODES)}
         self.samples = 0
@@ -84,13 +87,17 @@ class DatasetWriter:
         offsets = {n: self._files[n].tell() for n in (ANNOTATION, SAMPLES)}
         for s in samples:
             sid = sample_id(info.episode_id, s.step)
+            images, sizes, text, answer = s.prompt.images, s.sizes, s.prompt.text, s.answer
+            if self.shuffle_seed is not None:
+                mixed = shuffle_sample(images, sizes, text, s.prompt.history, s.ground_truth, self.shuffle_seed, sid)
+                images, sizes, text, answer = mixed.images, mixed.sizes, mixed.text, mixed.answer
             self._files[ANNOTATION].write(json_line({
-                "id": sid, "image": [self._image(img, seen) for img in s.prompt.images],
+                "id": sid, "image": [self._image(img, seen) for img in images],
                 # `height` / `width` lists as the issue names them, and InternVL's own
                 # multi-image names `height_list` / `width_list` (its loader reads these).
-                "height": [h for _, h in s.sizes], "width": [w for w, _ in s.sizes],
-                "width_list": [w for w, _ in s.sizes], "height_list": [h for _, h in s.sizes],
-                "conversations": [{"from": "human", "value": s.prompt.text}, {"from": "gpt", "value": s.answer}],
+                "height": [h for _, h in sizes], "width": [w for w, _ in sizes],
+                "width_list": [w for w, _ in sizes], "height_list": [h for _, h in sizes],
+                "conversations": [{"from": "human", "value": text}, {"from": "gpt", "value": answer}],
             }))
             self._files[SAMPLES].write(json_line({
                 "schema": SAMPLE_SCHEMA, "id": sid, "episode_id": info.episode_id, "step": s.step,
