@@ -37,7 +37,10 @@ def test_annotation_is_internvl_multi_image_chat(dataset: Path) -> None:
     rows = lines(dataset / "annotation.jsonl")
     assert meta == {"owmm_sft_train": {"root": ".", "annotation": "annotation.jsonl", "data_augment": False,
                                        "repeat_time": 1, "length": len(rows)}}
-    assert rows and [r["id"] for r in rows] == sorted(r["id"] for r in rows)  # episode order, then steps
+    def order(sid: str) -> tuple[str, int]:
+        episode, _, step = sid.rpartition(":")
+        return episode, int(step)
+    assert rows and [r["id"] for r in rows] == sorted((r["id"] for r in rows), key=order)  # episodes, then steps
     for r in rows:
         assert set(r) == {"id", "image", "height", "width", "width_list", "height_list", "conversations"}
         assert len(r["image"]) == 9 and r["width_list"] == [160] * 9 and r["height_list"] == [160] * 9
@@ -125,9 +128,11 @@ def test_kept_samples_obey_the_selection_rules(dataset: Path, logs: Path) -> Non
         for k in steps:
             st = all_steps[k]
             gt = st.ground_truth
-            assert st.outcome == "ok"
-            if gt.action != "nav_to_point":                  # searches at phase starts, first frames
+            assert st.outcome in ("ok", "in_progress")
+            if gt.action == "search_scene_frame":            # searches at phase starts
                 assert k == 0 or phases[k - 1] != phases[k]
+            if gt.action in ("pick", "place"):               # the first three frames of each
+                assert k < 3 or any(phases[j] != phases[k] for j in range(k - 3, k))
             assert picked if phases[k] in ("search_source", "nav_source", "pick") else placed
             if gt.box is not None:
                 assert project(gt.point, st.intrinsics, st.camera_pose) is not None

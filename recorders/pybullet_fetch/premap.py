@@ -8,6 +8,11 @@ in which neither receptacle is visible. The 8 are shuffled with a per-episode se
 the episode) and numbered 1…8; the result says which index is the source and which the goal
 frame.
 
+Ground-truth frames are what a robot touring the house sees: taken with the driving head
+from a reachable pose drawn at any distance of `GT_DISTANCE_RANGE` and with the receptacle
+at any bearing within `GT_BEARING_RAD` of the optical axis — not from a framing camera — so
+the receptacle falls anywhere in the frame, and an approach from there takes several hops.
+
 Candidate poses are cells of the occupancy grid that the robot can reach from its start (the
 inflated free space, same connected component). The robot is moved there to render and put
 back afterwards.
@@ -36,7 +41,7 @@ GT_MAX_FRACTION = 0.65
 GT_DISTANCE_RANGE = (2.0, 5.0)     # m from the receptacle surface centre
 GT_BEARING_RAD = 0.6               # the receptacle's bearing off the optical axis, at most
 GT_MIN_OBJECT_FRACTION = 2e-4      # the target object in the source frame (~50 px at 512²)
-GT_TRIES = 10                      # renders per ground-truth frame at most
+GT_TRIES = 20                      # renders per ground-truth frame at most
 
 
 @dataclass(frozen=True)
@@ -94,7 +99,7 @@ class _Pose:
 
 def capture_premap(scene, robot: FetchRobot, camera: HeadCamera, grid: OccupancyGrid,
                    seed: int | None = None, n_random: int = N_RANDOM_FRAMES,
-                   max_renders: int = 48, head_tilt: float = DEFAULT_HEAD["head_tilt_joint"]) -> Premap:
+                   max_renders: int = 64, head_tilt: float = DEFAULT_HEAD["head_tilt_joint"]) -> Premap:
     """Render the episode's scene frames (see the module doc). Deterministic for a seed
     (default: the scene's seed, salted per split). The ground-truth frames are taken with the
     driving head (`head_tilt`), as a touring robot would see the receptacle."""

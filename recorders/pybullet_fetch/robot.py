@@ -66,7 +66,7 @@ TUCKED_ARM = {
 DEFAULT_HEAD = {"head_pan_joint": 0.0, "head_tilt_joint": 0.35}
 #: The range an episode's driving tilt is drawn from (rad, down): how far ahead Fetch looks
 #: while it drives varies between set-ups, and with it where floor and furniture fall in view.
-NAV_TILT_RANGE = (0.25, 0.6)
+NAV_TILT_RANGE = (0.2, 0.75)
 
 
 def driving_head(tilt: float) -> dict[str, float]:
