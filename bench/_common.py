@@ -11,7 +11,7 @@ OUT = Path(__file__).resolve().parent / "out"
 
 def synthetic_log(name: str, steps: int, noise: bool = False, width: int = 512, height: int = 512) -> Path:
     """A seeded synthetic log, generated once and kept in bench/out/."""
-    from owmm_logs.synthetic import SyntheticSpec, write_synthetic_episode
+    from recorders.synthetic import SyntheticSpec, write_synthetic_episode
     path = OUT / f"{name}.mcap"
     if not path.exists():
         OUT.mkdir(parents=True, exist_ok=True)

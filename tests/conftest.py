@@ -15,7 +15,7 @@ SHARED = REPO.parent / "shared"
 
 @pytest.fixture(scope="session")
 def synthetic_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    from owmm_logs.synthetic import SyntheticSpec, write_synthetic_episode
+    from recorders.synthetic import SyntheticSpec, write_synthetic_episode
     path = tmp_path_factory.mktemp("logs") / "synthetic.mcap"
     return write_synthetic_episode(path, SyntheticSpec(episode_id="synth-7", seed=7, steps=8, width=128, height=128))
 
@@ -23,5 +23,5 @@ def synthetic_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def run_owmm(*args: str, cwd: Path | None = None, env: dict[str, str] | None = None,
              timeout: float = 300) -> subprocess.CompletedProcess[str]:
     """Run the real `owmm` console entry point in a subprocess."""
-    return subprocess.run([sys.executable, "-m", "owmm_logs.cli", *args], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "owmm_cli", *args], capture_output=True, text=True,
                           cwd=cwd or REPO, env={**os.environ, **(env or {})}, timeout=timeout)

@@ -10,7 +10,7 @@ from typing import Any
 from owmm_logs import contract, rosmsg
 from owmm_logs.digest import dumps
 from owmm_logs.reader import EpisodeReader
-from owmm_logs.synthetic import SyntheticSpec, write_synthetic_episode
+from recorders.synthetic import SyntheticSpec, write_synthetic_episode
 from owmm_logs.writer import EpisodeWriter
 
 Edit = Callable[[int, str, dict[str, Any]], dict[str, Any]]

@@ -9,7 +9,7 @@ import pytest
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
-from owmm_logs.cli.main import main
+from owmm_cli.main import main
 from tests.conftest import run_owmm
 
 

@@ -12,7 +12,7 @@ import pytest
 
 from owmm_logs import contract, rosmsg
 from owmm_logs.check import check_log
-from owmm_logs.cli.main import main
+from owmm_cli.main import main
 from owmm_logs.digest import sha256_hex
 from owmm_logs.reader import EpisodeReader
 from recorders.rosbag import ConvertOptions, convert

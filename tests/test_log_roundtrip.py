@@ -160,7 +160,7 @@ def test_exception_in_episode_still_closes_the_file(tmp_path: Path) -> None:
 
 
 def test_same_seed_same_bytes(tmp_path: Path) -> None:
-    from owmm_logs.synthetic import SyntheticSpec, write_synthetic_episode
+    from recorders.synthetic import SyntheticSpec, write_synthetic_episode
     spec = SyntheticSpec(seed=11, steps=4, width=64, height=64)
     a = write_synthetic_episode(tmp_path / "a.mcap", spec).read_bytes()
     b = write_synthetic_episode(tmp_path / "b.mcap", spec).read_bytes()

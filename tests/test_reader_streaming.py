@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from owmm_logs.reader import EpisodeReader
-from owmm_logs.synthetic import SyntheticSpec, write_synthetic_episode
+from recorders.synthetic import SyntheticSpec, write_synthetic_episode
 
 
 @pytest.fixture(scope="module")

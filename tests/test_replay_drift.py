@@ -9,7 +9,7 @@ from typing import Any
 import pytest
 
 from owmm_logs import digest
-from owmm_logs.synthetic import SyntheticSpec, write_synthetic_episode
+from recorders.synthetic import SyntheticSpec, write_synthetic_episode
 from replayers.replay import ReplayOptions, replay
 from tests.chat_server import ChatServer, Reply
 from tests.conftest import run_owmm

@@ -101,7 +101,7 @@ def test_in_flight_requests_stay_within_max_inflight(logs: Path, tmp_path: Path)
 
 
 def _start(args: list[str]) -> subprocess.Popen[str]:
-    return subprocess.Popen([sys.executable, "-m", "owmm_logs.cli", *args], cwd=REPO, text=True,
+    return subprocess.Popen([sys.executable, "-m", "owmm_cli", *args], cwd=REPO, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
 
 

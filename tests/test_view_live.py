@@ -56,7 +56,7 @@ def _receive(grpc: int, out: Path) -> None:
 
 def test_serve_web_streams_the_recording_and_the_layout(synthetic_log: Path, tmp_path: Path) -> None:
     web, grpc = _free_port(), _free_port()
-    proc = subprocess.Popen([sys.executable, "-m", "owmm_logs.cli", "view", str(synthetic_log), "--serve-web",
+    proc = subprocess.Popen([sys.executable, "-m", "owmm_cli", "view", str(synthetic_log), "--serve-web",
                              "--web-port", str(web), "--grpc-port", str(grpc)],
                             stdout=subprocess.PIPE, stderr=(tmp_path / "server.err").open("w"), text=True)
     try:
@@ -87,7 +87,7 @@ def test_a_port_in_use_is_one_line_exit_2(synthetic_log: Path) -> None:
         busy.bind(("0.0.0.0", 0))
         busy.listen()
         port = busy.getsockname()[1]
-        proc = subprocess.run([sys.executable, "-m", "owmm_logs.cli", "view", str(synthetic_log), "--serve-web",
+        proc = subprocess.run([sys.executable, "-m", "owmm_cli", "view", str(synthetic_log), "--serve-web",
                                "--web-port", str(_free_port()), "--grpc-port", str(port)],
                               capture_output=True, text=True, timeout=120, check=False)
     assert proc.returncode == 2

@@ -106,7 +106,7 @@ def test_bad_replay_is_one_line_exit_2(case: str, log: Path, run_dir: Path, tmp_
         (tmp_path / "empty" / "replay").mkdir(parents=True)
         target, needle = tmp_path / "empty", "no replay of episode 'synth-7'"
     else:
-        from owmm_logs.synthetic import SyntheticSpec, write_synthetic_episode
+        from recorders.synthetic import SyntheticSpec, write_synthetic_episode
         other = write_synthetic_episode(tmp_path / "other.mcap", SyntheticSpec(episode_id="other-1", seed=3, steps=2,
                                                                               width=64, height=64))
         target, needle = next((run_dir / "replay").glob("*.mcap")), "replays episode 'synth-7', not 'other-1'"

@@ -133,7 +133,7 @@ def test_saving_does_not_load_the_sdks_python_layer(synthetic_log: Path, tmp_pat
     out = tmp_path / "v.rrd"
     code = ("import runpy, sys\n"
             f"sys.argv = ['owmm', 'view', {str(synthetic_log)!r}, '--save', {str(out)!r}]\n"
-            "try:\n    runpy.run_module('owmm_logs.cli', run_name='__main__')\n"
+            "try:\n    runpy.run_module('owmm_cli', run_name='__main__')\n"
             "except SystemExit as e:\n    assert not e.code, e.code\n"
             "print(sorted(m for m in sys.modules if m == 'rerun' or m.startswith('rerun.')))\n")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False)

@@ -107,7 +107,7 @@ def owmm_in_process(capsys: Any, *argv: str) -> tuple[int, str, str]:
     """Run the real `owmm` entry point in this process: (exit code, stdout, stderr)."""
     import pytest
 
-    from owmm_logs.cli.main import main
+    from owmm_cli.main import main
     with pytest.raises(SystemExit) as e:
         main(list(argv))
     out, err = capsys.readouterr()

@@ -9,7 +9,6 @@ from typing import Any, Optional
 
 import typer
 
-from owmm_logs.cli.main import app
 
 
 def _progress(enabled: bool) -> tuple[list[Any], Any]:
@@ -31,7 +30,6 @@ def _progress(enabled: bool) -> tuple[list[Any], Any]:
     return bars, start
 
 
-@app.command("export-sft")
 def export_sft_cmd(
     logs: list[Path] = typer.Argument(..., metavar="LOG_OR_DIR...", help="Episode logs (.mcap) or folders "
                                       "of them (searched recursively).", show_default=False),

@@ -9,7 +9,6 @@ from typing import Any, Optional
 
 import typer
 
-from owmm_logs.cli.main import app
 from owmm_logs.errors import ModelSpecError, OwmmError
 
 
@@ -28,7 +27,6 @@ def parse_model_options(items: list[str]) -> dict[str, Any]:
     return out
 
 
-@app.command("replay")
 def replay_cmd(
     logs: Optional[list[Path]] = typer.Argument(None, help="Episode logs (.mcap) or folders of them.",
                                                 show_default=False),

@@ -7,7 +7,6 @@ from typing import TYPE_CHECKING
 
 import typer
 
-from owmm_logs.cli.main import app
 
 if TYPE_CHECKING:   # rich loads when a table is printed
     from rich.console import Console
@@ -32,7 +31,6 @@ def print_episodic(table: dict, console: Console) -> None:
             console.print(f"  {e['episode_id']}: owmm check found {len(e['check'])} violation(s)")
 
 
-@app.command("record")
 def record_cmd(
     policy: str = typer.Option("oracle", "--policy", help="Model spec driving the robot: oracle, "
                                "openai:BASE_URL[#MODEL], hf:PATH, cassette:DIR."),

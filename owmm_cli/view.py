@@ -9,7 +9,6 @@ from typing import TYPE_CHECKING
 
 import typer
 
-from owmm_logs.cli.main import app
 
 if TYPE_CHECKING:   # replayers.view (and rerun) load only when the command runs
     from replayers.view import Sink, ViewOptions, ViewReport
@@ -28,7 +27,6 @@ HELP = "\n\n".join([
 ])
 
 
-@app.command("view", help=HELP)
 def view_cmd(
     log: Path = typer.Argument(..., help="An episode log (.mcap): recorded, converted from a rosbag, or synthetic."),
     replay: Path | None = typer.Option(

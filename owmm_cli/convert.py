@@ -6,10 +6,10 @@ from pathlib import Path
 
 import typer
 
-from owmm_logs.cli.main import app, print_report
+from owmm_cli.output import print_report
 
 
-_HELP = (
+HELP = (
     "Convert a real robot recording into an episode log that `owmm check`, `replay` and `view` take.\n\n"
     "Each step is one head-camera frame with the nearest depth image, the camera info, the tf tree "
     "interpolated at the image stamp and the nearest joint state. A bag that lacks some contract topics "
@@ -17,7 +17,6 @@ _HELP = (
 )
 
 
-@app.command("convert", help=_HELP)
 def convert_cmd(
     inputs: list[Path] = typer.Argument(..., metavar="INPUT",
                                         help="ROS 1 .bag file(s) of one recording, or a ROS 2 bag directory "
@@ -52,7 +51,7 @@ def convert_cmd(
                                      "tolerance violations, undecodable frames."),
     as_json: bool = typer.Option(False, "--json", help="Print the conversion report as JSON."),
 ) -> int:
-    """Convert bags into one episode log (see _HELP)."""
+    """Convert bags into one episode log (see HELP)."""
     from recorders.rosbag import ConvertOptions, convert
 
     report = convert(list(inputs), output, ConvertOptions(

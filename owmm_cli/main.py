@@ -11,6 +11,7 @@ from typing import Any
 
 import typer
 
+from owmm_cli import convert, demo, export_sft, logs, record, replay, view
 from owmm_logs.errors import OwmmError
 
 app = typer.Typer(
@@ -25,20 +26,24 @@ app = typer.Typer(
 )
 
 
-def _register() -> None:
-    """Import every command module of this package: each registers its commands on `app`.
+def _register(app: typer.Typer) -> None:
+    """Every command of `owmm`, in the order `owmm --help` lists them.
 
     Commands that drive a source or a consumer (record, replay, view …) import it inside
     the command function, so `owmm --help` stays fast and light.
     """
-    import importlib
-    import pkgutil
+    app.command("convert", help=convert.HELP)(convert.convert_cmd)
+    app.command("info")(logs.info_cmd)
+    app.command("check")(logs.check_cmd)
+    app.command("recover")(logs.recover_cmd)
+    app.command("demo")(demo.demo_cmd)
+    app.command("export-sft")(export_sft.export_sft_cmd)
+    app.command("record")(record.record_cmd)
+    app.command("replay")(replay.replay_cmd)
+    app.command("view", help=view.HELP)(view.view_cmd)
 
-    import owmm_logs.cli as pkg
 
-    for mod in sorted(m.name for m in pkgutil.iter_modules(pkg.__path__)):
-        if mod not in ("main", "__main__"):
-            importlib.import_module(f"owmm_logs.cli.{mod}")
+_register(app)
 
 
 def _usage_errors() -> tuple[type[BaseException], ...]:
@@ -59,18 +64,7 @@ def _usage_errors() -> tuple[type[BaseException], ...]:
 _USAGE_ERRORS = _usage_errors()
 
 
-def print_report(report: Any, as_json: bool) -> None:
-    """A command's report: `report.to_json()` as JSON, or its `lines()` as text."""
-    if as_json:
-        import json
-        typer.echo(json.dumps(report.to_json(), indent=2, sort_keys=True))
-    else:
-        for line in report.lines():
-            typer.echo(line)
-
-
 def main(argv: list[str] | None = None) -> None:
-    _register()
     try:
         rv: Any = app(args=argv, standalone_mode=False)
     except typer.Exit as e:

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Any
 
 import typer
 
-from owmm_logs.cli.main import app, print_report
+from owmm_cli.output import print_report
 
 if TYPE_CHECKING:
     from rich.console import Console
@@ -53,7 +53,7 @@ def log_info(path: Path) -> dict[str, Any]:
         }
 
 
-def _print_info(d: dict[str, Any]) -> None:
+def print_info(d: dict[str, Any]) -> None:
     out = _console()
     out.print(f"[bold]{d['path']}[/bold]")
     rows = [("episode", d["episode_id"]), ("task", d["task"]), ("scene", f"{d['scene']} ({d['split']} split, seed {d['seed']})"),
@@ -80,7 +80,6 @@ def _print_info(d: dict[str, Any]) -> None:
             out.print(f"    {k:<32} {metrics[k]}")
 
 
-@app.command("info")
 def info_cmd(log: Path = typer.Argument(..., help="An episode log (.mcap)."),
              as_json: bool = typer.Option(False, "--json", help="Print JSON instead of a table.")) -> int:
     """Show an episode: task, steps, channels with counts and types, duration, size, result."""
@@ -88,11 +87,10 @@ def info_cmd(log: Path = typer.Argument(..., help="An episode log (.mcap)."),
     if as_json:
         typer.echo(json.dumps(d, indent=2, sort_keys=True))
     else:
-        _print_info(d)
+        print_info(d)
     return 0
 
 
-@app.command("check")
 def check_cmd(logs: list[Path] = typer.Argument(..., help="Episode logs (.mcap) to validate."),
               as_json: bool = typer.Option(False, "--json", help="Print JSON results.")) -> int:
     """Validate logs against the episode contract.
@@ -127,7 +125,6 @@ def check_cmd(logs: list[Path] = typer.Argument(..., help="Episode logs (.mcap) 
     return worst
 
 
-@app.command("recover")
 def recover_cmd(log: Path = typer.Argument(..., help="A truncated or footer-less episode log."),
                 output: Path = typer.Option(..., "-o", "--output", help="Where to write the repaired log."),
                 as_json: bool = typer.Option(False, "--json", help="Print the report as JSON.")) -> int:

@@ -6,11 +6,9 @@ from pathlib import Path
 
 import typer
 
-from owmm_logs.cli.logs import _print_info, log_info
-from owmm_logs.cli.main import app
+from owmm_cli.logs import print_info, log_info
 
 
-@app.command("demo")
 def demo_cmd(output: Path = typer.Option(Path("out/demo"), "-o", "--output", help="Folder for the episode log."),
              name: str = typer.Option("demo_episode", help="File name of the log (without .mcap)."),
              seed: int = typer.Option(0, min=0, help="Scene seed: the same seed gives the same file."),
@@ -22,7 +20,7 @@ def demo_cmd(output: Path = typer.Option(Path("out/demo"), "-o", "--output", hel
     print its `owmm info`."""
     path = output / f"{name}.mcap"
     if synthetic:
-        from owmm_logs.synthetic import SyntheticSpec, write_synthetic_episode
+        from recorders.synthetic import SyntheticSpec, write_synthetic_episode
         write_synthetic_episode(path, SyntheticSpec(episode_id=f"{name}-{seed:04d}", seed=seed, steps=steps))
     else:
         from owmm_logs.errors import OwmmError
@@ -31,5 +29,5 @@ def demo_cmd(output: Path = typer.Option(Path("out/demo"), "-o", "--output", hel
         if split not in ("train", "test"):
             raise OwmmError(f"--split must be train or test, not {split!r}")
         record_episode(split, seed, load_model("oracle"), path)
-    _print_info(log_info(path))
+    print_info(log_info(path))
     return 0

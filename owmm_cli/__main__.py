@@ -1,0 +1,3 @@
+from owmm_cli.main import main
+
+main()

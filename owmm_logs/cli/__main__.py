@@ -1,3 +1,0 @@
-from owmm_logs.cli.main import main
-
-main()
