@@ -10,7 +10,7 @@ with ``--big``, 1,300 steps of them (1 GB). Each is timed as the command a
 user types (a fresh process each, Python start-up included); the two commands alternate,
 round after round, so that the machine's drift reaches both alike, and the best round of
 each counts. The 157 MiB log is also timed as a library call in a warm process
-(`replayers.view.export`, start-up excluded) against the same converter runs.
+(`replayers.view.recording`, start-up excluded) against the same converter runs.
 """
 
 from __future__ import annotations

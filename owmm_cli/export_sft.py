@@ -70,8 +70,8 @@ def export_sft_cmd(
     """
     from rich.console import Console
 
-    from replayers.export import ExportOptions, Rules, export_sft
-    from replayers.export.stats import print_tables
+    from replayers.sft import ExportOptions, Rules, export_sft
+    from replayers.sft.stats import print_tables
 
     rules = Rules(all_steps=all_steps, nav_per_phase=nav_per_phase, depth_tolerance_m=depth_tolerance)
     opts = ExportOptions(output=output, split=split, rules=rules, name=name, root=root, strict=strict)

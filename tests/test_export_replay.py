@@ -18,7 +18,7 @@ import pytest
 
 from owmm_logs.vlm import load_model
 from owmm_logs.vlm.base import Model, ModelRequest
-from replayers.export import DatasetEpisode, ExportOptions, Rules, dataset_episodes, export_sft, iter_dataset_steps
+from replayers.sft import DatasetEpisode, ExportOptions, Rules, dataset_episodes, export_sft, iter_dataset_steps
 from replayers.replay import ReplayOptions, replay
 from replayers.replay.step import EpisodeContext, replay_step
 from replayers.replay.summary import summarize

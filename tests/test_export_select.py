@@ -10,9 +10,9 @@ import pytest
 
 from owmm_logs.episode import EpisodeInfo, Step
 from owmm_logs.reader import EpisodeReader
-from replayers.export.export import same_receptacle
-from replayers.export.extract import EpisodeInputs, extract
-from replayers.export.select import Rules, StepFacts, select
+from replayers.sft.logs_to_dataset import same_receptacle
+from replayers.sft.extract import EpisodeInputs, extract
+from replayers.sft.select import Rules, StepFacts, select
 from tests.export_support import expert_logs
 
 S, N, P, L = "search_scene_frame", "nav_to_point", "pick", "place"

@@ -14,8 +14,8 @@ from owmm_logs.agent.types import PromptImage
 from owmm_logs.contract import ACTIONS, RGB, SCENE_IMAGES
 from owmm_logs.digest import sha256_hex
 from owmm_logs.reader import EpisodeReader
-from replayers.export import ExportOptions, Rules, export_sft, iter_dataset_steps
-from replayers.export.select import REASONS
+from replayers.sft import ExportOptions, Rules, export_sft, iter_dataset_steps
+from replayers.sft.select import REASONS
 from tests.conftest import run_owmm
 from tests.export_support import expert_logs, lines, tree_bytes
 

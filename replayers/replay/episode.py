@@ -58,7 +58,7 @@ class EpisodeOutcome:
 def _open(job: EpisodeJob) -> Any:
     """The job's source: an episode log, or an episode of an exported dataset."""
     if job.dataset:
-        from replayers.export.dataset import DatasetEpisode
+        from replayers.sft.dataset import DatasetEpisode
         return DatasetEpisode(job.dataset, job.episode_id)
     return EpisodeReader(job.path or job.log)
 

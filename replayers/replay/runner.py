@@ -263,8 +263,8 @@ def _progress_bar(total: int, enabled: bool) -> tuple[ContextManager[Any], Progr
 
 def _dataset_entries(dataset: Path) -> list[LogEntry]:
     """The episodes of an exported dataset as replay inputs ("DATASET#episode" names them)."""
-    from replayers.export.dataset import dataset_episodes
-    from replayers.export.layout import DatasetError
+    from replayers.sft.dataset import dataset_episodes
+    from replayers.sft.layout import DatasetError
     try:
         return [LogEntry(f"{dataset}#{e.episode_id}", e.episode_id, e.split, e.scene, e.samples)
                 for e in dataset_episodes(dataset)]

@@ -31,7 +31,7 @@ if hasattr(os, "register_at_fork"):
     os.register_at_fork(after_in_child=_bindings.cleanup_if_forked_child)
 
 from replayers.view.blueprint import default_blueprint  # noqa: E402
-from replayers.view.export import ViewOptions, ViewReport, default_output, export  # noqa: E402
+from replayers.view.recording import ViewOptions, ViewReport, default_output, export  # noqa: E402
 from replayers.view.ids import APPLICATION_ID, recording_id_for  # noqa: E402
 from replayers.view.robot import find_urdf  # noqa: E402
 from replayers.view.sinks import FileSink, Sink, SpawnSink, WebSink  # noqa: E402

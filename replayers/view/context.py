@@ -21,7 +21,7 @@ from owmm_logs.episode import EpisodeInfo, SceneFrame, Step
 from owmm_logs.geometry import Intrinsics
 from replayers.view import cdr
 from replayers.view.columns import CHUNK_BYTES, Chunk, ChunkFactory, Series
-from replayers.view.replay import ReplayLog, ReplayStep
+from replayers.view.overlay import ReplayLog, ReplayStep
 
 # Colours, so that a reader learns them once: the logged answer, a replayed model's, the truth.
 LOGGED = (255, 190, 0)

@@ -20,8 +20,8 @@ import numpy as np
 
 from owmm_logs.agent.types import PromptImage
 from owmm_logs.files import json_line, write_atomic
-from replayers.export.extract import EpisodeInputs, Sample
-from replayers.export.layout import (ANNOTATION, EPISODE_SCHEMA, EPISODES, IMAGES, META, SAMPLE_SCHEMA, SAMPLES,
+from replayers.sft.extract import EpisodeInputs, Sample
+from replayers.sft.layout import (ANNOTATION, EPISODE_SCHEMA, EPISODES, IMAGES, META, SAMPLE_SCHEMA, SAMPLES,
                                      STATS, DatasetError, image_relpath, sample_id)
 
 

@@ -33,7 +33,7 @@ from owmm_logs.agent.prompt import fingerprint_of
 from owmm_logs.agent.types import GroundTruth, Prompt, PromptImage
 from owmm_logs.digest import dumps
 from owmm_logs.episode import EpisodeInfo, RawMessage, SceneFrame, Step
-from replayers.export.layout import (ANNOTATION, EPISODE_SCHEMA, EPISODES, IMAGE_TOKEN, SAMPLE_SCHEMA, SAMPLES,
+from replayers.sft.layout import (ANNOTATION, EPISODE_SCHEMA, EPISODES, IMAGE_TOKEN, SAMPLE_SCHEMA, SAMPLES,
                                      DatasetError, require_dataset)
 
 

@@ -31,8 +31,8 @@ from owmm_logs.episode import EpisodeInfo, SceneFrame, Step
 from owmm_logs.errors import ModelError
 from owmm_logs.geometry import Intrinsics
 from owmm_logs.vlm.oracle import OracleModel
-from replayers.export.layout import IMAGE_TOKEN, sample_id
-from replayers.export.select import GOAL_SIDE, NAV, OBJECT_SIDE, StepFacts
+from replayers.sft.layout import IMAGE_TOKEN, sample_id
+from replayers.sft.select import GOAL_SIDE, NAV, OBJECT_SIDE, StepFacts
 
 _ORACLE = OracleModel()
 

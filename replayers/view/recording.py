@@ -25,7 +25,7 @@ from replayers.view.columns import Chunk, ChunkFactory
 from replayers.view.components import any_values, archetype
 from replayers.view.context import Layer, StepView, ViewContext
 from replayers.view.ids import IdSource, recording_id_for
-from replayers.view.replay import load_replay
+from replayers.view.overlay import load_replay
 from replayers.view.robot import RobotLayer, find_urdf
 from replayers.view.scalars import ScalarsLayer
 from replayers.view.scene import SceneLayer

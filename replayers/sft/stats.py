@@ -12,8 +12,8 @@ from collections.abc import Mapping
 from typing import Any
 
 from owmm_logs.contract import ACTIONS
-from replayers.export.layout import STATS_SCHEMA
-from replayers.export.select import REASONS
+from replayers.sft.layout import STATS_SCHEMA
+from replayers.sft.select import REASONS
 
 NO_LABEL = "no_label"
 """The action column of steps without ground truth."""

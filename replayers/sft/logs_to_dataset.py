@@ -3,7 +3,7 @@
 Logs are found and opened once up front (their header and metadata only), put in
 episode-id order and filtered by split; then each is streamed step by step, its steps
 turned into candidates (`extract`), selected (`select`) and its samples appended to the
-dataset (`writer`). One episode is in memory at a time, and nothing in the output depends
+dataset (`dataset_writer`). One episode is in memory at a time, and nothing in the output depends
 on the machine, the clock or the order of the command line — the same logs give the
 same bytes.
 
@@ -21,11 +21,11 @@ from typing import Any
 from owmm_logs.episode import EpisodeInfo
 from owmm_logs.errors import LogError, OwmmError
 from owmm_logs.reader import EpisodeReader
-from replayers.export.extract import Candidate, EpisodeInputs, extract
-from replayers.export.layout import dataset_name
-from replayers.export.select import Rules, select
-from replayers.export.stats import ExportStats
-from replayers.export.writer import DatasetWriter, check_output
+from replayers.sft.extract import Candidate, EpisodeInputs, extract
+from replayers.sft.layout import dataset_name
+from replayers.sft.select import Rules, select
+from replayers.sft.stats import ExportStats
+from replayers.sft.dataset_writer import DatasetWriter, check_output
 from replayers.replay.inputs import discover_logs, probe_logs
 
 Tick = Callable[[int], None]
