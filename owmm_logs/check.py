@@ -10,15 +10,28 @@ import json
 import os
 from collections import defaultdict
 from dataclasses import dataclass
+from collections.abc import Callable
 from typing import Any
 
-from mcap_ros2._dynamic import generate_dynamic
+from mcap.records import Schema
+from mcap.well_known import MessageEncoding, SchemaEncoding
+from mcap_ros2.decoder import DecoderFactory
 
 from owmm_logs import contract, rosmsg
 from owmm_logs.digest import is_sha256_hex, sha256_hex
 from owmm_logs.reader import EpisodeReader
 
 _MAX_PER_CODE = 20  # a broken file should not print a million lines
+
+
+def ros2msg_decoder(name: str, definition: str) -> Callable[[bytes], Any]:
+    """mcap_ros2's decoder of the ros2msg `definition` of type `name`, as third-party tools
+    decode our files; raises when the definition does not parse."""
+    schema = Schema(id=0, name=name, encoding=SchemaEncoding.ROS2, data=definition.encode("utf-8"))
+    decoder = DecoderFactory().decoder_for(MessageEncoding.CDR, schema)
+    if decoder is None:  # pragma: no cover - a CDR message with a ros2msg schema always has one
+        raise ValueError(f"mcap_ros2 has no decoder for {name}")
+    return decoder
 
 
 @dataclass(frozen=True)
@@ -93,7 +106,7 @@ def _check(r: EpisodeReader) -> list[Violation]:
                             f"(no section for {', '.join(missing)})")
         else:
             try:
-                generate_dynamic(schema.name, text)
+                ros2msg_decoder(schema.name, text)
             except Exception as e:  # noqa: BLE001 - any failure means an unusable definition
                 v.add("schema", f"{ch.topic}: schema {schema.name} is not a valid ros2msg definition ({e})"[:200])
 
@@ -265,7 +278,7 @@ def _check_foreign(v: _Collector, r: EpisodeReader, channels: list[Any]) -> None
     for ch in channels:
         schema = s.schemas.get(ch.schema_id)
         try:
-            decoders[ch.topic] = generate_dynamic(schema.name, schema.data.decode())[schema.name]
+            decoders[ch.topic] = ros2msg_decoder(schema.name, schema.data.decode())
         except Exception:  # noqa: BLE001 - already reported with the channel checks
             pass
     for msg in r.iter_raw():
