@@ -90,7 +90,7 @@ def baseline_serialising(msgs: list[tuple[str, int, object, str]]) -> int:
         if cid is None:
             sid = w.register_schema(typename, "ros2msg", rosmsg.message_definition(typename).encode())
             cid = channels[topic] = w.register_channel(topic, "cdr", sid)
-        w.add_message(cid, t, rosmsg.TYPESTORE.serialize_cdr(msg, typename), t)
+        w.add_message(cid, t, rosmsg.typestore().serialize_cdr(msg, typename), t)
     w.finish()
     return buf.tell()
 

@@ -17,7 +17,7 @@ import numpy as np
 from owmm_logs import __version__, contract, rosmsg
 from owmm_logs.agent.types import GroundTruth
 from owmm_logs.digest import dumps, sha256_hex
-from owmm_logs.errors import CorruptLogError
+from owmm_logs.errors import CorruptLogError, MessageDecodeError
 from owmm_logs.geometry import Intrinsics
 from owmm_logs.images import decode_image  # noqa: F401  (part of this module's API)
 from owmm_logs.tf import TfBuffer
@@ -207,7 +207,7 @@ class Step:
             if m.topic in (contract.TF, contract.TF_STATIC):
                 try:
                     poses = rosmsg.tf_poses(m.data)
-                except rosmsg.MessageDecodeError as e:
+                except MessageDecodeError as e:
                     raise self._damaged(m, e) from None
                 static = m.topic == contract.TF_STATIC
                 for stamp, parent, child, pose in poses:

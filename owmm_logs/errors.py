@@ -52,6 +52,32 @@ class WriterError(OwmmError):
     """The writer was used against the contract (steps out of order, time going back…)."""
 
 
+# --- the message layer ---------------------------------------------------------
+class CdrError(OwmmError, ValueError):
+    """CDR bytes end early, or hold more than their type: `problem` says which, `offset`
+    is the reader's position in the message when it found out."""
+
+    def __init__(self, problem: str, offset: int) -> None:
+        self.problem = problem
+        self.offset = offset
+        super().__init__(problem)
+
+    def __reduce__(self) -> tuple[type, tuple[str, int]]:
+        return type(self), (self.problem, self.offset)
+
+
+class MessageDecodeError(OwmmError, ValueError):
+    """A message's bytes are not a valid CDR message of `typename`; `problem` says why."""
+
+    def __init__(self, typename: str, problem: str) -> None:
+        self.typename = typename
+        self.problem = problem
+        super().__init__(f"{typename}: {problem}")
+
+    def __reduce__(self) -> tuple[type, tuple[str, str]]:
+        return type(self), (self.typename, self.problem)
+
+
 # --- the model layer ---------------------------------------------------------
 class ModelError(OwmmError):
     """A model backend failed to answer (after its retries)."""

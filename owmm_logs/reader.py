@@ -23,7 +23,7 @@ from mcap.records import Channel, Chunk
 
 from owmm_logs import contract, rosmsg
 from owmm_logs.episode import EpisodeInfo, RawMessage, SceneFrame, Step
-from owmm_logs.errors import (CorruptLogError, LogNotFoundError, NotAnMcapError,
+from owmm_logs.errors import (CorruptLogError, LogNotFoundError, MessageDecodeError, NotAnMcapError,
                               NotRos2ProfileError, StepIndexError, TruncatedLogError)
 from owmm_logs.mcap_chunks import ChunkMessage, chunk_messages
 from owmm_logs.tf import TfBuffer
@@ -238,7 +238,7 @@ class EpisodeReader:
                         self.static_tf.add_pose(stamp, parent, child, pose, static=True)
                     continue
                 msg = rosmsg.deserialize(m.data, contract.TOPICS[ch.topic].type)
-            except rosmsg.MessageDecodeError as e:
+            except MessageDecodeError as e:
                 raise self._corrupt(f"{ch.topic} at {m.log_time} ns does not decode", e) from None
             if ch.topic == contract.SCENE_IMAGES:
                 idx = contract.scene_frame_index(msg.header.frame_id)

@@ -1,9 +1,10 @@
-"""ROS 2 message types of the contract: definitions, CDR (de)serialisation, builders.
+"""ROS 2 message types of the contract through the rosbags type store: definitions,
+serialisation, builders, and decoding with the hand decoders of `owmm_logs.cdr` first.
 
 Built on the rosbags type store (ROS 2 Humble definitions), so that the bytes we write
 are the bytes `ros2 bag`, rosbags and mcap_ros2 expect, and the schema text is the full
-concatenated `ros2msg` definition rosbag2 writes. Reading decodes the common types
-directly (`cdr_decode`); the store loads on first need.
+concatenated `ros2msg` definition rosbag2 writes. Reading decodes the contract's types
+directly (`cdr`); the store loads on first need.
 """
 
 from __future__ import annotations
@@ -15,32 +16,28 @@ from typing import Any
 
 import numpy as np
 
-from owmm_logs import cdr_decode
+from owmm_logs import cdr
+from owmm_logs.errors import MessageDecodeError
 from owmm_logs.geometry import Intrinsics, Transform, matrix_to_quat
-
-_TYPES = {("GTransform" if name == "Transform" else name): cls.__msgtype__ for name, cls in cdr_decode.T.items()}
-"""The message classes of the contract (module attributes: ``rosmsg.Header`` …)."""
 
 
 @lru_cache(maxsize=1)
 def typestore() -> Any:
     """The rosbags ROS 2 Humble type store, loaded on first use: importing it costs a tenth
-    of a second, and reading a log mostly does without it (`cdr_decode`)."""
+    of a second, and reading a log mostly does without it (`cdr`)."""
     from rosbags.typesys import Stores, get_typestore
     return get_typestore(Stores.ROS2_HUMBLE)
 
 
 @lru_cache(maxsize=None)
-def _cls(name: str) -> Any:
-    return typestore().types[_TYPES[name]]
+def store_class(typename: str) -> Any:
+    """The type store's message class of `typename` (``sensor_msgs/msg/CameraInfo`` …)."""
+    return typestore().types[typename]
 
 
-def __getattr__(name: str) -> Any:
-    if name == "TYPESTORE":
-        return typestore()
-    if name in _TYPES:
-        return _cls(name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+def _new(cls: type, **fields: Any) -> Any:
+    """A type-store message of the type of `cls` (a `cdr` message class), from its fields."""
+    return store_class(cls.__msgtype__)(**fields)  # type: ignore[attr-defined]
 
 
 _F64 = np.float64
@@ -58,27 +55,13 @@ def serialize(msg: Any, typename: str) -> memoryview:
     return typestore().serialize_cdr(msg, typename)
 
 
-_CDR_LE = b"\x00\x01\x00\x00"
-
-
-def serialize_string(text: str) -> bytes:
-    """CDR of std_msgs/msg/String, byte-identical to the type store's, without building a
-    message object: the agent topics carry several of these per step."""
-    raw = text.encode("utf-8")
-    return _CDR_LE + (len(raw) + 1).to_bytes(4, "little") + raw + b"\x00"
-
-
-class MessageDecodeError(ValueError):
-    """A message's bytes are not a valid CDR message of its type."""
-
-
 def deserialize(data: bytes | memoryview, typename: str) -> Any:
-    """The message in `data` (CDR): the contract's common types through `cdr_decode`,
-    everything else through the type store. MessageDecodeError when it does not decode."""
+    """The message in `data` (CDR): the contract's types through `cdr`, everything else
+    through the type store. MessageDecodeError when it does not decode."""
     try:
-        msg = cdr_decode.decode(data, typename)
-    except (ValueError, IndexError, struct.error, UnicodeDecodeError) as e:
-        raise MessageDecodeError(f"{typename}: {e}") from e
+        msg = cdr.decode(data, typename)
+    except cdr.DECODE_ERRORS as e:
+        raise MessageDecodeError(typename, str(e)) from e
     if msg is not None:
         return msg
     store = typestore()
@@ -86,13 +69,13 @@ def deserialize(data: bytes | memoryview, typename: str) -> Any:
     try:
         return store.deserialize_cdr(bytes(data), typename)
     except (SerdeError, ValueError, IndexError, struct.error) as e:
-        raise MessageDecodeError(f"{typename}: {e}") from e
+        raise MessageDecodeError(typename, str(e)) from e
 
 
 # --- time -------------------------------------------------------------------
 def to_time(stamp_ns: int) -> Any:
     sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
-    return _cls("Time")(sec=sec, nanosec=nsec)
+    return _new(cdr.Time, sec=sec, nanosec=nsec)
 
 
 def from_time(t: Any) -> int:
@@ -100,17 +83,17 @@ def from_time(t: Any) -> int:
 
 
 def header(stamp_ns: int, frame_id: str) -> Any:
-    return _cls("Header")(stamp=to_time(stamp_ns), frame_id=frame_id)
+    return _new(cdr.Header, stamp=to_time(stamp_ns), frame_id=frame_id)
 
 
 # --- builders ---------------------------------------------------------------
 def string(text: str) -> Any:
-    return _cls("String")(data=text)
+    return _new(cdr.String, data=text)
 
 
 def compressed_image(stamp_ns: int, frame_id: str, fmt: str, data: bytes) -> Any:
-    return _cls("CompressedImage")(header=header(stamp_ns, frame_id), format=fmt,
-                           data=np.frombuffer(data, dtype=np.uint8))
+    return _new(cdr.CompressedImage, header=header(stamp_ns, frame_id), format=fmt,
+                data=np.frombuffer(data, dtype=np.uint8))
 
 
 def depth_image(stamp_ns: int, frame_id: str, depth: np.ndarray) -> Any:
@@ -123,26 +106,19 @@ def depth_image(stamp_ns: int, frame_id: str, depth: np.ndarray) -> Any:
         encoding, arr = "32FC1", depth.astype(np.float32, copy=False)
     arr = np.ascontiguousarray(arr)
     h, w = arr.shape
-    return _cls("Image")(header=header(stamp_ns, frame_id), height=h, width=w, encoding=encoding,
-                 is_bigendian=0, step=w * arr.itemsize,
-                 data=arr.view(np.uint8).reshape(-1))
-
-
-def raw_image(stamp_ns: int, frame_id: str, pixels: np.ndarray, encoding: str) -> Any:
-    arr = np.ascontiguousarray(pixels)
-    h, w = arr.shape[:2]
-    return _cls("Image")(header=header(stamp_ns, frame_id), height=h, width=w, encoding=encoding,
-                 is_bigendian=0, step=arr.nbytes // h, data=arr.view(np.uint8).reshape(-1))
+    return _new(cdr.Image, header=header(stamp_ns, frame_id), height=h, width=w, encoding=encoding,
+                is_bigendian=0, step=w * arr.itemsize, data=arr.view(np.uint8).reshape(-1))
 
 
 def camera_info(stamp_ns: int, frame_id: str, k: Intrinsics) -> Any:
     p = np.array([k.fx, 0.0, k.cx, 0.0, 0.0, k.fy, k.cy, 0.0, 0.0, 0.0, 1.0, 0.0], dtype=_F64)
-    return _cls("CameraInfo")(
+    return _new(
+        cdr.CameraInfo,
         header=header(stamp_ns, frame_id), height=k.height, width=k.width,
         distortion_model="plumb_bob", d=np.zeros(5, dtype=_F64),
         k=np.array(k.k, dtype=_F64), r=np.eye(3, dtype=_F64).reshape(-1), p=p,
         binning_x=0, binning_y=0,
-        roi=_cls("RegionOfInterest")(x_offset=0, y_offset=0, height=0, width=0, do_rectify=False))
+        roi=_new(cdr.RegionOfInterest, x_offset=0, y_offset=0, height=0, width=0, do_rectify=False))
 
 
 def intrinsics_of(info: Any) -> Intrinsics:
@@ -153,13 +129,15 @@ def intrinsics_of(info: Any) -> Intrinsics:
 def _g_transform(m: np.ndarray) -> Any:
     x, y, z, w = matrix_to_quat(m)
     tx, ty, tz = m[:3, 3].tolist()
-    return _cls("GTransform")(translation=_cls("Vector3")(x=tx, y=ty, z=tz), rotation=_cls("Quaternion")(x=x, y=y, z=z, w=w))
+    return _new(cdr.Transform, translation=_new(cdr.Vector3, x=tx, y=ty, z=tz),
+                rotation=_new(cdr.Quaternion, x=x, y=y, z=z, w=w))
 
 
 def pose_msg(m: np.ndarray) -> Any:
     x, y, z, w = matrix_to_quat(m)
     tx, ty, tz = m[:3, 3].tolist()
-    return _cls("Pose")(position=_cls("Point")(x=tx, y=ty, z=tz), orientation=_cls("Quaternion")(x=x, y=y, z=z, w=w))
+    return _new(cdr.Pose, position=_new(cdr.Point, x=tx, y=ty, z=tz),
+                orientation=_new(cdr.Quaternion, x=x, y=y, z=z, w=w))
 
 
 def matrix_of_pose(p: Any) -> np.ndarray:
@@ -169,9 +147,9 @@ def matrix_of_pose(p: Any) -> np.ndarray:
 
 
 def tf_message(stamp_ns: int, transforms: Iterable[Transform]) -> Any:
-    return _cls("TFMessage")(transforms=[
-        _cls("TransformStamped")(header=header(stamp_ns, tr.parent), child_frame_id=tr.child,
-                         transform=_g_transform(tr.matrix))
+    return _new(cdr.TFMessage, transforms=[
+        _new(cdr.TransformStamped, header=header(stamp_ns, tr.parent), child_frame_id=tr.child,
+             transform=_g_transform(tr.matrix))
         for tr in transforms])
 
 
@@ -179,9 +157,9 @@ def tf_poses(data: bytes | memoryview) -> list[tuple[int, str, str, tuple[float,
     """The transforms of a TFMessage's CDR bytes as (stamp ns, parent, child, (tx, ty, tz,
     qx, qy, qz, qw)); MessageDecodeError when they do not decode."""
     try:
-        out = cdr_decode.tf_poses(data)
-    except (ValueError, IndexError, struct.error, UnicodeDecodeError) as e:
-        raise MessageDecodeError(f"tf2_msgs/msg/TFMessage: {e}") from e
+        out = cdr.tf_poses(data)
+    except cdr.DECODE_ERRORS as e:
+        raise MessageDecodeError(cdr.TFMessage.__msgtype__, str(e)) from e
     if out is None:
         msg = deserialize(data, "tf2_msgs/msg/TFMessage")
         out = [(from_time(ts.header.stamp), ts.header.frame_id, ts.child_frame_id,
@@ -192,12 +170,12 @@ def tf_poses(data: bytes | memoryview) -> list[tuple[int, str, str, tuple[float,
 
 
 def pose_stamped(stamp_ns: int, frame_id: str, m: np.ndarray) -> Any:
-    return _cls("PoseStamped")(header=header(stamp_ns, frame_id), pose=pose_msg(m))
+    return _new(cdr.PoseStamped, header=header(stamp_ns, frame_id), pose=pose_msg(m))
 
 
 def point_stamped(stamp_ns: int, frame_id: str, xyz: Sequence[float]) -> Any:
-    return _cls("PointStamped")(header=header(stamp_ns, frame_id),
-                        point=_cls("Point")(x=float(xyz[0]), y=float(xyz[1]), z=float(xyz[2])))
+    return _new(cdr.PointStamped, header=header(stamp_ns, frame_id),
+                point=_new(cdr.Point, x=float(xyz[0]), y=float(xyz[1]), z=float(xyz[2])))
 
 
 def joint_state(stamp_ns: int, names: Sequence[str], positions: Sequence[float],
@@ -205,13 +183,13 @@ def joint_state(stamp_ns: int, names: Sequence[str], positions: Sequence[float],
                 efforts: Sequence[float] | None = None) -> Any:
     def arr(v: Sequence[float] | None) -> np.ndarray:
         return np.asarray(v if v is not None else [], dtype=_F64)
-    return _cls("JointState")(header=header(stamp_ns, ""), name=list(names), position=arr(positions),
-                      velocity=arr(velocities), effort=arr(efforts))
+    return _new(cdr.JointState, header=header(stamp_ns, ""), name=list(names), position=arr(positions),
+                velocity=arr(velocities), effort=arr(efforts))
 
 
 def path_msg(stamp_ns: int, frame_id: str, poses: Sequence[np.ndarray]) -> Any:
     h = header(stamp_ns, frame_id)   # one header shared by the poses: same stamp and frame
-    return _cls("Path")(header=h, poses=[_cls("PoseStamped")(header=h, pose=pose_msg(m)) for m in poses])
+    return _new(cdr.Path, header=h, poses=[_new(cdr.PoseStamped, header=h, pose=pose_msg(m)) for m in poses])
 
 
 def joint_trajectory(stamp_ns: int, joint_names: Sequence[str],
@@ -219,11 +197,12 @@ def joint_trajectory(stamp_ns: int, joint_names: Sequence[str],
     pts = []
     for t, q in points:
         sec, nsec = divmod(int(round(float(t) * 1e9)), 1_000_000_000)
-        pts.append(_cls("JointTrajectoryPoint")(
+        pts.append(_new(
+            cdr.JointTrajectoryPoint,
             positions=np.asarray(q, dtype=_F64), velocities=np.zeros(0, dtype=_F64),
             accelerations=np.zeros(0, dtype=_F64), effort=np.zeros(0, dtype=_F64),
-            time_from_start=_cls("Duration")(sec=sec, nanosec=nsec)))
-    return _cls("JointTrajectory")(header=header(stamp_ns, frame_id), joint_names=list(joint_names), points=pts)
+            time_from_start=_new(cdr.Duration, sec=sec, nanosec=nsec)))
+    return _new(cdr.JointTrajectory, header=header(stamp_ns, frame_id), joint_names=list(joint_names), points=pts)
 
 
 def occupancy_grid(stamp_ns: int, frame_id: str, resolution: float, origin: np.ndarray,
@@ -232,10 +211,9 @@ def occupancy_grid(stamp_ns: int, frame_id: str, resolution: float, origin: np.n
     row 0 at the origin's y; `origin` the 4×4 pose of cell (0, 0)'s corner in `frame_id`."""
     grid = np.ascontiguousarray(data, dtype=np.int8)
     rows, cols = grid.shape
-    return _cls("OccupancyGrid")(header=header(stamp_ns, frame_id),
-                         info=_cls("MapMetaData")(map_load_time=to_time(stamp_ns), resolution=float(resolution),
-                                          width=int(cols), height=int(rows), origin=pose_msg(origin)),
-                         data=grid.reshape(-1))
+    info = _new(cdr.MapMetaData, map_load_time=to_time(stamp_ns), resolution=float(resolution),
+                width=int(cols), height=int(rows), origin=pose_msg(origin))
+    return _new(cdr.OccupancyGrid, header=header(stamp_ns, frame_id), info=info, data=grid.reshape(-1))
 
 
 def stamp_of(msg: Any) -> int | None:

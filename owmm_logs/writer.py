@@ -21,7 +21,7 @@ from typing import IO, Any
 import numpy as np
 from mcap.writer import CompressionType, Writer
 
-from owmm_logs import __version__, cdr_fast, contract, rosmsg
+from owmm_logs import __version__, cdr, contract, rosmsg
 from owmm_logs.digest import dumps
 from owmm_logs.episode import EpisodeInfo
 from owmm_logs.errors import WriterError
@@ -141,11 +141,11 @@ class EpisodeWriter:
         if isinstance(msg, str):          # std_msgs/String payloads pass as plain text
             if typename != "std_msgs/msg/String":
                 raise WriterError(f"{topic} is {typename}, not std_msgs/msg/String")
-            data: bytes | memoryview = rosmsg.serialize_string(msg)
-        elif isinstance(msg, bytes):      # already CDR (the high-rate types, see cdr_fast)
+            data: bytes | memoryview = cdr.encode_string(msg)
+        elif isinstance(msg, bytes):      # already CDR (the high-rate types, see cdr)
             data = msg
         else:
-            data = rosmsg.TYPESTORE.serialize_cdr(msg, typename)
+            data = rosmsg.typestore().serialize_cdr(msg, typename)
         if stamp_ns < 0:
             raise WriterError(f"{topic}: negative stamp {stamp_ns}")
         self._seq += 1
@@ -328,11 +328,11 @@ class StepWriter:
         self._put(contract.CAMERA_INFO, stamp_ns, rosmsg.camera_info(stamp_ns, frame_id, intrinsics))
 
     def tf(self, stamp_ns: int, transforms: Sequence[Transform]) -> None:
-        self._put(contract.TF, stamp_ns, cdr_fast.tf_message(stamp_ns, transforms))
+        self._put(contract.TF, stamp_ns, cdr.encode_tf_message(stamp_ns, transforms))
 
     def joint_state(self, stamp_ns: int, names: Sequence[str], positions: Sequence[float],
                     velocities: Sequence[float] | None = None) -> None:
-        self._put(contract.JOINT_STATES, stamp_ns, cdr_fast.joint_state(stamp_ns, names, positions, velocities))
+        self._put(contract.JOINT_STATES, stamp_ns, cdr.encode_joint_state(stamp_ns, names, positions, velocities))
 
     # --- the agent ------------------------------------------------------------
     def request(self, stamp_ns: int, record: dict[str, Any]) -> None:

@@ -7,11 +7,11 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from owmm_logs import contract, rosmsg
+from owmm_logs import cdr, contract, rosmsg
 from owmm_logs.digest import dumps
 from owmm_logs.reader import EpisodeReader
-from recorders.synthetic import SyntheticSpec, write_synthetic_episode
 from owmm_logs.writer import EpisodeWriter
+from recorders.synthetic import SyntheticSpec, write_synthetic_episode
 
 Edit = Callable[[int, str, dict[str, Any]], dict[str, Any]]
 
@@ -45,7 +45,7 @@ def rewrite_log(src: Path, dst: Path, edit: Edit) -> Path:
             data = m.data
             if m.topic in (contract.REQUEST, contract.ACTION, contract.STEP):
                 rec = json.loads(rosmsg.deserialize(data, "std_msgs/msg/String").data)
-                data = bytes(rosmsg.serialize_string(dumps(edit(step, m.topic, rec))))
+                data = bytes(cdr.encode_string(dumps(edit(step, m.topic, rec))))
             buf.append((m.topic, m.log_time, data))
             if m.topic == contract.STEP:
                 rec = json.loads(rosmsg.deserialize(m.data, "std_msgs/msg/String").data)

@@ -1,4 +1,5 @@
-"""The direct CDR decoders give what the type store gives, field by field."""
+"""The hand CDR codec (`owmm_logs.cdr`) against the rosbags type store: the decoders give
+what the store gives, field by field, and the encoders write the store's bytes."""
 
 from __future__ import annotations
 
@@ -12,7 +13,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from owmm_logs import cdr_decode, rosmsg
+from owmm_logs import cdr, rosmsg
+from owmm_logs.errors import CdrError, MessageDecodeError, OwmmError
 from owmm_logs.geometry import Intrinsics, Transform, make_transform
 
 names = st.text(alphabet=st.characters(blacklist_categories=("Cs",), blacklist_characters="\x00"), max_size=12)
@@ -46,7 +48,7 @@ def assert_same(ref: Any, ours: Any, where: str = "msg") -> None:
 
 def roundtrip(msg: Any, typename: str) -> None:
     data = bytes(rosmsg.serialize(msg, typename))
-    assert_same(rosmsg.typestore().deserialize_cdr(data, typename), cdr_decode.decode(data, typename))
+    assert_same(rosmsg.typestore().deserialize_cdr(data, typename), cdr.decode(data, typename))
     assert_same(rosmsg.typestore().deserialize_cdr(data, typename), rosmsg.deserialize(data, typename))
 
 
@@ -62,7 +64,7 @@ def test_tf_message(stamp: int, edges: list) -> None:
                   ts.transform.rotation.x, ts.transform.rotation.y, ts.transform.rotation.z, ts.transform.rotation.w))
                 for ts in ref.transforms]
     assert rosmsg.tf_poses(data) == expected                      # the direct path
-    with pytest.raises(rosmsg.MessageDecodeError):
+    with pytest.raises(MessageDecodeError):
         rosmsg.tf_poses(data + bytes(8))
 
 
@@ -77,7 +79,7 @@ def test_joint_state(stamp: int, joints: list, with_vel: bool) -> None:
 @given(text=st.text(alphabet=st.characters(blacklist_categories=("Cs",), blacklist_characters="\x00"), max_size=300))
 def test_string(text: str) -> None:
     roundtrip(rosmsg.string(text), "std_msgs/msg/String")
-    assert rosmsg.deserialize(rosmsg.serialize_string(text), "std_msgs/msg/String").data == text
+    assert rosmsg.deserialize(cdr.encode_string(text), "std_msgs/msg/String").data == text
 
 
 @settings(max_examples=40, deadline=None)
@@ -124,30 +126,84 @@ def test_occupancy_grid(stamp: int, res: float, rows: int, cols: int, t: tuple, 
 def test_a_truncated_message_raises(cut: int) -> None:
     data = bytes(rosmsg.serialize(rosmsg.joint_state(5, ["a", "b"], [1.0, 2.0]), "sensor_msgs/msg/JointState"))
     with pytest.raises((ValueError, IndexError, struct.error)):
-        cdr_decode.decode(data[:-cut], "sensor_msgs/msg/JointState")
+        cdr.decode(data[:-cut], "sensor_msgs/msg/JointState")
 
 
 def test_another_types_body_or_left_over_bytes_are_errors_as_in_the_type_store() -> None:
     pose = bytes(rosmsg.serialize(rosmsg.pose_stamped(5, "map", np.eye(4)), "geometry_msgs/msg/PoseStamped"))
     js = bytes(rosmsg.serialize(rosmsg.joint_state(5, ["a"], [1.0]), "sensor_msgs/msg/JointState"))
     for data, typename in ((pose, "geometry_msgs/msg/PointStamped"), (js + bytes(12), "sensor_msgs/msg/JointState")):
-        with pytest.raises(ValueError):
-            cdr_decode.decode(data, typename)
-        with pytest.raises(rosmsg.MessageDecodeError):
+        with pytest.raises(CdrError, match="bytes left over|bad string|runs past") as info:
+            cdr.decode(data, typename)
+        assert 4 <= info.value.offset <= len(data)
+        with pytest.raises(MessageDecodeError):
             rosmsg.deserialize(data, typename)
         with pytest.raises(Exception, match="size mismatch|deserialize"):      # the type store agrees
             rosmsg.typestore().deserialize_cdr(data, typename)
-    assert cdr_decode.decode(js + bytes(3), "sensor_msgs/msg/JointState") is not None   # end padding
+    assert cdr.decode(js + bytes(3), "sensor_msgs/msg/JointState") is not None   # end padding
 
 
 def test_damage_through_the_type_store_is_a_decode_error_too() -> None:
     data = bytes(rosmsg.serialize(rosmsg.header(5, "map"), "std_msgs/msg/Header"))   # no direct decoder
     assert rosmsg.deserialize(data, "std_msgs/msg/Header").frame_id == "map"
-    with pytest.raises(rosmsg.MessageDecodeError):
+    with pytest.raises(MessageDecodeError):
         rosmsg.deserialize(data[:-3], "std_msgs/msg/Header")
 
 
 def test_other_types_and_big_endian_go_to_the_type_store() -> None:
     data = bytes(rosmsg.serialize(rosmsg.string("hi"), "std_msgs/msg/String"))
-    assert cdr_decode.decode(data, "std_msgs/msg/Header") is None
-    assert cdr_decode.decode(b"\x00\x00" + data[2:], "std_msgs/msg/String") is None
+    assert cdr.decode(data, "std_msgs/msg/Header") is None
+    assert cdr.decode(b"\x00\x00" + data[2:], "std_msgs/msg/String") is None
+
+
+def test_decode_errors_carry_the_type_and_the_problem() -> None:
+    data = bytes(rosmsg.serialize(rosmsg.joint_state(5, ["a"], [1.0]), "sensor_msgs/msg/JointState")) + bytes(12)
+    with pytest.raises(MessageDecodeError) as info:
+        rosmsg.deserialize(data, "sensor_msgs/msg/JointState")
+    err = info.value
+    assert isinstance(err, OwmmError) and err.exit_code == 2
+    assert err.typename == "sensor_msgs/msg/JointState" and err.problem == "12 bytes left over after a " \
+        "sensor_msgs/msg/JointState"
+    assert str(err) == f"{err.typename}: {err.problem}"
+    import pickle
+    again = pickle.loads(pickle.dumps(err))
+    assert (type(again), again.typename, again.problem) == (MessageDecodeError, err.typename, err.problem)
+
+
+def test_the_message_classes_are_the_type_stores_types() -> None:
+    for cls in cdr.MESSAGE_CLASSES:
+        store = rosmsg.store_class(cls.__msgtype__)
+        assert cls.__name__ == cls.__msgtype__.rsplit("/", 1)[-1]
+        assert cls._fields == tuple(f.name for f in dataclasses.fields(store) if f.name != "__msgtype__"), \
+            cls.__msgtype__
+    assert set(cdr.DECODERS) <= {cls.__msgtype__ for cls in cdr.MESSAGE_CLASSES}
+
+
+# --- the encoders ---------------------------------------------------------------
+@settings(max_examples=150, deadline=None)
+@given(stamp=stamps, edges=st.lists(st.tuples(names, names, vec3, angles), max_size=6))
+def test_tf_message_bytes_equal_the_type_store(stamp: int, edges: list) -> None:
+    trs = [Transform(p, c, _pose(t, ab)) for p, c, t, ab in edges]
+    assert cdr.encode_tf_message(stamp, trs) == bytes(rosmsg.serialize(rosmsg.tf_message(stamp, trs),
+                                                                       "tf2_msgs/msg/TFMessage"))
+
+
+@settings(max_examples=150, deadline=None)
+@given(stamp=stamps, joints=st.lists(st.tuples(names, floats, floats), max_size=15),
+       with_vel=st.booleans(), with_effort=st.booleans(), frame=names)
+def test_joint_state_bytes_equal_the_type_store(stamp: int, joints: list, with_vel: bool, with_effort: bool,
+                                                frame: str) -> None:
+    n = [j[0] for j in joints]
+    q = np.array([j[1] for j in joints])
+    v = np.array([j[2] for j in joints]) if with_vel else None
+    e = q * 2 if with_effort else None
+    ref = rosmsg.joint_state(stamp, n, q, v, e)
+    ref.header.frame_id = frame
+    assert cdr.encode_joint_state(stamp, n, q, v, e, frame_id=frame) == bytes(
+        rosmsg.serialize(ref, "sensor_msgs/msg/JointState"))
+
+
+@settings(max_examples=60, deadline=None)
+@given(text=st.text(alphabet=st.characters(blacklist_categories=("Cs",), blacklist_characters="\x00"), max_size=300))
+def test_string_bytes_equal_the_type_store(text: str) -> None:
+    assert cdr.encode_string(text) == bytes(rosmsg.serialize(rosmsg.string(text), "std_msgs/msg/String"))

@@ -146,7 +146,7 @@ def test_a_hidden_receptacle_drops_a_waypoint(logged) -> None:
 
 
 def test_an_edited_question_or_a_missing_label_is_a_problem(logged) -> None:
-    from owmm_logs import rosmsg
+    from owmm_logs import cdr, rosmsg
     from owmm_logs.contract import REQUEST
     from owmm_logs.digest import dumps
     from owmm_logs.episode import RawMessage
@@ -154,7 +154,7 @@ def test_an_edited_question_or_a_missing_label_is_a_problem(logged) -> None:
     st = steps[1]
     no_request = Step(st.record, [m for m in st.messages if m.topic != REQUEST], reader.static_tf)
     assert extract(ep, no_request, 0.25).facts.problem == "no_request"
-    edited = rosmsg.serialize_string(dumps(dict(st.request, history="something else happened")))
+    edited = cdr.encode_string(dumps(dict(st.request, history="something else happened")))
     msgs = [RawMessage(m.topic, m.log_time, edited) if m.topic == REQUEST else m for m in st.messages]
     assert extract(ep, Step(st.record, msgs, reader.static_tf), 0.25).facts.problem == "prompt_drift"
     unlabelled = Step({**st.record, "ground_truth": None}, st.messages, reader.static_tf)

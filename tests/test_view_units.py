@@ -15,14 +15,15 @@ from rerun.chunk import Chunk
 from rerun.urdf import UrdfTree
 
 from owmm_logs import contract, rosmsg
+from owmm_logs.cdr import compressed_image_view, image_view
 from owmm_logs.geometry import make_transform
 from replayers.view import FileSink, export, find_urdf
 from replayers.view.camera import media_type
-from replayers.view.cdr import compressed_image, image
 from replayers.view.components import blob_array
 from replayers.view.ids import IdSource, recording_id_for
 from replayers.view.kinematics import Chain, JointModel, joint_transforms
-from replayers.view.rrdfile import RrdLayoutError, canonicalise_store_ids
+from replayers.view.errors import RrdLayoutError
+from replayers.view.rrdfile import canonicalise_store_ids
 from replayers.view.text import prompt_text
 from tests.view_support import RERUN
 
@@ -67,17 +68,17 @@ def test_gripper_chain_matches_rerun() -> None:
 def test_cdr_views_match_a_full_decode() -> None:
     png = b"\x89PNG\r\n\x1a\n" + bytes(range(200))
     msg = rosmsg.compressed_image(123_456_789_012, "cam_frame", "png", png)
-    v = compressed_image(bytes(rosmsg.serialize(msg, "sensor_msgs/msg/CompressedImage")))
+    v = compressed_image_view(bytes(rosmsg.serialize(msg, "sensor_msgs/msg/CompressedImage")))
     assert v is not None and (v.stamp_ns, v.frame_id, v.format, bytes(v.data)) == (123_456_789_012, "cam_frame",
                                                                                   "png", png)
     for depth in (np.arange(12, dtype=np.uint16).reshape(3, 4), np.linspace(0, 2, 12, dtype=np.float32).reshape(3, 4)):
         img = rosmsg.depth_image(5, "d", depth)
-        view = image(bytes(rosmsg.serialize(img, "sensor_msgs/msg/Image")))
+        view = image_view(bytes(rosmsg.serialize(img, "sensor_msgs/msg/Image")))
         assert view is not None
         assert (view.height, view.width, view.encoding, view.step) == (3, 4, img.encoding, img.step)
         assert bytes(view.data) == depth.tobytes()
-    assert compressed_image(b"\x00\x00" + b"\x00" * 40) is None        # big-endian CDR: not handled here
-    assert image(b"\x00\x01\x00\x00\x01") is None                       # truncated
+    assert compressed_image_view(b"\x00\x00" + b"\x00" * 40) is None        # big-endian CDR: not handled here
+    assert image_view(b"\x00\x01\x00\x00\x01") is None                       # truncated
 
 
 def test_blob_array_is_rerun_blob() -> None:

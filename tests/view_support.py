@@ -182,7 +182,7 @@ def write_sensor_log(path: Path, steps: int = 4, with_map: bool = False, extra: 
 
 def _occupancy(stamp_ns: int) -> Any:
     from owmm_logs import rosmsg
-    T = rosmsg.TYPESTORE.types
+    T = rosmsg.typestore().types
     grid = np.full((20, 30), -1, np.int8)
     grid[2:18, 2:28] = 0
     grid[8:12, 10:20] = 100

@@ -57,12 +57,12 @@ class CameraModel:
     def to_msg(self, stamp_ns: int) -> Any:
         """A ROS 2 sensor_msgs/msg/CameraInfo of this model at `stamp_ns`."""
         x, y, h, w, rect = self.roi
-        return rosmsg.CameraInfo(
+        return rosmsg.store_class("sensor_msgs/msg/CameraInfo")(
             header=rosmsg.header(stamp_ns, self.frame_id), height=self.height, width=self.width,
             distortion_model=self.distortion_model, d=np.array(self.d, dtype=_F64),
             k=np.array(self.k, dtype=_F64), r=np.array(self.r, dtype=_F64), p=np.array(self.p, dtype=_F64),
             binning_x=self.binning_x, binning_y=self.binning_y,
-            roi=rosmsg.RegionOfInterest(x_offset=x, y_offset=y, height=h, width=w, do_rectify=rect))
+            roi=rosmsg.store_class("sensor_msgs/msg/RegionOfInterest")(x_offset=x, y_offset=y, height=h, width=w, do_rectify=rect))
 
 
 

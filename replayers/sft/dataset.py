@@ -28,7 +28,7 @@ from typing import IO, Any
 
 import numpy as np
 
-from owmm_logs import contract, rosmsg
+from owmm_logs import cdr, contract, rosmsg
 from owmm_logs.agent.prompt import fingerprint_of
 from owmm_logs.agent.types import GroundTruth, Prompt, PromptImage
 from owmm_logs.digest import dumps
@@ -256,9 +256,9 @@ def sample_step(s: DatasetSample) -> Step:
     rgb = rosmsg.compressed_image(ego.stamp_ns, contract.CAMERA_FRAME, ego.format, ego.data)
     messages = [RawMessage(contract.RGB, ego.stamp_ns,
                            bytes(rosmsg.serialize(rgb, contract.TOPICS[contract.RGB].type))),
-                RawMessage(contract.REQUEST, s.start_ns, rosmsg.serialize_string(dumps(s.request)))]
+                RawMessage(contract.REQUEST, s.start_ns, cdr.encode_string(dumps(s.request)))]
     if s.action is not None:
-        messages.append(RawMessage(contract.ACTION, s.action_ns, rosmsg.serialize_string(dumps(s.action))))
+        messages.append(RawMessage(contract.ACTION, s.action_ns, cdr.encode_string(dumps(s.action))))
     record = {"schema": contract.STEP_SCHEMA, "index": s.step, "start_ns": s.start_ns, "end_ns": s.end_ns,
               "model": s.request.get("model"), "latency_s": None, "outcome": s.outcome,
               "ground_truth": s.ground_truth.to_json(), "phase": s.phase}

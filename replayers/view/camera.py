@@ -15,11 +15,10 @@ from typing import Any, Literal
 
 import numpy as np
 
-from owmm_logs import contract, rosmsg
+from owmm_logs import cdr, contract, rosmsg
 from owmm_logs.agent.backproject import norm_to_pixel
 from owmm_logs.episode import Step
 from owmm_logs.geometry import matrix_to_quat
-from replayers.view import cdr
 from replayers.view import entities as E
 from replayers.view.components import ImageFormat
 from replayers.view.context import LOGGED, REPLAYED, TRUTH, Layer, StepView, ViewContext
@@ -72,7 +71,7 @@ def _depth(step: Step) -> tuple[memoryview | bytes, ImageFormat, float] | None:
     msgs = step.topic_messages(contract.DEPTH)
     if not msgs:
         return None
-    view = cdr.image(msgs[0].data)
+    view = cdr.image_view(msgs[0].data)
     raw = _RAW_DEPTH.get(view.encoding) if view is not None else None
     if view is not None and raw is not None and not view.bigendian and view.step == view.width * raw[1] \
             and len(view.data) == view.step * view.height:

@@ -16,10 +16,9 @@ from typing import Any
 
 import numpy as np
 
-from owmm_logs import contract
+from owmm_logs import cdr, contract
 from owmm_logs.episode import EpisodeInfo, SceneFrame, Step
 from owmm_logs.geometry import Intrinsics
-from replayers.view import cdr
 from replayers.view.columns import CHUNK_BYTES, Chunk, ChunkFactory, Series
 from replayers.view.overlay import ReplayLog, ReplayStep
 
@@ -66,7 +65,7 @@ class StepView:
         """The step's head-camera image (its first), its bytes viewed in place."""
         for m in self.step.messages:
             if m.topic == contract.RGB:
-                view = cdr.compressed_image(m.data)
+                view = cdr.compressed_image_view(m.data)
                 if view is not None:
                     return view
                 data, stamp = self.step.rgb_bytes, self.step.rgb_stamp_ns   # not plain CDR: decode it

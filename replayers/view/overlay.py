@@ -14,7 +14,7 @@ from typing import Any
 
 from owmm_logs import contract, rosmsg
 from owmm_logs.episode import Step
-from owmm_logs.errors import OwmmError
+from owmm_logs.errors import MessageDecodeError, OwmmError
 from owmm_logs.reader import EpisodeReader
 from replayers.view.errors import ReplayMismatchError, ReplayNotFoundError
 
@@ -68,7 +68,7 @@ def _decode(step: Step, topic: str) -> Any | None:
     msgs = step.topic_messages(topic)
     try:
         return rosmsg.deserialize(msgs[0].data, contract.REPLAY_TOPICS[topic]) if msgs else None
-    except rosmsg.MessageDecodeError:
+    except MessageDecodeError:
         return None
 
 

@@ -24,6 +24,8 @@ import struct
 from pathlib import Path
 from typing import BinaryIO
 
+from replayers.view.errors import RrdLayoutError
+
 _HEADER = 12                   # "RRF2", version, options
 _MSG_HEADER = struct.Struct("<QQ")   # kind, payload length
 _SET_STORE_INFO = 1
@@ -31,10 +33,6 @@ _KINDS_WITH_STORE_ID = (1, 2, 3)     # store info, arrow message, blueprint acti
 _END = 0
 _HEAD_BYTES = 160              # a message's store id sits in its first few dozen bytes
 _BLUEPRINT_KIND = 2            # StoreKind::Blueprint in the StoreId protobuf
-
-
-class RrdLayoutError(RuntimeError):
-    """The .rrd does not have the rerun 0.41 layout this module knows how to canonicalise."""
 
 
 def _varint(b: bytes, i: int) -> tuple[int, int]:

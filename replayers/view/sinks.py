@@ -20,9 +20,9 @@ import rerun_bindings as bindings
 
 from replayers.view.blueprint import blueprint_storage
 from replayers.view.columns import Chunk
-from replayers.view.errors import OutputError, ViewerError
+from replayers.view.errors import OutputError, RrdLayoutError, ViewerError
 from replayers.view.ids import APPLICATION_ID
-from replayers.view.rrdfile import RrdLayoutError, canonicalise_store_ids
+from replayers.view.rrdfile import canonicalise_store_ids
 
 Recording = bindings.PyRecordingStream
 
