@@ -72,10 +72,6 @@ def planar_pose(x: float, y: float, yaw: float, z: float = 0.0) -> np.ndarray:
     return make_transform((x, y, z), (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)))
 
 
-def yaw_of(t: np.ndarray) -> float:
-    return math.atan2(t[1, 0], t[0, 0])
-
-
 def invert(t: np.ndarray) -> np.ndarray:
     out = np.eye(4)
     r = t[:3, :3]

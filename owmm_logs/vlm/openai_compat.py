@@ -192,11 +192,6 @@ class OpenAIModel:
         return f"openai:{self._model}"
 
     @property
-    def model_name(self) -> str:
-        """The served model name sent in each request."""
-        return self._model
-
-    @property
     def decoding(self) -> dict[str, Any]:
         """Sampling parameters sent with every request. A non-default content layout is
         listed too: it changes what the model sees, so it must change the request key."""

@@ -115,10 +115,6 @@ class TfStore:
     def static_transforms(self) -> list[Transform]:
         return [self._static[c] for c in sorted(self._static)]
 
-    @property
-    def dynamic_count(self) -> int:
-        return sum(len(e.stamps) for e in self._dynamic.values())
-
     # --- look-ups ----------------------------------------------------------------
     def buffer_at(self, stamp_ns: int) -> TfBuffer:
         """A TfBuffer holding the static edges and, per dynamic edge, its samples around t."""

@@ -52,9 +52,6 @@ class IdSource:
         self._next += n
         return first
 
-    def tuid_bytes(self, counter: int) -> bytes:
-        return self.time.to_bytes(8, "big") + counter.to_bytes(8, "big")
-
     def chunk_id(self, counter: int) -> str:
         """Rerun's text form of a chunk TUID: upper-case time, lower-case counter."""
         return f"chunk_{self.time:016X}{counter:016x}"
