@@ -10,6 +10,7 @@ lost: the bytes after the last good record and the messages of the step in progr
 from __future__ import annotations
 
 import json
+import logging
 import os
 from collections import Counter
 from dataclasses import asdict, dataclass, field
@@ -26,6 +27,8 @@ from owmm_logs.episode import EpisodeInfo
 from owmm_logs.errors import CorruptLogError, NotAnMcapError, NotRos2ProfileError
 from owmm_logs.reader import MAGIC, existing_file
 from owmm_logs.writer import EpisodeWriter
+
+logger = logging.getLogger(__name__)
 
 
 @dataclass
@@ -252,8 +255,11 @@ def recover(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> Recover
         else:
             w.set_result("truncated", reason=f"recovered {steps_kept} complete step(s) of a truncated log; "
                                              f"{sum(lost.values())} message(s) of incomplete steps lost", **gaps)
-    return RecoveryReport(str(p), str(dst), size, readable, had_footer, stop_reason, steps_kept, kept,
-                          dict(sorted(lost.items())), res is not None, damaged_chunks, steps_lost)
+    report = RecoveryReport(str(p), str(dst), size, readable, had_footer, stop_reason, steps_kept, kept,
+                            dict(sorted(lost.items())), res is not None, damaged_chunks, steps_lost)
+    logger.info("%s → %s: %d step(s) kept, %d byte(s) lost (%s), %d damaged chunk(s)", report.source,
+                report.output, steps_kept, report.lost_bytes, stop_reason, damaged_chunks)
+    return report
 
 
 _PREAMBLE_TOPICS = frozenset(t for t, spec in contract.TOPICS.items() if not spec.per_step)

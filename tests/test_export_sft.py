@@ -210,6 +210,19 @@ def test_an_unreadable_log_is_skipped_with_its_reason_or_stops_strict(logs: Path
     assert s.returncode == 2 and "b.mcap" in s.stderr and "--strict" in s.stderr
 
 
+def test_the_export_logs_each_skipped_log(logs: Path, tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    import logging
+    folder = tmp_path / "mixed"
+    folder.mkdir()
+    shutil.copy(logs / "test-000000.mcap", folder / "a.mcap")
+    (folder / "b.mcap").write_bytes((logs / "test-000001.mcap").read_bytes()[:5000])   # truncated
+    with caplog.at_level(logging.INFO, logger="replayers.sft.logs_to_dataset"):
+        result = export_sft([folder], ExportOptions(output=tmp_path / "out"))
+    skipped = [r.getMessage() for r in caplog.records if r.name == "replayers.sft.logs_to_dataset"]
+    assert len(skipped) == 1 and "b.mcap" in skipped[0] and "truncated" in skipped[0]
+    assert len(result.problems) == 1
+
+
 def test_memory_does_not_grow_with_the_number_of_logs(logs: Path, tmp_path: Path) -> None:
     """The peak is one episode's worth: exporting every log costs about what the
     longest one alone does (each is read, selected and written before the next)."""

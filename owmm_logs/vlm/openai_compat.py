@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import email.utils
 import json
+import logging
 import os
 import re
 import threading
@@ -39,6 +40,8 @@ from owmm_logs.agent.prompt import to_openai_content
 from owmm_logs.agent.types import Prompt
 from owmm_logs.errors import ModelError, ModelSpecError
 from owmm_logs.vlm.base import ModelAnswer, ModelRequest
+
+logger = logging.getLogger(__name__)
 
 DEFAULT_API_KEY_ENV = "OPENAI_API_KEY"
 RETRY_STATUSES = frozenset({408, 429, 500, 502, 503, 504})
@@ -282,6 +285,8 @@ class OpenAIModel:
                 if attempt + 1 < attempts:
                     wait = self.policy.wait_s(attempt, exc.retry_after)
                     waits.append(wait)
+                    logger.info("openai: %s: attempt %d of %d failed (%s); retrying in %.2f s",
+                                what, attempt + 1, attempts, last, wait)
                     time.sleep(wait)
         raise ModelError(f"openai: {what}: no answer from {self.base_url} after {attempts} "
                          f"attempt{'s' if attempts != 1 else ''}; last: {last}")

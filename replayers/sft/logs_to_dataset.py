@@ -13,6 +13,7 @@ stats.json and on stderr), or stops the export under `strict`.
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,12 +22,14 @@ from typing import Any
 from owmm_logs.episode import EpisodeInfo
 from owmm_logs.errors import LogError, OwmmError
 from owmm_logs.reader import EpisodeReader
+from replayers.replay.inputs import discover_logs, probe_logs
+from replayers.sft.dataset_writer import DatasetWriter, check_output
 from replayers.sft.extract import Candidate, EpisodeInputs, extract
 from replayers.sft.layout import dataset_name
 from replayers.sft.select import Rules, select
 from replayers.sft.stats import ExportStats
-from replayers.sft.dataset_writer import DatasetWriter, check_output
-from replayers.replay.inputs import discover_logs, probe_logs
+
+logger = logging.getLogger(__name__)
 
 Tick = Callable[[int], None]
 ProgressFactory = Callable[[int], Tick]
@@ -86,6 +89,7 @@ def export_sft(inputs: Sequence[str | Path], options: ExportOptions,
         raise ExportError(f"{skipped[0].log}: {skipped[0].reason} (--strict stops on an unreadable log)")
     stats = ExportStats()
     for s in skipped:
+        logger.info("skipped %s: %s", s.log, s.reason)
         stats.skip(s.log, s.reason)
     wanted = [e for e in entries if o.split is None or e.split == o.split]
     stats.episodes["other_split"] = len(entries) - len(wanted)
@@ -103,6 +107,7 @@ def export_sft(inputs: Sequence[str | Path], options: ExportOptions,
             except LogError as exc:
                 if o.strict:
                     raise ExportError(f"{exc} (--strict stops on an unreadable log)") from None
+                logger.info("skipped %s", exc)
                 stats.skip(entry.log, exc.problem)
                 problems.append(str(exc))
                 continue

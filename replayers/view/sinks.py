@@ -7,6 +7,7 @@ each.
 
 from __future__ import annotations
 
+import logging
 import os
 import socket
 import sys
@@ -23,6 +24,8 @@ from replayers.view.columns import Chunk
 from replayers.view.errors import OutputError, RrdLayoutError, ViewerError
 from replayers.view.ids import APPLICATION_ID
 from replayers.view.rrdfile import canonicalise_store_ids
+
+logger = logging.getLogger(__name__)
 
 Recording = bindings.PyRecordingStream
 
@@ -80,7 +83,8 @@ class FileSink:
         if not self.footer:
             try:
                 canonicalise_store_ids(self.partial, recording_id)
-            except RrdLayoutError:
+            except RrdLayoutError as e:
+                logger.info("%s: store ids left as rerun wrote them (%s)", self.partial, e.problem)
                 self.deterministic = False
         # Renaming over an existing file makes ext4 write the new file's data out first
         # (auto_da_alloc: ~60 ms per 160 MB). A view is derived data, regenerated from its
