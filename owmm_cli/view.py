@@ -35,10 +35,12 @@ def view_cmd(
     save: Path | None = typer.Option(
         None, "--save", metavar="OUT.rrd", help="Write the recording here (default: LOG.rrd next to the log)."),
     serve_web: bool = typer.Option(False, "--serve-web", help="Serve a web viewer instead of saving (until Ctrl-C)."),
-    web_port: int = typer.Option(9090, "--web-port", min=1, max=65535,
-                                 help="With --serve-web: the web viewer's HTTP port."),
-    grpc_port: int = typer.Option(9876, "--grpc-port", min=1, max=65535,
-                                  help="With --serve-web: the gRPC port the viewer streams the recording from."),
+    web_port: int = typer.Option(9090, "--web-port", min=0, max=65535,
+                                 help="With --serve-web: the web viewer's HTTP port (0: any free port, "
+                                      "shown in the printed address)."),
+    grpc_port: int = typer.Option(9876, "--grpc-port", min=0, max=65535,
+                                  help="With --serve-web: the gRPC port the viewer streams the recording from "
+                                       "(0: any free port, shown in the printed address)."),
     spawn: bool = typer.Option(False, "--spawn", help="Open a native Rerun viewer instead of saving."),
     urdf: Path | None = typer.Option(
         None, "--urdf", help="Robot model to draw (default: the project's fetch.urdf)."),

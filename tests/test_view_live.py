@@ -4,12 +4,14 @@ rerun's own viewer binary saving what it receives."""
 from __future__ import annotations
 
 import os
+import re
 import select
 import signal
 import socket
 import subprocess
 import sys
 import time
+import urllib.parse
 import urllib.request
 from pathlib import Path
 
@@ -19,9 +21,19 @@ from tests.view_support import RERUN, read_rrd
 
 
 def _free_port() -> int:
+    """A port for rerun's own viewer binary (a client here, not the server under test)."""
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
+
+
+def _served_ports(line: str) -> tuple[int, int]:
+    """(web, gRPC) ports from `owmm view --serve-web`'s "serving … at URL" line."""
+    m = re.search(r"http://localhost:(\d+)/\?url=(\S+)", line)
+    assert m is not None, line
+    grpc = urllib.parse.urlsplit(urllib.parse.unquote(m.group(2))).port
+    assert grpc is not None, line
+    return int(m.group(1)), grpc
 
 
 def _wait_written(out: Path, timeout: float = 30.0) -> None:
@@ -55,13 +67,12 @@ def _receive(grpc: int, out: Path) -> None:
 
 
 def test_serve_web_streams_the_recording_and_the_layout(synthetic_log: Path, tmp_path: Path) -> None:
-    web, grpc = _free_port(), _free_port()
     proc = subprocess.Popen([sys.executable, "-m", "owmm_cli", "view", str(synthetic_log), "--serve-web",
-                             "--web-port", str(web), "--grpc-port", str(grpc)],
+                             "--web-port", "0", "--grpc-port", "0"],       # the server binds, and says which
                             stdout=subprocess.PIPE, stderr=(tmp_path / "server.err").open("w"), text=True)
     try:
-        line = _line(proc)
-        assert f"http://localhost:{web}/?url=" in line and f"127.0.0.1%3A{grpc}" in line, line
+        web, grpc = _served_ports(_line(proc))
+        assert 0 not in (web, grpc) and web != grpc
         with urllib.request.urlopen(f"http://127.0.0.1:{web}/", timeout=10) as page:
             assert page.status == 200 and b"<html" in page.read(4096).lower()
         out = tmp_path / "live.rrd"
@@ -88,7 +99,7 @@ def test_a_port_in_use_is_one_line_exit_2(synthetic_log: Path) -> None:
         busy.listen()
         port = busy.getsockname()[1]
         proc = subprocess.run([sys.executable, "-m", "owmm_cli", "view", str(synthetic_log), "--serve-web",
-                               "--web-port", str(_free_port()), "--grpc-port", str(port)],
+                               "--web-port", "0", "--grpc-port", str(port)],
                               capture_output=True, text=True, timeout=120, check=False)
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == [f"owmm: error: cannot serve the viewer: the gRPC port {port} is in use"]

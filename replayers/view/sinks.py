@@ -12,7 +12,7 @@ import os
 import socket
 import sys
 import urllib.parse
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
@@ -23,6 +23,7 @@ from replayers.view.blueprint import blueprint_storage
 from replayers.view.columns import Chunk
 from replayers.view.errors import OutputError, RrdLayoutError, ViewerError
 from replayers.view.ids import APPLICATION_ID
+from replayers.view.ports import bound_port
 from replayers.view.rrdfile import canonicalise_store_ids
 
 logger = logging.getLogger(__name__)
@@ -134,7 +135,9 @@ class SpawnSink:
 
 @dataclass
 class WebSink:
-    """Serve the recording over gRPC and a web viewer connected to it (until interrupted)."""
+    """Serve the recording over gRPC and a web viewer connected to it (until interrupted).
+    A port of 0 means any free port; `open` puts the ports it bound in `web_port`,
+    `grpc_port` and `url`."""
     web_port: int = 9090
     grpc_port: int = 9876
     url: str = ""
@@ -142,22 +145,49 @@ class WebSink:
     def open(self, recording_id: str, blueprint_chunks: Sequence[Chunk]) -> Recording:
         # The SDK reports a gRPC port in use only in its log, after the export: ask first.
         for what, port in (("web", self.web_port), ("gRPC", self.grpc_port)):
-            if not _free(port):
+            if port != 0 and not _free(port):
                 raise ViewerError(f"cannot serve the viewer: the {what} port {port} is in use")
         rec = new_recording(recording_id)
-        try:
-            uri = bindings.serve_grpc(self.grpc_port, GRPC_MEMORY_LIMIT,
-                                      default_blueprint=blueprint_storage(blueprint_chunks, APPLICATION_ID),
-                                      recording=rec)
+        blueprint = blueprint_storage(blueprint_chunks, APPLICATION_ID)
+        uri = ""
+
+        def serve_grpc() -> None:
+            nonlocal uri
+            uri = bindings.serve_grpc(self.grpc_port, GRPC_MEMORY_LIMIT, default_blueprint=blueprint, recording=rec)
+
+        def serve_web() -> None:
             bindings.serve_web_viewer(web_port=self.web_port, open_browser=False, connect_to=uri)
+
+        try:
+            self.grpc_port = self._serve("gRPC", self.grpc_port, serve_grpc)
+            uri = uri_with_port(uri, self.grpc_port)   # the SDK's URI says :0 for port 0
+            self.web_port = self._serve("web", self.web_port, serve_web)
         except RuntimeError as e:    # a port in use, typically
             raise ViewerError(f"cannot serve the viewer on ports {self.web_port} (web) and {self.grpc_port} (gRPC): "
                               f"{str(e).strip().splitlines()[0]}") from None
         self.url = f"http://localhost:{self.web_port}/?url={urllib.parse.quote(uri, safe='')}"
         return rec
 
+    @staticmethod
+    def _serve(what: str, port: int, start: Callable[[], None]) -> int:
+        """Start a server on `port`; the port it listens on (the one bound, for port 0)."""
+        if port != 0:
+            start()
+            return port
+        bound = bound_port(start)
+        if bound is None:
+            raise ViewerError(f"cannot serve the viewer: the port the {what} server bound for port 0 is unknown "
+                              "here; give a port")
+        return bound
+
     def close(self, rec: Recording, recording_id: str, ok: bool) -> None:
         _flush_live(rec)
+
+
+def uri_with_port(uri: str, port: int) -> str:
+    """`uri` (``rerun+http://HOST:PORT/proxy``) with its port replaced by `port`."""
+    parts = urllib.parse.urlsplit(uri)
+    return f"{parts.scheme}://{parts.hostname}:{port}{parts.path}"
 
 
 GRPC_MEMORY_LIMIT = "1GiB"

@@ -1,0 +1,65 @@
+"""Which TCP ports a process listens on, so that a server started on port 0 (any free
+port) can say which one it got: rerun-sdk binds port 0 as asked but reports neither the
+port it bound nor, for its gRPC server, a URI with it.
+
+Read from Linux's /proc (the process's socket descriptors and the kernel's TCP tables);
+elsewhere no port is found and the caller says so.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+_LISTEN = "0A"   # TCP_LISTEN in /proc/net/tcp's `st` column
+
+
+def _socket_inodes(pid: str) -> set[str]:
+    fds = Path("/proc") / pid / "fd"
+    out = set()
+    try:
+        names = os.listdir(fds)
+    except OSError:
+        return out
+    for name in names:
+        try:
+            target = os.readlink(fds / name)
+        except OSError:
+            continue
+        if target.startswith("socket:["):
+            out.add(target[len("socket:["):-1])
+    return out
+
+
+def listening_ports(pid: str = "self") -> set[int]:
+    """The TCP ports (IPv4 and IPv6) process `pid` listens on; empty where /proc is not."""
+    inodes = _socket_inodes(pid)
+    ports: set[int] = set()
+    for table in ("tcp", "tcp6"):
+        try:
+            rows = (Path("/proc") / pid / "net" / table).read_text().splitlines()[1:]
+        except OSError:
+            continue
+        for row in rows:
+            f = row.split()
+            if len(f) > 9 and f[3] == _LISTEN and f[9] in inodes:
+                ports.add(int(f[1].rsplit(":", 1)[1], 16))
+    return ports
+
+
+def bound_port(start: Callable[[], object], timeout_s: float = 10.0) -> int | None:
+    """Run `start` (which makes this process listen on one more port) and return that port:
+    the one port listening afterwards that was not before. None when none shows up within
+    `timeout_s` (servers may bind on a thread of their own after `start` returns)."""
+    before = listening_ports()
+    start()
+    deadline = time.monotonic() + timeout_s
+    while True:
+        new = listening_ports() - before
+        if len(new) == 1:
+            return new.pop()
+        if time.monotonic() >= deadline:
+            return None
+        time.sleep(0.02)
