@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import time
 
 import pytest
 from hypothesis import given, settings
@@ -185,28 +184,24 @@ def test_never_raises_on_huge_structured_noise(pieces, repeat):
     assert isinstance(a, Action) and a.valid == (a.error is None)
 
 
-@pytest.mark.parametrize("text", [
-    "{" * 1_000_000,
-    "a" * 1_000_000,
-    "{}" * 49_000,
-    ('{"a": "' + "\\\\" * 45_000 + '"}'),
-    "{'a': [" + "1," * 8000 + "]}" * 5,
-    ("{'x': " + "(" * 200 + "1" + ")" * 200 + "}") * 100,
-    "{" + "[" * 90_000 + "}",
-    '{"action": "pick", "action_information": "' + "1," * 45_000 + '"}',
-], ids=["1MB braces", "1MB prose", "many objects", "escapes", "big literals",
-        "deep tuples", "deep lists", "long box string"])
-def test_adversarial_inputs_return_fast(text):
-    best = min(_timed(text) for _ in range(3))
-    assert best < 0.1, f"{best * 1000:.1f} ms"
+ADVERSARIAL = {
+    "1MB braces": "{" * 1_000_000,
+    "1MB prose": "a" * 1_000_000,
+    "many objects": "{}" * 49_000,
+    "escapes": '{"a": "' + "\\\\" * 45_000 + '"}',
+    "big literals": "{'a': [" + "1," * 8000 + "]}" * 5,
+    "deep tuples": ("{'x': " + "(" * 200 + "1" + ")" * 200 + "}") * 100,
+    "deep lists": "{" + "[" * 90_000 + "}",
+    "long box string": '{"action": "pick", "action_information": "' + "1," * 45_000 + '"}',
+}
+"""Answers built to stall a parser (bench/bench_parse.py times them)."""
 
 
-def _timed(text: str) -> float:
-    t0 = time.perf_counter()
+@pytest.mark.parametrize("text", list(ADVERSARIAL.values()), ids=list(ADVERSARIAL))
+def test_adversarial_inputs_are_invalid_actions(text):
+    """(How fast they are parsed is measured by bench/bench_parse.py.)"""
     a = parse_action(text)
-    dt = time.perf_counter() - t0
-    assert not a.valid
-    return dt
+    assert not a.valid and a.error
 
 
 _coord = st.integers(min_value=0, max_value=1000)

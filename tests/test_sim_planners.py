@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -39,7 +38,7 @@ def test_occupancy_grid_marks_walls_furniture_and_free_space():
             assert g.data[g.world_to_cell(r.x, r.y)] == OCCUPIED
         x, y, _ = sim.base_pose()
         assert g.data[g.world_to_cell(x, y)] == FREE
-        assert g.data[g.world_to_cell(-5.0, -5.0)] if g.inside(*g.world_to_cell(-5.0, -5.0)) else True
+        assert not g.inside(*g.world_to_cell(-5.0, -5.0))        # beyond the house: off the grid
         assert g.data[0, 0] == UNKNOWN
         for row, col in ((3, 4), (10, 20)):
             assert g.world_to_cell(*g.cell_to_world(row, col)) == (row, col)
@@ -186,8 +185,8 @@ def test_premap_is_deterministic():
         b.close()
 
 
-def test_oracle_episode_at_512_follows_the_premap_rule_and_is_fast():
-    t_start = time.perf_counter()
+def test_oracle_episode_at_512_follows_the_premap_rule():
+    """(Its wall time is measured by bench/bench_sim.py.)"""
     with Sim("train", 3) as sim:
         assert (sim.intrinsics.width, sim.intrinsics.height) == (512, 512)
         assert sim.intrinsics.hfov_deg == pytest.approx(90.0)
@@ -221,4 +220,3 @@ def test_oracle_episode_at_512_follows_the_premap_rule_and_is_fast():
             sim.render()
             steps += 2
         assert sim.object_to_goal_distance() < 0.85
-    assert time.perf_counter() - t_start < 30.0

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pybullet as p
@@ -131,17 +130,13 @@ def test_egl_renderer_when_it_loads_agrees_with_the_pinhole_model():
         p.disconnect(cid)
 
 
-def test_renderer_choice_and_speed(box_world):
+def test_renderer_choice(box_world):
+    """(The render time is measured by bench/bench_sim.py.)"""
     cid = box_world[0]
     cam = HeadCamera(cid, 512, 512, 90.0, renderer="auto")
     if not _gpu_render_device():
         assert cam.renderer == "tiny"
     with pytest.raises(ValueError):
         HeadCamera(cid, renderer="vulkan")
-    t = look_at((0.0, 0.0, 1.2), (3.0, 0.4, 0.5))
-    cam.render(t)
-    t0 = time.perf_counter()
-    for _ in range(3):
-        cam.render(t)
-    per_frame = (time.perf_counter() - t0) / 3
-    assert per_frame < 1.0, f"a 512×512 render took {per_frame * 1000:.0f} ms"
+    frame = cam.render(look_at((0.0, 0.0, 1.2), (3.0, 0.4, 0.5)))
+    assert frame.rgb.shape == (512, 512, 3) and frame.depth.shape == (512, 512)
