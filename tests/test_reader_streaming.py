@@ -35,27 +35,24 @@ def test_iteration_memory_does_not_grow_with_the_log(logs: dict[int, Path]) -> N
     assert big < 1.5 * small + 200_000, (small, big)
 
 
-class _CountingFile:
-    def __init__(self, f):  # type: ignore[no-untyped-def]
-        self._f = f
-        self.read_bytes = 0
-
-    def read(self, n: int = -1) -> bytes:
-        data = self._f.read(n)
-        self.read_bytes += len(data)
-        return data
-
-    def __getattr__(self, name: str):  # type: ignore[no-untyped-def]
-        return getattr(self._f, name)
+def _bytes_read() -> int:
+    """Bytes this process has read through read(2) and the like (Linux's /proc/self/io)."""
+    for line in Path("/proc/self/io").read_text().splitlines():
+        if line.startswith("rchar:"):
+            return int(line.split()[1])
+    raise AssertionError("no rchar in /proc/self/io")
 
 
+@pytest.mark.skipif(not Path("/proc/self/io").is_file(), reason="reads are counted through /proc/self/io")
 def test_step_k_reads_only_its_own_chunks(logs: dict[int, Path]) -> None:
     path = logs[100]
     size = path.stat().st_size
     with EpisodeReader(path) as r:
         _ = r.scene_frames          # the preamble is read once, up front
-        r._f = _CountingFile(r._f)  # count what step(k) itself reads
+        r.step(0)                   # and whatever a first step loads (decoders, modules)
+        before = _bytes_read()
         s = r.step(99)
+        read = _bytes_read() - before
         assert s.index == 99 and s.rgb is not None
         per_step = size / 100
-        assert r._f.read_bytes < 2 * per_step, (r._f.read_bytes, per_step)
+        assert read < 2 * per_step, (read, per_step)

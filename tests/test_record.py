@@ -146,8 +146,9 @@ def test_oracle_bar_20_test_episodes_at_512(tmp_path: Path) -> None:
             assert r.result["outcome"] == e["outcome"] and r.result["reason"]
 
 
+@pytest.mark.slow
 def test_oracle_bar_20_test_episodes_small(tmp_path: Path) -> None:
-    """The same bar at a smaller camera resolution, fast enough for every test run."""
+    """The same bar at a smaller camera resolution (about 25 s)."""
     from recorders.record import RecordSpec, record_episodes
     table = record_episodes(RecordSpec("oracle", "test", 100, 20, width=128, height=128), tmp_path, progress=False)
     assert table["rates"]["strict"]["task_success"]["rate"] >= 0.9, [
