@@ -9,8 +9,12 @@ then the elements; fixed arrays just the elements. CDR pads a message's end to 4
 Why by hand. Reading a log decodes several messages per step (tf, joint states, the
 agent's strings, camera info, plans), and the rosbags type store costs a process about a
 fifth of a second before its first message (importing the ROS 2 Humble store and
-generating each type's (de)serialisers); per message the two are on a par
-(`bench/bench_cdr.py` measures both). So the reader decodes the contract's types itself
+generating each type's (de)serialisers). `bench/bench_cdr.py` measures both: a fresh
+process decodes its first message of every contract type ~2.5× sooner by hand; per
+message, tf is ~2× faster by hand, poses, points, paths and joint states 1.1–1.5×, images
+and strings on a par, camera info and joint trajectories ~0.75× — kept by hand all the
+same, since a step decodes them and the first one through the store would cost the
+process its import. So the reader decodes the contract's types itself
 into the `typing.NamedTuple` classes below — the type store's field names and value types
 (``float64[]`` and ``uint8[]`` as numpy arrays, ``string[]`` as lists, nested messages as
 nested tuples), so `rosmsg.deserialize` callers cannot tell the difference — and the
