@@ -20,13 +20,6 @@ from replayers.view import entities as E
 from tests.view_support import RERUN, read_rrd
 
 
-def _free_port() -> int:
-    """A port for rerun's own viewer binary (a client here, not the server under test)."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def _served_ports(line: str) -> tuple[int, int]:
     """(web, gRPC) ports from `owmm view --serve-web`'s "serving … at URL" line."""
     m = re.search(r"http://localhost:(\d+)/\?url=(\S+)", line)
@@ -57,7 +50,7 @@ def _line(proc: subprocess.Popen[str], timeout: float = 120.0) -> str:
 
 def _receive(grpc: int, out: Path) -> None:
     """Run the rerun viewer as a client of `grpc`, saving the stream to `out`."""
-    client = subprocess.Popen([str(RERUN), "--port", str(_free_port()), f"rerun+http://127.0.0.1:{grpc}/proxy",
+    client = subprocess.Popen([str(RERUN), "--port", "0", f"rerun+http://127.0.0.1:{grpc}/proxy",
                                "--save", str(out)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         _wait_written(out)
@@ -110,9 +103,10 @@ def test_spawned_viewer_receives_the_recording(synthetic_log: Path, tmp_path: Pa
     from replayers.view import SpawnSink, export
 
     out = tmp_path / "spawned.rrd"
-    sink = SpawnSink(port=_free_port(), headless=True, viewer_args=["--save", str(out)])
+    sink = SpawnSink(port=0, headless=True, viewer_args=["--save", str(out)])    # the viewer binds, we read it back
     try:
         report = export(synthetic_log, sink)
+        assert sink.port != 0
         _wait_written(out)
     finally:
         if sink.pid is not None:

@@ -63,3 +63,33 @@ def bound_port(start: Callable[[], object], timeout_s: float = 10.0) -> int | No
         if time.monotonic() >= deadline:
             return None
         time.sleep(0.02)
+
+
+def _process_tree(pid: int) -> list[int]:
+    """`pid` and its descendants (a spawned viewer may run its native binary as a child)."""
+    out = [pid]
+    try:
+        tasks = os.listdir(f"/proc/{pid}/task")
+    except OSError:
+        return out
+    for task in tasks:
+        try:
+            children = Path(f"/proc/{pid}/task/{task}/children").read_text().split()
+        except OSError:
+            continue
+        for child in children:
+            out += _process_tree(int(child))
+    return out
+
+
+def process_tree_port(pid: int, timeout_s: float = 10.0) -> int | None:
+    """The one TCP port process `pid` or a descendant of it listens on, waiting up to
+    `timeout_s` for it; None when none (or more than one) shows up."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        ports = set().union(*(listening_ports(str(p)) for p in _process_tree(pid)))
+        if len(ports) == 1:
+            return ports.pop()
+        if time.monotonic() >= deadline:
+            return None
+        time.sleep(0.05)

@@ -23,7 +23,7 @@ from replayers.view.blueprint import blueprint_storage
 from replayers.view.columns import Chunk
 from replayers.view.errors import OutputError, RrdLayoutError, ViewerError
 from replayers.view.ids import APPLICATION_ID
-from replayers.view.ports import bound_port
+from replayers.view.ports import bound_port, process_tree_port
 from replayers.view.rrdfile import canonicalise_store_ids
 
 logger = logging.getLogger(__name__)
@@ -106,7 +106,8 @@ def viewer_executable() -> str | None:
 @dataclass
 class SpawnSink:
     """Stream to a native viewer spawned for it (rerun-sdk's `rerun` viewer; `headless`: no
-    window, `viewer_args`: more of its command-line options)."""
+    window, `viewer_args`: more of its command-line options). A port of 0 lets the viewer
+    pick a free one; `open` puts the one it bound in `port`."""
     port: int = 9876
     headless: bool = False
     viewer_args: Sequence[str] = ()
@@ -121,6 +122,11 @@ class SpawnSink:
                            headless=self.headless)
         except RuntimeError as e:    # no viewer binary
             raise ViewerError(f"cannot start the Rerun viewer: {str(e).strip().splitlines()[0]}") from None
+        if self.port == 0:
+            bound = process_tree_port(self.pid)
+            if bound is None:
+                raise ViewerError("the Rerun viewer started for port 0 did not show which port it bound; give a port")
+            self.port = bound
         if not _listening(self.port):
             raise ViewerError(f"the Rerun viewer did not start (nothing listens on port {self.port}; "
                               "is there a display?)")
