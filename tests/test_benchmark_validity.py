@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from owmm_logs.vlm import load_model
-from replayers.export import ExportOptions, export_sft
+from replayers.sft import ExportOptions, export_sft
 from replayers.replay import ReplayOptions, replay
 
 CENTER_FLOOR = 0.82         # centre-baseline grounding at most, per kind

@@ -11,9 +11,9 @@ import pytest
 from owmm_logs.agent.backproject import project
 from owmm_logs.episode import EpisodeInfo, Step
 from owmm_logs.reader import EpisodeReader
-from replayers.export.export import same_receptacle
-from replayers.export.extract import EpisodeInputs, extract
-from replayers.export.select import Rules, StepFacts, select
+from replayers.sft.logs_to_dataset import same_receptacle
+from replayers.sft.extract import EpisodeInputs, extract
+from replayers.sft.select import Rules, StepFacts, select
 from tests.export_support import expert_logs
 
 S, N, P, L = "search_scene_frame", "nav_to_point", "pick", "place"
@@ -169,7 +169,7 @@ def test_a_hidden_receptacle_drops_a_waypoint(logged) -> None:
 
 
 def test_an_edited_question_or_a_missing_label_is_a_problem(logged) -> None:
-    from owmm_logs import rosmsg
+    from owmm_logs import cdr, rosmsg
     from owmm_logs.contract import REQUEST
     from owmm_logs.digest import dumps
     from owmm_logs.episode import RawMessage
@@ -177,7 +177,7 @@ def test_an_edited_question_or_a_missing_label_is_a_problem(logged) -> None:
     st = steps[1]
     no_request = Step(st.record, [m for m in st.messages if m.topic != REQUEST], reader.static_tf)
     assert extract(ep, no_request, 0.25).facts.problem == "no_request"
-    edited = rosmsg.serialize_string(dumps(dict(st.request, history="something else happened")))
+    edited = cdr.encode_string(dumps(dict(st.request, history="something else happened")))
     msgs = [RawMessage(m.topic, m.log_time, edited) if m.topic == REQUEST else m for m in st.messages]
     assert extract(ep, Step(st.record, msgs, reader.static_tf), 0.25).facts.problem == "prompt_drift"
     unlabelled = Step({**st.record, "ground_truth": None}, st.messages, reader.static_tf)

@@ -14,8 +14,8 @@ from owmm_logs.agent.types import PromptImage
 from owmm_logs.contract import ACTIONS, RGB, SCENE_IMAGES
 from owmm_logs.digest import sha256_hex
 from owmm_logs.reader import EpisodeReader
-from replayers.export import ExportOptions, Rules, export_sft, iter_dataset_steps
-from replayers.export.select import REASONS
+from replayers.sft import ExportOptions, Rules, export_sft, iter_dataset_steps
+from replayers.sft.select import REASONS
 from tests.conftest import run_owmm
 from tests.export_support import expert_logs, lines, tree_bytes
 
@@ -213,6 +213,19 @@ def test_an_unreadable_log_is_skipped_with_its_reason_or_stops_strict(logs: Path
     assert stats["samples"] > 0 and [s["log"].endswith("b.mcap") for s in stats["skipped_logs"]] == [True]
     s = run_owmm("export-sft", str(folder), "-o", str(tmp_path / "strict"), "--strict")
     assert s.returncode == 2 and "b.mcap" in s.stderr and "--strict" in s.stderr
+
+
+def test_the_export_logs_each_skipped_log(logs: Path, tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    import logging
+    folder = tmp_path / "mixed"
+    folder.mkdir()
+    shutil.copy(logs / "test-000000.mcap", folder / "a.mcap")
+    (folder / "b.mcap").write_bytes((logs / "test-000001.mcap").read_bytes()[:5000])   # truncated
+    with caplog.at_level(logging.INFO, logger="replayers.sft.logs_to_dataset"):
+        result = export_sft([folder], ExportOptions(output=tmp_path / "out"))
+    skipped = [r.getMessage() for r in caplog.records if r.name == "replayers.sft.logs_to_dataset"]
+    assert len(skipped) == 1 and "b.mcap" in skipped[0] and "truncated" in skipped[0]
+    assert len(result.problems) == 1
 
 
 def test_memory_does_not_grow_with_the_number_of_logs(logs: Path, tmp_path: Path) -> None:

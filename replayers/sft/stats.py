@@ -13,9 +13,9 @@ from typing import Any
 
 from owmm_logs.contract import ACTIONS
 from owmm_logs.metrics import GROUNDING_KINDS
-from replayers.export.layout import STATS_SCHEMA
-from replayers.export.select import REASONS
-from replayers.export.validity import ValidityStats
+from replayers.sft.layout import STATS_SCHEMA
+from replayers.sft.select import REASONS
+from replayers.sft.validity import ValidityStats
 
 NO_LABEL = "no_label"
 """The action column of steps without ground truth."""

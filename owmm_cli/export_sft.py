@@ -9,7 +9,6 @@ from typing import Any, Optional
 
 import typer
 
-from owmm_logs.cli.main import app
 
 
 def _progress(enabled: bool) -> tuple[list[Any], Any]:
@@ -31,7 +30,6 @@ def _progress(enabled: bool) -> tuple[list[Any], Any]:
     return bars, start
 
 
-@app.command("export-sft")
 def export_sft_cmd(
     logs: list[Path] = typer.Argument(..., metavar="LOG_OR_DIR...", help="Episode logs (.mcap) or folders "
                                       "of them (searched recursively).", show_default=False),
@@ -77,8 +75,8 @@ def export_sft_cmd(
     """
     from rich.console import Console
 
-    from replayers.export import ExportOptions, Rules, export_sft
-    from replayers.export.stats import print_tables
+    from replayers.sft import ExportOptions, Rules, export_sft
+    from replayers.sft.stats import print_tables
 
     from owmm_logs.errors import OwmmError
     if shuffle_frames is not None and split != "train":
