@@ -5,7 +5,7 @@ BIN     = $(VENV)/bin
 BASE    = $(VENV)/.installed-base
 TESTENV = $(VENV)/.installed-test
 
-.PHONY: demo test test-all bench sample-logs clean
+.PHONY: demo test test-slow test-all bench sample-logs clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -28,6 +28,10 @@ demo: $(BASE)
 
 test: $(TESTENV)
 	$(BIN)/python -m pytest -q
+
+# The long ones: the benchmark-validity protocol, 20 oracle episodes at 512² (CI runs these too).
+test-slow: $(TESTENV)
+	$(BIN)/python -m pytest -q -m slow
 
 test-all: $(TESTENV)
 	$(BIN)/python -m pytest -q -m ""

@@ -48,6 +48,6 @@ def test_demo_writes_a_checked_episode(tmp_path: Path) -> None:
 def test_sample_logs_pass_check_and_stay_small() -> None:
     logs = sorted((REPO / "sample_logs").glob("*.mcap"))
     assert logs, "sample_logs/ holds at least one episode"
-    assert sum(p.stat().st_size for p in logs) <= 5 * 1024 * 1024
+    assert sum(p.stat().st_size for p in logs) <= 2 * 1024 * 1024
     for log in logs:
         assert check_log(log) == [], log

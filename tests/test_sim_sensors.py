@@ -100,7 +100,8 @@ def test_sim_camera_floor_pixels_backproject_to_the_floor():
         rows, cols = np.nonzero(np.isin(seg, list(floors)))
         assert rows.size > 100
         z = [unproject(c + 0.5, r + 0.5, float(depth[r, c]), k, t)[2] for r, c in zip(rows[::37], cols[::37])]
-        assert np.abs(z).max() < 0.01                    # the floor's top is z = 0
+        # the floor's top is z = 0; depth-buffer quantisation grows with range (~1 cm at 8 m)
+        assert np.abs(z).max() < 0.015
         # the optical frame sits at the tf chain's end, at head height, looking down
         assert np.allclose(sim.robot.compose(sim.robot.tf_chain()), t, atol=1e-6)
         assert 0.9 < t[2, 3] < 1.5 and t[2, 2] < 0

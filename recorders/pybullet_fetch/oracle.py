@@ -74,6 +74,7 @@ class Oracle:
         # Hop lengths and place points are drawn from the episode's own stream.
         self.rng = np.random.default_rng(np.random.SeedSequence([ORACLE_SALT, SPLIT_SALT[sim.split], sim.seed]))
         self.place_point: np.ndarray | None = None
+        self.last_manipulation: tuple[tuple[float, ...], np.ndarray | None] | None = None
         pm = sim.premap()
         self.source_frame = pm.source_index
         self.goal_frame = pm.goal_index
@@ -122,7 +123,10 @@ class Oracle:
                             summary=f"The robot searched for the {where} and chose Image-{frame}.")
         if phase in (PICK, PLACE):
             box, point = (self._object_box(view) if phase == PICK else self._surface_box(view))
+            if box is None and self.sim.manipulator.in_progress and self.last_manipulation is not None:
+                box, point = self.last_manipulation   # the reaching arm moved the view: go on
             if box is not None:
+                self.last_manipulation = (box, point)
                 return self._manipulation(phase, box, point)
             phase = NAV_SOURCE if phase == PICK else NAV_GOAL   # not in view well enough: move
         target_id = self.object_id if phase == NAV_SOURCE else self.goal_id
@@ -287,6 +291,12 @@ class Oracle:
         last = self._last_hop(view, target_id, hop)
         if last is not None:
             return last
+        here_d = float(np.hypot(*(np.asarray(self.sim.base_pose()[:2]) - np.asarray(target[:2]))))
+        if here_d < STAND_BAND_M[1] + 0.5:
+            # Close, but no stand point in reach sees the target: step to where it is seen.
+            near = self._last_hop(view, target_id, hop, band=(STAND_BAND_M[0], STAND_BAND_M[1] + 0.6))
+            if near is not None:
+                return near
         plan = self.sim.plan_base_to(target)
         if not plan.ok or len(plan.path) == 0:
             return None, None
@@ -301,13 +311,13 @@ class Oracle:
                 break
             if arc[i] < 0.3:
                 continue
+            if np.hypot(*(points[i] - target[:2])) < STAND_BAND_M[1] + 0.1:
+                continue   # where to stand in reach is the last hop's choice (it checks the view)
             p3 = np.array([points[i][0], points[i][1], 0.0])
             uv = self._seen(view, p3)
             if uv is None:
                 continue
             fallback = (uv, p3)
-            if np.hypot(*(points[i] - target[:2])) < STAND_BAND_M[1] + 0.1:
-                continue   # where to stand in reach is the last hop's choice (it checks the view)
             leg = points[i] - points[i - 1]
             heading = math.atan2(float(leg[1]), float(leg[0]))
             if arc[i] >= total - 1e-6:
@@ -332,7 +342,8 @@ class Oracle:
         py = float(np.clip(xy[1], min(surf.ymin + 0.1, cy), max(surf.ymax - 0.1, cy)))
         return np.array([px, py, surf.z])
 
-    def _last_hop(self, view: View, target_id: int, hop: float) -> tuple[tuple[float, ...], np.ndarray] | None:
+    def _last_hop(self, view: View, target_id: int, hop: float,
+                  band: tuple[float, float] = STAND_BAND_M) -> tuple[tuple[float, ...], np.ndarray] | None:
         """A stand point in reach of the target, at most `hop` away in a straight free line
         and visible, from which — arriving the way it drives — the robot sees the target (it
         may lie anywhere in the view). Drawn among all such points; None when there is none."""
@@ -347,9 +358,9 @@ class Oracle:
         near = np.nonzero((from_here >= 0.3) & (from_here <= hop))[0]
         targets = np.array([self._target_from(target_id, xy[k]) for k in near]).reshape(-1, 3)
         to_target = np.hypot(targets[:, 0] - xy[near, 0], targets[:, 1] - xy[near, 1]) if len(near) else np.zeros(0)
-        band = (to_target >= STAND_BAND_M[0]) & (to_target <= STAND_BAND_M[1])
-        order = self.rng.permutation(int(band.sum()))
-        cand, tgts = near[band][order], targets[band][order]
+        inside = (to_target >= band[0]) & (to_target <= band[1])
+        order = self.rng.permutation(int(inside.sum()))
+        cand, tgts = near[inside][order], targets[inside][order]
         walls = planner.grid.walls
         # The camera rides on the base: where it will be after the hop follows from where it is.
         base_camera = invert(planar_pose(x, y, self.sim.base_pose()[2])) @ view.camera_pose

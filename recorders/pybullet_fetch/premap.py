@@ -9,7 +9,7 @@ the episode) and numbered 1…8; the result says which index is the source and w
 frame.
 
 Ground-truth frames are what a robot touring the house sees: taken with the driving head
-from a reachable pose drawn at any distance of `GT_DISTANCE_RANGE` and with the receptacle
+from a reachable pose drawn at any distance of `gt_distance_range` and with the receptacle
 at any bearing within `GT_BEARING_RAD` of the optical axis — not from a framing camera — so
 the receptacle falls anywhere in the frame, and an approach from there takes several hops.
 
@@ -38,7 +38,7 @@ MIN_RANDOM_DISTANCE = 2.0          # m from both receptacles
 #: A ground-truth receptacle must cover this share of the image (and at most the upper bound).
 GT_MIN_FRACTION = 0.02
 GT_MAX_FRACTION = 0.65
-GT_DISTANCE_RANGE = (2.0, 5.0)     # m from the receptacle surface centre
+GT_DISTANCE_RANGE = (1.2, 5.0)     # m from the receptacle surface centre, at most
 GT_BEARING_RAD = 0.6               # the receptacle's bearing off the optical axis, at most
 GT_MIN_OBJECT_FRACTION = 2e-4      # the target object in the source frame (~50 px at 512²)
 GT_TRIES = 20                      # renders per ground-truth frame at most
@@ -68,6 +68,13 @@ class Premap:
 
     def frame(self, index: int) -> SceneFrame:
         return self.frames[index - 1]
+
+
+def gt_distance_range(half_extent: float) -> tuple[float, float]:
+    """Distances (m) a ground-truth frame is taken from, for a receptacle of this half size:
+    about 2–4 m for a table, nearer for a stool, up to 5 m for a bed."""
+    lo = 1.0 + 1.8 * half_extent
+    return max(GT_DISTANCE_RANGE[0], lo), min(GT_DISTANCE_RANGE[1], lo + 1.0 + 2.0 * half_extent)
 
 
 def occupancy_grid(scene, resolution: float = 0.05) -> OccupancyGrid:
@@ -149,7 +156,9 @@ def capture_premap(scene, robot: FetchRobot, camera: HeadCamera, grid: Occupancy
             surf = scene.surfaces[rid]
             centre = surf.center
             d = np.hypot(cells_xy[:, 0] - centre[0], cells_xy[:, 1] - centre[1])
-            cand = np.nonzero((d >= GT_DISTANCE_RANGE[0]) & (d <= GT_DISTANCE_RANGE[1]))[0]
+            # small receptacles from nearer, so that they still show (GT_MIN_FRACTION)
+            d_lo, d_hi = gt_distance_range(max(surf.half_extents))
+            cand = np.nonzero((d >= d_lo) & (d <= d_hi))[0]
             # Where a robot touring the house could stand: any distance of the range, any
             # bearing that keeps the receptacle in view (so it falls anywhere in the frame).
             cand = cand[rng.permutation(cand.size)]
