@@ -43,7 +43,7 @@ def record_cmd(
     width: int = typer.Option(512, min=16, max=4096, help="Head-camera width (px)."),
     height: int = typer.Option(512, min=16, max=4096, help="Head-camera height (px)."),
     hfov: float = typer.Option(90.0, min=1.0, max=170.0, help="Head-camera horizontal field of view (degrees)."),
-    max_hop: float = typer.Option(2.0, "--max-hop", min=0.6, max=10.0, metavar="METRES", help="Longest navigation "
+    max_hop: float = typer.Option(1.6, "--max-hop", min=0.6, max=10.0, metavar="METRES", help="Longest navigation "
                                   "hop of the expert: each approach is asked at steps at most this far apart "
                                   "(hop lengths are drawn between 0.6 m and this)."),
 ) -> int:

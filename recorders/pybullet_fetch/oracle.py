@@ -37,7 +37,7 @@ SEARCH_SOURCE, NAV_SOURCE, PICK = "search_source", "nav_source", "pick"
 SEARCH_GOAL, NAV_GOAL, PLACE = "search_goal", "nav_goal", "place"
 
 WAYPOINT_PX_AT_512 = 20      # the authors' nav labels: a 20×20 px box at 512²
-MAX_HOP_M = 2.0              # default longest hop along the path (the paper's scale: 1–2 m)
+MAX_HOP_M = 1.6              # default longest hop along the path (the paper's scale: 1–2 m)
 ONWARD_IN_VIEW_RAD = 0.6     # where the robot stops, the way on should lie this near ahead
 STAND_BAND_M = (0.45, 0.9)   # base-to-target distance of a last hop's stand point
 MAX_STAND_CHECKS = 80        # stand points examined per step at most
