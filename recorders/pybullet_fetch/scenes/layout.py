@@ -1,0 +1,458 @@
+"""The pure, seeded layout of a scene: rooms, walls and doorways, receptacles, objects, the
+episode and the robot's start.
+
+A scene is 2–4 rooms on a grid of cells (each 3.6–5.2 m a side) with wall boxes and doorway
+gaps of 1.0–1.3 m, furnished with receptacles (see `designs`) kept clear of the doorways and of
+each other, with objects of the scene's split (see `catalogue`) on their tops and on open floor.
+The episode: the target object lies on a source receptacle; the task is to move it to a
+different goal receptacle — ``Move {object} from the {source} to the {goal}.``
+
+:func:`generate_layout` uses no PyBullet: deterministic data that compares equal for equal
+inputs, drawn from ``numpy.random.default_rng(SeedSequence([SPLIT_SALT[split], seed]))``
+(:func:`scene_rng`), so the seed spaces of the splits are disjoint streams; the scene id is
+``f"{split}-{seed:06d}"``. Every receptacle and room is reachable by the robot.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import cv2
+import numpy as np
+
+from owmm_logs.agent.prompt import task_instruction
+
+from ..occupancy import OccupancyGrid
+from .catalogue import ObjectSpec, check_split, objects_of_split
+from .designs import FLOOR_COLOURS, RECEPTACLE_DESIGNS, ROOM_TYPES, WALL_COLOURS, Design, Rgba, draw
+
+SPLIT_SALT = {"train": 0x0A11CE, "test": 0x7E57ED}
+
+WALL_THICKNESS = 0.1
+WALL_HEIGHT = 2.4
+DOOR_WIDTH_RANGE = (1.0, 1.3)
+CELL_SIZE_RANGE = (3.6, 5.2)
+ROBOT_RADIUS = 0.3
+#: Free space kept between receptacles so the base can pass and approach.
+RECEPTACLE_GAP = 0.8
+#: Depth of the strip along a receptacle's front edge where objects are placed (arm reach).
+FRONT_STRIP = 0.38
+
+
+FLOOR = -1
+"""`ObjectLayout.receptacle` of an object lying on the floor."""
+FLOOR_DISTRACTORS = (1, 4)                  # floor objects per scene: 1 to 3
+FLOOR_DISTRACTOR_CLEARANCE_M = 0.9          # open floor only: no passage narrows
+
+_HALF_PI = math.pi / 2
+
+
+@dataclass(frozen=True)
+class RoomLayout:
+    name: str                                   # e.g. "kitchen"
+    bounds: tuple[float, float, float, float]   # x0, y0, x1, y1 (wall centre lines)
+    floor_rgba: Rgba
+
+
+@dataclass(frozen=True)
+class WallLayout:
+    center: tuple[float, float, float]
+    half: tuple[float, float, float]
+    rgba: Rgba
+
+    @property
+    def aabb(self) -> tuple[float, float, float, float, float, float]:
+        (x, y, z), (hx, hy, hz) = self.center, self.half
+        return (x - hx, y - hy, z - hz, x + hx, y + hy, z + hz)
+
+
+@dataclass(frozen=True)
+class DoorLayout:
+    center: tuple[float, float]
+    along: str                                  # "x": the wall runs along x, "y": along y
+    width: float
+
+
+@dataclass(frozen=True)
+class ReceptacleLayout:
+    design: Design
+    name: str
+    room: str
+    x: float
+    y: float
+    yaw: float                                  # a multiple of π/2
+
+    @property
+    def kind(self) -> str:
+        return self.design.kind
+
+    def _rot(self) -> tuple[float, float]:
+        return (round(math.cos(self.yaw)), round(math.sin(self.yaw)))
+
+    def to_world(self, lx: float, ly: float) -> tuple[float, float]:
+        c, s = self._rot()
+        return (self.x + c * lx - s * ly, self.y + s * lx + c * ly)
+
+    def _half_world(self, hx: float, hy: float) -> tuple[float, float]:
+        c, _ = self._rot()
+        return (hx, hy) if abs(c) == 1 else (hy, hx)
+
+    @property
+    def footprint(self) -> tuple[float, float, float, float]:
+        hx, hy = self._half_world(*self.design.half)
+        return (self.x - hx, self.y - hy, self.x + hx, self.y + hy)
+
+    @property
+    def aabb(self) -> tuple[float, float, float, float, float, float]:
+        x0, y0, x1, y1 = self.footprint
+        return (x0, y0, 0.0, x1, y1, self.design.height)
+
+    @property
+    def surface_rect(self) -> tuple[float, float, float, float, float]:
+        """World (xmin, ymin, xmax, ymax, z) of the top surface."""
+        cx, cy, hx, hy, z = self.design.surface
+        wx, wy = self.to_world(cx, cy)
+        hxw, hyw = self._half_world(hx, hy)
+        return (wx - hxw, wy - hyw, wx + hxw, wy + hyw, z)
+
+
+@dataclass(frozen=True)
+class ObjectLayout:
+    key: str
+    name: str
+    receptacle: int                             # index into SceneLayout.receptacles; FLOOR: on the floor
+    x: float
+    y: float
+    yaw: float
+
+
+@dataclass(frozen=True)
+class EpisodeLayout:
+    target: int                                 # index into SceneLayout.objects
+    source: int                                 # index into SceneLayout.receptacles
+    goal: int
+    instruction: str
+
+
+@dataclass(frozen=True)
+class SceneLayout:
+    scene_id: str
+    split: str
+    seed: int
+    rooms: tuple[RoomLayout, ...]
+    walls: tuple[WallLayout, ...]
+    doors: tuple[DoorLayout, ...]
+    receptacles: tuple[ReceptacleLayout, ...]
+    objects: tuple[ObjectLayout, ...]
+    episode: EpisodeLayout
+    robot_start: tuple[float, float, float]
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-able description (for episode metadata and determinism checks)."""
+        return _jsonable(asdict(self))
+
+    def occupancy(self, resolution: float = 0.05) -> OccupancyGrid:
+        """The occupancy grid of the furnished layout (without the small objects)."""
+        return OccupancyGrid.from_boxes([r.aabb for r in self.receptacles], [r.bounds for r in self.rooms],
+                                        resolution, wall_boxes=[w.aabb for w in self.walls])
+
+
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, dict):
+        return {k: _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, (np.floating, float)):
+        return float(round(float(v), 6))
+    if isinstance(v, np.integer):
+        return int(v)
+    return v
+
+
+def scene_rng(split: str, seed: int) -> np.random.Generator:
+    """The generator of scene `seed` of `split` (disjoint streams per split)."""
+    check_split(split)
+    return np.random.default_rng(np.random.SeedSequence([SPLIT_SALT[split], int(seed)]))
+
+
+def _grid_cells(rng, n: int) -> list[tuple[int, int]]:
+    cells = [(0, 0)]
+    while len(cells) < n:
+        frontier = sorted({(r + dr, c + dc) for r, c in cells for dr, dc in ((0, 1), (1, 0), (0, -1), (-1, 0))
+                           if 0 <= r + dr < 2 and 0 <= c + dc < 3} - set(cells))
+        cells.append(frontier[int(rng.integers(len(frontier)))])
+    return sorted(cells)
+
+
+def _walls_and_doors(rng, cells, xs, ys):
+    t, h = WALL_THICKNESS, WALL_HEIGHT
+    colour = WALL_COLOURS[int(rng.integers(len(WALL_COLOURS)))]
+    cellset = set(cells)
+    # shared edges: a spanning tree gets doors, others a door with probability 0.35
+    shared = sorted({tuple(sorted([a, b])) for a in cells for b in cells
+                     if abs(a[0] - b[0]) + abs(a[1] - b[1]) == 1})
+    order = list(rng.permutation(len(shared)))
+    parent = {c: c for c in cells}
+
+    def find(c):
+        while parent[c] != c:
+            parent[c] = parent[parent[c]]
+            c = parent[c]
+        return c
+    door_edges = set()
+    for i in order:
+        a, b = shared[i]
+        if find(a) != find(b):
+            parent[find(a)] = find(b)
+            door_edges.add((a, b))
+        elif rng.random() < 0.35:
+            door_edges.add((a, b))
+    walls: list[WallLayout] = []
+    doors: list[DoorLayout] = []
+
+    def segment(along: str, fixed: float, lo: float, hi: float):
+        if hi - lo <= 1e-6:
+            return
+        mid, half = (lo + hi) / 2, (hi - lo) / 2
+        if along == "x":
+            walls.append(WallLayout((mid, fixed, h / 2), (half, t / 2, h / 2), colour))
+        else:
+            walls.append(WallLayout((fixed, mid, h / 2), (t / 2, half, h / 2), colour))
+
+    def edge(along, fixed, lo, hi, door: bool):
+        lo_e, hi_e = lo - t / 2, hi + t / 2
+        if not door:
+            segment(along, fixed, lo_e, hi_e)
+            return
+        w = draw(rng, *DOOR_WIDTH_RANGE)
+        centre = draw(rng, lo + 0.45 + w / 2, hi - 0.45 - w / 2)
+        segment(along, fixed, lo_e, centre - w / 2)
+        segment(along, fixed, centre + w / 2, hi_e)
+        doors.append(DoorLayout((centre, fixed) if along == "x" else (fixed, centre), along, w))
+
+    for (r, c) in cells:
+        x0, x1, y0, y1 = xs[c], xs[c + 1], ys[r], ys[r + 1]
+        # bottom (y0) and left (x0) edges: shared with lower neighbours or outer
+        for (nb, along, fixed, lo, hi) in (((r - 1, c), "x", y0, x0, x1), ((r, c - 1), "y", x0, y0, y1)):
+            if nb in cellset:
+                edge(along, fixed, lo, hi, tuple(sorted([nb, (r, c)])) in door_edges)
+            else:
+                edge(along, fixed, lo, hi, False)
+        # top and right edges: only outer ones (shared ones are the neighbour's bottom/left)
+        for (nb, along, fixed, lo, hi) in (((r + 1, c), "x", y1, x0, x1), ((r, c + 1), "y", x1, y0, y1)):
+            if nb not in cellset:
+                edge(along, fixed, lo, hi, False)
+    return tuple(walls), tuple(doors)
+
+
+def _rect_gap(a, b) -> float:
+    """Euclidean gap between two axis-aligned rectangles (x0, y0, x1, y1); 0 if they overlap."""
+    dx = max(b[0] - a[2], a[0] - b[2], 0.0)
+    dy = max(b[1] - a[3], a[1] - b[3], 0.0)
+    return math.hypot(dx, dy)
+
+
+def _place_receptacles(rng, rooms, doors, names_taken):
+    placed: list[ReceptacleLayout] = []
+    keepout = []
+    for d in doors:
+        cx, cy = d.center
+        a, b = d.width / 2 + 0.25, 1.1
+        keepout.append((cx - a, cy - b, cx + a, cy + b) if d.along == "x" else (cx - b, cy - a, cx + b, cy + a))
+    for room in rooms:
+        kinds = list(ROOM_TYPES[room.name])
+        chosen = [kinds[i] for i in rng.permutation(len(kinds))[: int(rng.integers(2, 4))]]
+        x0, y0, x1, y1 = room.bounds
+        ix0, iy0, ix1, iy1 = x0 + WALL_THICKNESS / 2, y0 + WALL_THICKNESS / 2, x1 - WALL_THICKNESS / 2, y1 - WALL_THICKNESS / 2
+        for kind in chosen:
+            design = RECEPTACLE_DESIGNS[kind](rng)
+            name = design.name
+            if name in names_taken:
+                for _ in range(4):
+                    design = RECEPTACLE_DESIGNS[kind](rng)
+                    if design.name not in names_taken:
+                        break
+                name = design.name if design.name not in names_taken else f"{design.name} in the {room.name}"
+                if name in names_taken:
+                    continue
+            hx, hy = design.half
+            for _attempt in range(25):
+                mode = design.placement
+                if mode == "any":
+                    mode = "wall" if rng.random() < 0.6 else "centre"
+                if mode == "wall":
+                    side = int(rng.integers(4))
+                    yaw = (0.0, math.pi, _HALF_PI, -_HALF_PI)[side]
+                    if side in (0, 1):   # against the x0 / x1 wall, spanning y
+                        lo, hi = iy0 + hy + 0.05, iy1 - hy - 0.05
+                        if hi < lo:
+                            continue
+                        y = draw(rng, lo, hi)
+                        x = ix0 + hx + 0.01 if side == 0 else ix1 - hx - 0.01
+                    else:                # against the y0 / y1 wall, spanning x
+                        lo, hi = ix0 + hy + 0.05, ix1 - hy - 0.05
+                        if hi < lo:
+                            continue
+                        x = draw(rng, lo, hi)
+                        y = iy0 + hx + 0.01 if side == 2 else iy1 - hx - 0.01
+                else:
+                    yaw = (0.0, _HALF_PI)[int(rng.integers(2))]
+                    ex, ey = (hx, hy) if yaw == 0.0 else (hy, hx)
+                    lo_x, hi_x = ix0 + ex + 0.9, ix1 - ex - 0.9
+                    lo_y, hi_y = iy0 + ey + 0.9, iy1 - ey - 0.9
+                    if hi_x < lo_x or hi_y < lo_y:
+                        continue
+                    x, y = draw(rng, lo_x, hi_x), draw(rng, lo_y, hi_y)
+                cand = ReceptacleLayout(design, name, room.name, x, y, float(yaw))
+                fp = cand.footprint
+                if any(_rect_gap(fp, q.footprint) < RECEPTACLE_GAP for q in placed):
+                    continue
+                if any(_rect_gap(fp, k) <= 0.0 for k in keepout):
+                    continue
+                placed.append(cand)
+                names_taken.add(name)
+                break
+    return placed
+
+
+def _approach_ok(grid: OccupancyGrid, free: np.ndarray, rec: ReceptacleLayout, reach: float = 0.8) -> np.ndarray:
+    """Free cells (of mask `free`) whose centre lies within `reach` of the surface rectangle."""
+    x0, y0, x1, y1, _ = rec.surface_rect
+    rows, cols = np.nonzero(free)
+    if rows.size == 0:
+        return np.zeros(0, dtype=bool)
+    xy = grid.cells_to_world(np.stack([rows, cols], 1))
+    dx = np.maximum(np.maximum(x0 - xy[:, 0], xy[:, 0] - x1), 0.0)
+    dy = np.maximum(np.maximum(y0 - xy[:, 1], xy[:, 1] - y1), 0.0)
+    return np.hypot(dx, dy) <= reach
+
+
+def _place_objects_on(rng, rec: ReceptacleLayout, specs: Sequence[ObjectSpec], taken: list[tuple[float, float, float]]):
+    """Sample a position on `rec`'s top for each spec; None where it does not fit."""
+    cx, cy, hx, hy, _ = rec.design.surface
+    out = []
+    for spec in specs:
+        r = spec.radius
+        lx_hi = cx + hx - r
+        lx_lo = max(cx - hx + r, cx + hx - FRONT_STRIP) if rec.design.placement != "centre" else cx - hx + r
+        ly_lo, ly_hi = cy - hy + r, cy + hy - r
+        pos = None
+        if lx_hi >= lx_lo and ly_hi >= ly_lo:
+            for _ in range(30):
+                lx, ly = draw(rng, lx_lo, lx_hi), draw(rng, ly_lo, ly_hi)
+                wx, wy = rec.to_world(lx, ly)
+                if all(math.hypot(wx - tx, wy - ty) >= r + tr + 0.04 for tx, ty, tr in taken):
+                    pos = (wx, wy)
+                    taken.append((wx, wy, r))
+                    break
+        out.append(pos)
+    return out
+
+
+def generate_layout(split: str, seed: int) -> SceneLayout:
+    """The layout of scene `seed` of `split` (pure and deterministic)."""
+    rng = scene_rng(split, seed)
+    for _attempt in range(50):
+        layout = _try_layout(rng, split, int(seed))
+        if layout is not None:
+            return layout
+    raise RuntimeError(f"could not generate a scene for split={split!r} seed={seed}")
+
+
+def _try_layout(rng, split: str, seed: int) -> SceneLayout | None:
+    n_rooms = int(rng.integers(2, 5))
+    cells = _grid_cells(rng, n_rooms)
+    n_cols = 1 + max(c for _, c in cells)
+    n_rows = 1 + max(r for r, _ in cells)
+    xs = [0.0]
+    for _ in range(n_cols):
+        xs.append(round(xs[-1] + draw(rng, *CELL_SIZE_RANGE), 3))
+    ys = [0.0]
+    for _ in range(n_rows):
+        ys.append(round(ys[-1] + draw(rng, *CELL_SIZE_RANGE), 3))
+    types = list(ROOM_TYPES)
+    room_types = [types[i] for i in rng.permutation(len(types))[:n_rooms]]
+    rooms = tuple(RoomLayout(rt, (xs[c], ys[r], xs[c + 1], ys[r + 1]), FLOOR_COLOURS[rt])
+                  for rt, (r, c) in zip(room_types, cells))
+    walls, doors = _walls_and_doors(rng, cells, xs, ys)
+    recs = _place_receptacles(rng, rooms, doors, set())
+    if len(recs) < 3:
+        return None
+    # navigability: the robot's free space (inflated) must be one component reaching every receptacle
+    grid = OccupancyGrid.from_boxes([r.aabb for r in recs], [r.bounds for r in rooms], 0.05,
+                                    wall_boxes=[w.aabb for w in walls])
+    free = grid.inflated_free(ROBOT_RADIUS + 0.02)
+    n_lab, labels = _components(free)
+    if n_lab <= 1:
+        return None
+    sizes = np.bincount(labels[free])
+    sizes[0] = 0
+    main = labels == int(np.argmax(sizes))
+    # every room must be reachable
+    for room in rooms:
+        x0, y0, x1, y1 = room.bounds
+        sl = grid._slices(x0, y0, x1, y1, inclusive=False)
+        if not main[sl].any():
+            return None
+    recs = [r for r in recs if _approach_ok(grid, main, r).any()]
+    if len(recs) < 3:
+        return None
+    # the episode: target on a source receptacle, a different goal receptacle
+    specs = objects_of_split(split)
+    order = [int(i) for i in rng.permutation(len(recs))]
+    source, goal = order[0], order[1]
+    target_spec = specs[int(rng.integers(len(specs)))]
+    taken: dict[int, list] = {i: [] for i in range(len(recs))}
+    (tpos,) = _place_objects_on(rng, recs[source], [target_spec], taken[source])
+    if tpos is None:
+        return None
+    objects = [ObjectLayout(target_spec.key, target_spec.name, source, tpos[0], tpos[1],
+                            draw(rng, -math.pi, math.pi))]
+    others = [s for s in specs if s.name != target_spec.name]
+    n_distract = int(rng.integers(2, 6))
+    for i in rng.permutation(len(others))[:n_distract]:
+        spec = others[int(i)]
+        ri = int(rng.integers(len(recs)))
+        (pos,) = _place_objects_on(rng, recs[ri], [spec], taken[ri])
+        if pos is not None:
+            objects.append(ObjectLayout(spec.key, spec.name, ri, pos[0], pos[1], draw(rng, -math.pi, math.pi)))
+    # distractors on the way: objects lying on open floor, where the robot drives by them
+    # (only where the floor is wide open, so that no passage closes)
+    clear = grid.clearance()
+    open_rows, open_cols = np.nonzero(main & (clear >= FLOOR_DISTRACTOR_CLEARANCE_M))
+    floor_taken: list[tuple[float, float, float]] = []
+    if open_rows.size:
+        for i in rng.permutation(len(others))[:int(rng.integers(*FLOOR_DISTRACTORS))]:
+            spec = others[int(i)]
+            k = int(rng.integers(open_rows.size))
+            fx, fy = (float(v) for v in grid.cell_to_world(open_rows[k], open_cols[k]))
+            if all(math.hypot(fx - tx, fy - ty) >= 1.0 for tx, ty, _ in floor_taken):
+                floor_taken.append((fx, fy, spec.radius))
+                objects.append(ObjectLayout(spec.key, spec.name, FLOOR, round(fx, 3), round(fy, 3),
+                                            draw(rng, -math.pi, math.pi)))
+    # robot start: a free cell of the main component, clear of the floor objects
+    rows, cols = np.nonzero(main & grid.inflated_free(ROBOT_RADIUS + 0.1))
+    if floor_taken and rows.size:
+        xy = grid.cells_to_world(np.stack([rows, cols], 1))
+        keep = np.all([np.hypot(xy[:, 0] - fx, xy[:, 1] - fy) >= ROBOT_RADIUS + 0.3 for fx, fy, _ in floor_taken],
+                      axis=0)
+        rows, cols = rows[keep], cols[keep]
+    if rows.size == 0:
+        return None
+    k = int(rng.integers(rows.size))
+    sx, sy = grid.cell_to_world(rows[k], cols[k])
+    start = (round(float(sx), 3), round(float(sy), 3), draw(rng, -math.pi, math.pi))
+    instruction = task_instruction(target_spec.name, recs[source].name, recs[goal].name)
+    return SceneLayout(
+        scene_id=f"{split}-{seed:06d}", split=split, seed=seed, rooms=rooms, walls=walls, doors=doors,
+        receptacles=tuple(recs), objects=tuple(objects),
+        episode=EpisodeLayout(target=0, source=source, goal=goal, instruction=instruction),
+        robot_start=start)
+
+
+def _components(mask: np.ndarray) -> tuple[int, np.ndarray]:
+    n, labels = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)
+    return int(n), labels
