@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from recorders.pybullet_fetch.occupancy import FREE, OCCUPIED, OccupancyGrid
-from recorders.pybullet_fetch.planners import BasePlanner
+from recorders.pybullet_fetch.planning import BasePlanner
 
 RADIUS = 0.1          # under half a cell: the free mask is the grid's free cells
 BAND = 0.35           # BasePlanner's default clearance band

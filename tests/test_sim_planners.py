@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from recorders.pybullet_fetch.occupancy import FREE, OCCUPIED, UNKNOWN
-from recorders.pybullet_fetch.planners import (LENIENT_GRASP_RADIUS, MAX_LINEAR_ACCEL, STRICT_GRASP_RADIUS,
+from recorders.pybullet_fetch.planning import (LENIENT_GRASP_RADIUS, MAX_LINEAR_ACCEL, STRICT_GRASP_RADIUS,
                                                solve_ik)
 from recorders.pybullet_fetch.premap import MIN_RANDOM_DISTANCE
 from recorders.pybullet_fetch.robot import MAX_ANGULAR_VELOCITY, MAX_LINEAR_VELOCITY, ROBOT_RADIUS

@@ -3,7 +3,7 @@ and planners, tied together by :class:`Sim`.
 
 Modules: `robot` (our primitive-shape Fetch, kinematic base, FK and tf), `scenes` (seeded
 procedural homes, object/scene splits, episode specs), `sensors` (head-camera RGB, depth,
-segmentation), `occupancy` (2-D grid), `premap` (the 8 scene frames), `planners` (A*, path
+segmentation), `occupancy` (2-D grid), `premap` (the 8 scene frames), `planning` (A*, path
 following, IK, suction grasp), `sim` (the facade).
 """
 
@@ -12,7 +12,7 @@ from .quiet import quiet_fds as _quiet_fds
 with _quiet_fds():   # pybullet prints its build time on stdout when first imported
     import pybullet as _pybullet  # noqa: F401
 
-from .planners import BasePlan, BaseState, ManipulationResult  # noqa: E402
+from .planning import BasePlan, BaseState, ManipulationResult  # noqa: E402
 from .premap import Premap, SceneFrame  # noqa: E402
 from .robot import FetchRobot, JointState, TfEdge  # noqa: E402
 from .scenes import (  # noqa: E402

@@ -35,7 +35,7 @@ from owmm_logs.vlm.base import Model, ModelRequest
 from owmm_logs.writer import EpisodeWriter, NullEpisodeWriter, StepWriter
 
 from .oracle import MAX_HOP_M, SEARCH_GOAL, SEARCH_SOURCE, Oracle, View
-from .planners import STRICT_GRASP_RADIUS
+from .planning import STRICT_GRASP_RADIUS
 from .sim import Sim
 
 NS = 1_000_000_000

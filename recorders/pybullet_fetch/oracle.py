@@ -29,7 +29,7 @@ from owmm_logs.agent.types import GroundTruth
 from owmm_logs.geometry import invert, planar_pose
 
 from .occupancy import segment_crosses
-from .planners import MANIP_STAGES, reach_check
+from .planning import MANIP_STAGES, reach_check
 from .scenes import SPLIT_SALT
 from .sim import Sim
 

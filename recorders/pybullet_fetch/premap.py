@@ -28,7 +28,7 @@ import numpy as np
 from owmm_logs.geometry import Intrinsics
 
 from .occupancy import OccupancyGrid, segment_crosses
-from .planners import BasePlanner
+from .planning import BasePlanner
 from .robot import DEFAULT_HEAD, ROBOT_RADIUS, TORSO_JOINT, TUCKED_ARM, FetchRobot, driving_head
 from .sensors import HeadCamera
 

@@ -25,7 +25,7 @@ import pybullet as p
 from owmm_logs.geometry import Intrinsics
 
 from .occupancy import OccupancyGrid
-from .planners import (
+from .planning import (
     DEFAULT_TICK_HZ,
     STRICT_GRASP_RADIUS,
     BasePlan,
