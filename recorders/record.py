@@ -17,7 +17,7 @@ from owmm_logs.vlm import load_model
 from owmm_logs.vlm.base import Model
 
 from .pybullet_fetch.agent_loop import EpisodeResult, episode_id, record_episode
-from .pybullet_fetch.oracle import MAX_HOP_M
+from .pybullet_fetch.expert import MAX_HOP_M
 
 EPISODIC_JSON = "episodic.json"
 

@@ -1,6 +1,6 @@
 """The agent loop: each step asks a model, executes its action in the simulator, and logs.
 
-Per step: render the head camera; the oracle states the ground truth; build the prompt
+Per step: render the head camera; the expert states the ground truth; build the prompt
 (agent contract) and ask the model; parse the answer, back-project its box; execute the
 action with our planners; log everything through `EpisodeWriter` — frames, depth, camera
 info, tf and joint states during motion (10 Hz), request / response / action, path, arm
@@ -34,7 +34,7 @@ from owmm_logs.metrics import EPISODIC_TOLERANCES, episode_passes
 from owmm_logs.vlm.base import Model, ModelRequest
 from owmm_logs.writer import EpisodeWriter, NullEpisodeWriter, StepWriter
 
-from .oracle import MAX_HOP_M, SEARCH_GOAL, SEARCH_SOURCE, Oracle, View
+from .expert import MAX_HOP_M, SEARCH_GOAL, SEARCH_SOURCE, Expert, View
 from .planning import STRICT_GRASP_RADIUS
 from .sim import Sim
 
@@ -94,7 +94,7 @@ class _Episode:
                  eid: str, max_steps: int, grasp_radius: float, max_hop_m: float = MAX_HOP_M) -> None:
         self.sim, self.model, self.w, self.eid = sim, model, writer, eid
         self.max_steps, self.grasp_radius = max_steps, grasp_radius
-        self.oracle = Oracle(sim, max_hop_m)
+        self.expert = Expert(sim, max_hop_m)
         self.facts = EpisodeFacts()
         self.k = sim.intrinsics
         self.scene_images: list[PromptImage] = []
@@ -152,12 +152,12 @@ class _Episode:
             # Stand as the robot stood when the frame was taken, so that it sees the same.
             sim.robot.set_joint_positions({"head_pan_joint": frame.head[0], "head_tilt_joint": frame.head[1],
                                            "torso_lift_joint": 0.0})
-            holding = sim.held_object == self.oracle.object_id
-            if action.frame == self.oracle.source_frame and not holding:
-                self.oracle.searched(SEARCH_SOURCE)
+            holding = sim.held_object == self.expert.object_id
+            if action.frame == self.expert.source_frame and not holding:
+                self.expert.searched(SEARCH_SOURCE)
                 self.facts.retrieved_object = True
-            if action.frame == self.oracle.goal_frame and holding:
-                self.oracle.searched(SEARCH_GOAL)
+            if action.frame == self.expert.goal_frame and holding:
+                self.expert.searched(SEARCH_GOAL)
                 self.facts.retrieved_goal = True
             return outcome
         if target is None or not target.valid or target.point is None:
@@ -181,7 +181,7 @@ class _Episode:
             if res.ee_position is not None and res.complete:
                 ee_d = float(np.linalg.norm(np.asarray(res.ee_position) - obj))
                 self.facts.ee_to_object_at_pick = _min(self.facts.ee_to_object_at_pick, ee_d)
-            if res.ok and res.object_id == self.oracle.object_id:
+            if res.ok and res.object_id == self.expert.object_id:
                 return "ok"
             if res.ok:
                 return f"picked the wrong object ({res.object_name})"
@@ -222,7 +222,7 @@ class _Episode:
         cam = sim.camera_pose()
         depth_mm = depth_to_mm(img.depth)
         depth_m = depth_mm.astype(np.float32) * np.float32(0.001)   # what the log holds
-        gt = self.oracle.decide(View(depth_m, img.seg, cam))
+        gt = self.expert.decide(View(depth_m, img.seg, cam))
         png = encode_png(img.rgb)
         ego = PromptImage(png, "png", "ego", len(self.scene_images) + 1, contract.RGB, t0)
         prompt = build_prompt(self.sim.instruction, self.scene_images, ego, self.history)
@@ -259,7 +259,7 @@ class _Episode:
         if action.valid and action.summarization:
             self.history = action.summarization
         if outcome in ("ok", IN_PROGRESS):
-            self.oracle.remember(gt)
+            self.expert.remember(gt)
         return action, gt, outcome
 
     def run(self) -> tuple[str, str, int]:

@@ -1,4 +1,4 @@
-"""The privileged oracle: what an expert does at each step, from the simulator's state.
+"""The privileged expert policy: what an expert does at each step, from the simulator's state.
 
 It follows the paper's phases — search the source frame → navigate → pick → search the
 goal frame → navigate → place — and answers each step as ground truth (`GroundTruth`):
@@ -44,42 +44,44 @@ MAX_STAND_CHECKS = 80        # stand points examined per step at most
 MAX_STAND_RENDERS = 3        # look-ahead renders per step at most
 MIN_HOP_M = 0.6              # shortest drawn hop (a last hop may be shorter)
 MANIP_REACH_M = 1.0          # base-to-target distance at which pick / place is attempted
-ORACLE_SALT = 0x0EC1E
+EXPERT_SALT = 0x0EC1E
 MIN_VISIBLE_PX = 30          # mask pixels for "visible in the current view", at 512²
 OCCLUSION_TOL_M = 0.15       # a projected point counts as seen if the depth there is no nearer
 
 
 @dataclass
-class OracleState:
-    """What the oracle remembers between steps: which phases' searches were done."""
+class ExpertState:
+    """What the expert remembers between steps: which phases' searches were done."""
     searched: set[str] = field(default_factory=set)
     history: list[str] = field(default_factory=list)
 
 
 @dataclass(frozen=True)
 class View:
-    """The current head-camera view, as the oracle sees it (privileged: segmentation)."""
+    """The current head-camera view, as the expert sees it (privileged: segmentation)."""
     depth: np.ndarray
     seg: np.ndarray
     camera_pose: np.ndarray
 
 
-class Oracle:
+class Expert:
+    """The expert of one episode in `sim`: `decide` states a step's ground truth from the current
+    view, `searched` and `remember` note what was done."""
+
     def __init__(self, sim: Sim, max_hop_m: float = MAX_HOP_M) -> None:
         if not max_hop_m >= MIN_HOP_M:
             raise ValueError(f"the longest hop must be ≥ {MIN_HOP_M} m, not {max_hop_m}")
         self.sim = sim
         self.max_hop_m = float(max_hop_m)
-        self.state = OracleState()
+        self.state = ExpertState()
         # Hop lengths and place points are drawn from the episode's own stream.
-        self.rng = np.random.default_rng(np.random.SeedSequence([ORACLE_SALT, SPLIT_SALT[sim.split], sim.seed]))
+        self.rng = np.random.default_rng(np.random.SeedSequence([EXPERT_SALT, SPLIT_SALT[sim.split], sim.seed]))
         self.place_point: np.ndarray | None = None
         pm = sim.premap()
         self.source_frame = pm.source_index
         self.goal_frame = pm.goal_index
         ep = sim.scene.episode
         self.object_id = ep.target_object_id
-        self.source_id = ep.source_receptacle_id
         self.goal_id = ep.goal_receptacle_id
         self.names = {"object": ep.object_name, "source": ep.source_name, "goal": ep.goal_name}
 
