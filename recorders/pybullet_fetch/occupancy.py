@@ -85,14 +85,6 @@ class OccupancyGrid:
     def cols(self) -> int:
         return int(self.data.shape[1])
 
-    @property
-    def width(self) -> int:      # ROS naming: cells along x
-        return self.cols
-
-    @property
-    def height(self) -> int:     # cells along y
-        return self.rows
-
     def world_to_cell(self, x: float, y: float) -> tuple[int, int]:
         """(row, col) of the cell holding map point (x, y) (may lie outside the grid)."""
         return (int(math.floor((y - self.origin[1]) / self.resolution)),
@@ -110,10 +102,6 @@ class OccupancyGrid:
 
     def inside(self, row: int, col: int) -> bool:
         return 0 <= row < self.rows and 0 <= col < self.cols
-
-    def is_free(self, x: float, y: float) -> bool:
-        r, c = self.world_to_cell(x, y)
-        return self.inside(r, c) and self.data[r, c] == FREE
 
     # ---- planning helpers --------------------------------------------------------------------
     def clearance(self) -> np.ndarray:
@@ -136,13 +124,6 @@ class OccupancyGrid:
                 "origin": {"position": [self.origin[0], self.origin[1], 0.0],
                            "orientation": [0.0, 0.0, 0.0, 1.0]},
                 "data": self.data.reshape(-1).astype(int).tolist()}
-
-    def to_image(self) -> np.ndarray:
-        """A grey image for inspection (white free, black occupied, grey unknown), y up."""
-        img = np.full(self.data.shape, 128, np.uint8)
-        img[self.data == FREE] = 255
-        img[self.data == OCCUPIED] = 0
-        return img[::-1].copy()
 
 
 def segment_crosses(mask: np.ndarray, grid: OccupancyGrid, a: Sequence[float], b: Sequence[float],

@@ -70,11 +70,6 @@ class Premap:
         return self.frames[index - 1]
 
 
-def occupancy_grid(scene, resolution: float = 0.05) -> OccupancyGrid:
-    """The scene's 2-D occupancy grid (walls, receptacles and objects below robot height)."""
-    return scene.occupancy(resolution)
-
-
 def premap_seed(split: str, seed: int) -> np.random.SeedSequence:
     from .scenes import SPLIT_SALT
     return np.random.SeedSequence([PREMAP_SALT, SPLIT_SALT[split], int(seed)])

@@ -52,7 +52,6 @@ JOINT_STATE_NAMES = (
 )
 
 EE_LINK = "gripper_link"
-CAMERA_LINK = "head_camera_link"
 RGB_OPTICAL_FRAME = "head_camera_rgb_optical_frame"
 DEPTH_OPTICAL_FRAME = "head_camera_depth_optical_frame"
 
@@ -211,7 +210,6 @@ class FetchRobot:
         self._q: dict[str, float] = {n: 0.0 for n in self.dof_joints}
         self._qd: dict[str, float] = {n: 0.0 for n in self.dof_joints}
         self._base = BasePose(*base_pose)
-        self._base_vel = (0.0, 0.0)
         self._attachments: list[_Attachment] = []
         self.set_base_pose(*base_pose)
         self.set_joint_positions({**TUCKED_ARM, **DEFAULT_HEAD, TORSO_JOINT: 0.0})
@@ -269,10 +267,6 @@ class FetchRobot:
     def base_pose(self) -> BasePose:
         return self._base
 
-    @property
-    def base_velocity(self) -> tuple[float, float]:
-        return self._base_vel
-
     def set_base_pose(self, x: float, y: float, yaw: float) -> None:
         """Teleport the base to (x, y, yaw) on the floor."""
         self._base = BasePose(float(x), float(y), wrap_angle(float(yaw)))
@@ -305,12 +299,10 @@ class FetchRobot:
             q = wrap_angle(self._q[name] + rate * dt)
             self._q[name], self._qd[name] = q, rate
             p.resetJointState(self.body_id, self.joint_index[name], q, rate, physicsClientId=self.client)
-        self._base_vel = (v, w)
         self.set_base_pose(x, y, yaw)
         return v, w
 
     def stop_base(self) -> None:
-        self._base_vel = (0.0, 0.0)
         self.zero_velocities(WHEEL_JOINTS)
 
     # ---- kinematics ---------------------------------------------------------------------------
@@ -401,10 +393,6 @@ class FetchRobot:
             (gone if body_id is None or a.body_id == body_id else keep).append(a)
         self._attachments = keep
         return [a.constraint_id for a in gone if a.constraint_id is not None]
-
-    @property
-    def attached(self) -> list[int]:
-        return [a.body_id for a in self._attachments]
 
     def _sync_attachments(self) -> None:
         if not getattr(self, "_attachments", None):

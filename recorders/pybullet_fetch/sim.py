@@ -173,9 +173,6 @@ class Sim:
         self.time_ns += int(dt_ns)
         return self.time_ns
 
-    def teleport(self, x: float, y: float, yaw: float) -> None:
-        self.robot.set_base_pose(x, y, yaw)
-
     def plan_base_to(self, point: Sequence[float], d_min: float = 0.45, d_pref: float = 0.7,
                      d_max: float = 0.95) -> BasePlan:
         """A collision-free base path to a free pose within reach of map `point`, facing it."""
