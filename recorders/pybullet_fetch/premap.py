@@ -28,7 +28,7 @@ import numpy as np
 from owmm_logs.geometry import Intrinsics
 
 from .occupancy import OccupancyGrid, segment_crosses
-from .planners import BasePlanner
+from .planning import BasePlanner
 from .robot import DEFAULT_HEAD, ROBOT_RADIUS, TORSO_JOINT, TUCKED_ARM, FetchRobot, driving_head
 from .sensors import HeadCamera
 
@@ -75,11 +75,6 @@ def gt_distance_range(half_extent: float) -> tuple[float, float]:
     about 2–4 m for a table, nearer for a stool, up to 5 m for a bed."""
     lo = 1.0 + 1.8 * half_extent
     return max(GT_DISTANCE_RANGE[0], lo), min(GT_DISTANCE_RANGE[1], lo + 1.0 + 2.0 * half_extent)
-
-
-def occupancy_grid(scene, resolution: float = 0.05) -> OccupancyGrid:
-    """The scene's 2-D occupancy grid (walls, receptacles and objects below robot height)."""
-    return scene.occupancy(resolution)
 
 
 def premap_seed(split: str, seed: int) -> np.random.SeedSequence:

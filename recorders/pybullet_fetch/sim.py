@@ -25,7 +25,7 @@ import pybullet as p
 from owmm_logs.geometry import Intrinsics
 
 from .occupancy import OccupancyGrid
-from .planners import (
+from .planning import (
     DEFAULT_TICK_HZ,
     STRICT_GRASP_RADIUS,
     BasePlan,
@@ -172,9 +172,6 @@ class Sim:
             raise ValueError("time cannot go back")
         self.time_ns += int(dt_ns)
         return self.time_ns
-
-    def teleport(self, x: float, y: float, yaw: float) -> None:
-        self.robot.set_base_pose(x, y, yaw)
 
     def plan_base_to(self, point: Sequence[float], d_min: float = 0.45, d_pref: float = 0.7,
                      d_max: float = 0.95) -> BasePlan:
