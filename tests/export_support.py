@@ -13,10 +13,10 @@ from owmm_logs.agent.types import GroundTruth
 from owmm_logs.vlm.base import ModelAnswer, ModelRequest
 from owmm_logs.vlm.oracle import OracleModel
 
-SMALL = {"width": 160, "height": 160, "max_steps": 12}
-# Seeds 19 and 20 of train are episodes where the expert does not get to the goal
-# (repeated searches or waypoints, a step limit): steps for the filters to drop.
-EPISODES = (("train", 0), ("train", 19), ("train", 20), ("test", 0), ("test", 1))
+SMALL = {"width": 160, "height": 160}
+# (split, seed, step limit). Train 19 and 20 stop at a step limit before the goal (before the
+# place, before the pick): steps for the filters to drop. The others run to their end.
+EPISODES = (("train", 0, 30), ("train", 19, 9), ("train", 20, 4), ("test", 0, 30), ("test", 1, 30))
 
 _CACHE: dict[str, Path] = {}
 
@@ -28,8 +28,9 @@ def expert_logs(factory: pytest.TempPathFactory) -> Path:
         from owmm_logs.vlm import load_model
         from recorders.pybullet_fetch.agent_loop import record_episode
         folder = factory.mktemp("expert_logs")
-        for split, seed in EPISODES:
-            record_episode(split, seed, load_model("oracle"), folder / f"{split}-{seed:06d}.mcap", **SMALL)
+        for split, seed, limit in EPISODES:
+            record_episode(split, seed, load_model("oracle"), folder / f"{split}-{seed:06d}.mcap", max_steps=limit,
+                           **SMALL)
         _CACHE[key] = folder
     return _CACHE[key]
 

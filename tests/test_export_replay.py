@@ -164,12 +164,14 @@ def test_replay_dataset_bad_input(args: list[str], message: str, logs: Path, tes
     assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr
 
 
-def test_replay_layer_of_a_key_step_dataset_keeps_every_replayed_step(key_steps: Path, tmp_path: Path) -> None:
+def test_replay_layer_of_a_key_step_dataset_keeps_every_replayed_step(logs: Path, tmp_path: Path) -> None:
     """Key-step datasets skip steps; the replay layer must keep the source's indexes, gaps and all."""
     from owmm_logs.check import check_log
     from owmm_logs.reader import EpisodeReader
+    sampled = tmp_path / "sampled"        # one waypoint per phase: gaps between the kept steps
+    export_sft([logs], ExportOptions(output=sampled, split="train", rules=Rules(nav_per_phase=1)))
     run = tmp_path / "run"
-    replay([], ReplayOptions(model="oracle", run_dir=run, dataset=key_steps, progress=False))
+    replay([], ReplayOptions(model="oracle", run_dir=run, dataset=sampled, progress=False))
     by_episode: dict[str, list[int]] = {}
     for line in (run / "steps.jsonl").read_text().splitlines():
         rec = json.loads(line)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -62,3 +63,17 @@ def test_the_run_folder_is_not_replayed_as_input(log: Path, tmp_path: Path) -> N
                    "--no-progress")
     assert res.returncode == 0, res.stderr
     assert '"episodes": 1' in res.stdout and '"skipped_logs": 0' in res.stdout
+
+
+def test_floor_replays_the_trivial_baselines_beside_the_model(synthetic_log: Path, tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    r = run_owmm("replay", str(synthetic_log), "--model", "oracle", "-o", str(run), "--floor", "--no-progress")
+    assert r.returncode == 0, r.stderr
+    assert "the floor" in r.stdout and "baseline:center" in r.stdout and "baseline:random?seed=0" in r.stdout
+    floor = json.loads((run / "floor.json").read_text())
+    assert set(floor["metrics"]) == {"oracle", "baseline:center", "baseline:random?seed=0"}
+    center, rand = floor["metrics"]["baseline:center"], floor["metrics"]["baseline:random?seed=0"]
+    assert center["decision_making"]["rate"] == 1.0 > rand["decision_making"]["rate"]
+    # each baseline is an ordinary run folder, scored like any model
+    summary = json.loads((run / "floor" / "center" / "summary.json").read_text())
+    assert summary["model"] == "baseline:center" and summary["metrics"] == center
