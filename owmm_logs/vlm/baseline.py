@@ -20,9 +20,10 @@ from typing import Any
 
 import numpy as np
 
+from owmm_logs.agent.types import GroundTruth
 from owmm_logs.contract import ACTIONS
-from owmm_logs.errors import ModelError
 from owmm_logs.vlm.base import ModelAnswer, ModelRequest
+from owmm_logs.vlm.oracle import OracleModel
 
 BASELINES = ("center", "random")
 CENTER_BOX = (480.0, 480.0, 520.0, 520.0)
@@ -31,37 +32,16 @@ RANDOM_MIN_SIDE = 20.0
 """The random baseline's boxes are at least this wide and tall (0–1000 units)."""
 
 
-class CenterBaseline:
+class CenterBaseline(OracleModel):
     """`Model` answering the ground truth's action and frame with the centre box."""
-
-    def __init__(self) -> None:
-        from owmm_logs.agent.parse import format_answer
-        self._format = format_answer
 
     @property
     def model_id(self) -> str:
         return "baseline:center"
 
-    @property
-    def decoding(self) -> dict[str, Any]:
-        return {}
-
-    def answer(self, request: ModelRequest) -> ModelAnswer:
-        gt = request.ground_truth
-        if gt is None:
-            raise ModelError(f"baseline:center: step {request.step_id} has no ground truth to take the action from")
-        if gt.action not in ACTIONS:
-            raise ModelError(f"baseline:center: step {request.step_id} has ground-truth action {gt.action!r}")
-        if gt.action == "search_scene_frame":
-            if gt.frame is None:
-                raise ModelError(f"baseline:center: step {request.step_id} searches without a frame")
-            text = self._format(gt.action, frame=int(gt.frame), reasoning="baseline", summarization="")
-        else:
-            text = self._format(gt.action, box=CENTER_BOX, reasoning="baseline", summarization="")
-        return ModelAnswer(text=text, model_id=self.model_id, latency_s=None)
-
-    def close(self) -> None:
-        pass
+    def answer_for(self, gt: GroundTruth) -> GroundTruth:
+        box = None if gt.action == "search_scene_frame" else CENTER_BOX
+        return GroundTruth(gt.action, box=box, frame=gt.frame, extra={"reasoning": "baseline"})
 
 
 class RandomBaseline:

@@ -52,21 +52,26 @@ class OracleModel:
     def answer(self, request: ModelRequest) -> ModelAnswer:
         gt = request.ground_truth
         if gt is None:
-            raise ModelError(f"oracle: step {request.step_id} has no ground truth to answer from")
-        return ModelAnswer(text=self.text_for(gt, request.step_id), model_id=ORACLE_ID, latency_s=None)
+            raise ModelError(f"{self.model_id}: step {request.step_id} has no ground truth to answer from")
+        return ModelAnswer(text=self.text_for(self.answer_for(gt), request.step_id), model_id=self.model_id,
+                           latency_s=None)
+
+    def answer_for(self, gt: GroundTruth) -> GroundTruth:
+        """What this model answers for a ground truth: the ground truth itself."""
+        return gt
 
     def text_for(self, gt: GroundTruth, step_id: str = "?") -> str:
         """The answer text for one ground truth (also what a perfect model would say)."""
         if gt.action not in ACTIONS:
-            raise ModelError(f"oracle: step {step_id} has ground-truth action {gt.action!r}, "
+            raise ModelError(f"{self.model_id}: step {step_id} has ground-truth action {gt.action!r}, "
                              f"not one of {', '.join(ACTIONS)}")
         if gt.action == "search_scene_frame":
             if gt.frame is None:
-                raise ModelError(f"oracle: step {step_id} ground truth is search_scene_frame without a frame")
+                raise ModelError(f"{self.model_id}: step {step_id} ground truth is search_scene_frame without a frame")
             box, frame = None, int(gt.frame)
         else:
             if gt.box is None:
-                raise ModelError(f"oracle: step {step_id} ground truth is {gt.action} without a box")
+                raise ModelError(f"{self.model_id}: step {step_id} ground truth is {gt.action} without a box")
             box, frame = tuple(gt.box), None
         fill = {"frame": frame if frame is not None else ""}
         reasoning = gt.extra.get("reasoning") or _REASONING[gt.action].format(**fill)
@@ -75,7 +80,7 @@ class OracleModel:
             return self._format(gt.action, box=box, frame=frame,
                                 reasoning=str(reasoning), summarization=str(summarization))
         except ValueError as exc:   # a ground truth no answer can express (box out of range…)
-            raise ModelError(f"oracle: step {step_id} ground truth cannot be answered: {exc}") from None
+            raise ModelError(f"{self.model_id}: step {step_id} ground truth cannot be answered: {exc}") from None
 
     def close(self) -> None:
         pass
