@@ -10,8 +10,8 @@ the next waypoint of the planned base path on the navigable floor (at most `max_
 ahead, its length drawn per step, visible in the current view; 20×20 px at 512², as the
 authors' labels). The last hop ends where the robot can reach the target; the robot arrives
 facing the way it drove, and pick / place are asked from there, so the target lies wherever
-it falls in the view. A pick or place spans `MANIP_STAGES` steps (the arm reaching, then
-grasping or releasing): each is labelled with the object's segmentation box, or with a box
+it falls in the view. A pick or place spans `MANIP_STAGES` steps (the arm unfolds, reaches
+above the target, then grasps or releases): each is labelled with the object's segmentation box, or with a box
 around the place point — a reachable point of the goal's top drawn once per place. The same
 answers serve as the `oracle` model's replies and as the ground truth logged with every
 step, whatever model drives the robot.
