@@ -63,3 +63,22 @@ class ModelSpecError(OwmmError):
 
 class CassetteMissError(ModelError):
     """A replay-only cassette has no answer for a request key."""
+
+
+# --- outputs -----------------------------------------------------------------
+class OutputExistsError(OwmmError):
+    """An output would replace an input, or an existing file without `overwrite`."""
+
+
+class FolderLockedError(OwmmError):
+    """Another live process holds the output folder's lock."""
+
+
+class NotARegularFileError(OwmmError):
+    """A path that must be a regular file is a FIFO, a device, a socket, a folder or a
+    link loop (a FIFO would block its reader for ever)."""
+
+    def __init__(self, path: object, problem: str) -> None:
+        self.path = str(path)
+        self.problem = problem
+        super().__init__(f"{self.path}: {problem}")

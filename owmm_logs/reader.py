@@ -23,8 +23,9 @@ from mcap.records import Channel, Chunk
 
 from owmm_logs import contract, rosmsg
 from owmm_logs.episode import EpisodeInfo, RawMessage, SceneFrame, Step
-from owmm_logs.errors import (CorruptLogError, LogNotFoundError, NotAnMcapError,
+from owmm_logs.errors import (CorruptLogError, LogNotFoundError, NotAnMcapError, NotARegularFileError,
                               NotRos2ProfileError, StepIndexError, TruncatedLogError)
+from owmm_logs.files import regular_file
 from owmm_logs.mcap_chunks import ChunkMessage, chunk_messages
 from owmm_logs.tf import TfBuffer
 
@@ -47,11 +48,12 @@ class ChannelInfo:
 def existing_file(path: str | os.PathLike[str]) -> Path:
     """`path` as a Path, or a LogNotFoundError saying why it is not a readable file."""
     p = Path(path)
-    if not p.exists():
-        raise LogNotFoundError(p, "no such file")
-    if p.is_dir():
-        raise LogNotFoundError(p, "is a directory, not an episode log (.mcap)")
-    return p
+    try:
+        return regular_file(p, "episode log (.mcap)")
+    except (FileNotFoundError, NotADirectoryError):
+        raise LogNotFoundError(p, "no such file") from None
+    except NotARegularFileError as e:
+        raise LogNotFoundError(p, e.problem) from None
 
 
 def open_mcap_checked(path: str | os.PathLike[str]) -> tuple[Path, Any, SeekingReader]:

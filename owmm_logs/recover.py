@@ -24,6 +24,7 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 from owmm_logs import contract, rosmsg
 from owmm_logs.episode import EpisodeInfo
 from owmm_logs.errors import CorruptLogError, NotAnMcapError, NotRos2ProfileError
+from owmm_logs.files import atomic_output, refuse_output
 from owmm_logs.reader import MAGIC, existing_file
 from owmm_logs.writer import EpisodeWriter
 
@@ -83,13 +84,23 @@ class _Tell:
         return data
 
 
-def recover(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> RecoveryReport:
+def recover(src: str | os.PathLike[str], dst: str | os.PathLike[str], *, overwrite: bool = False) -> RecoveryReport:
+    """Salvage `src` into the new log `dst` (written beside it and renamed when complete;
+    an existing `dst` is replaced only with `overwrite`, the input never)."""
     p = existing_file(src)
     size = p.stat().st_size
     if Path(dst).resolve() == p.resolve():
         raise CorruptLogError(p, "recover writes a new file; give an output path other than the input")
     if Path(dst).is_dir():
         raise CorruptLogError(dst, "is a directory; give the path of the file to write")
+    refuse_output(Path(dst), inputs=(p,), overwrite=overwrite, what="recovered log")
+    with atomic_output(Path(dst), overwrite=overwrite) as tmp:
+        report = _recover(p, size, tmp)
+    report.output = str(dst)
+    return report
+
+
+def _recover(p: Path, size: int, dst: Path) -> RecoveryReport:
     with open(p, "rb") as f:
         head = f.read(len(MAGIC))
         if len(head) < len(MAGIC) or head != MAGIC:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -11,7 +11,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from owmm_logs.check import check_log
 from owmm_logs.digest import dumps
-from owmm_logs.files import write_atomic
+from owmm_logs.files import atomic_output, folder_lock, refuse_output, write_atomic
 from owmm_logs.metrics import EPISODE_FACT_KEYS, EPISODIC_ORDER, EPISODIC_TOLERANCES, episodic_rates
 from owmm_logs.vlm import load_model
 from owmm_logs.vlm.base import Model
@@ -34,10 +34,23 @@ class RecordSpec:
 
 
 def record_episodes(spec: RecordSpec, out_dir: Path, model: Model | None = None,
-                    progress: bool = True) -> dict[str, Any]:
+                    progress: bool = True, overwrite: bool = False) -> dict[str, Any]:
     """Record `spec.episodes` episodes (scene seeds scene_seed, scene_seed + 1, …) into
-    `out_dir`, check every file, and write the episodic table to out_dir/episodic.json."""
-    out_dir.mkdir(parents=True, exist_ok=True)
+    `out_dir`, check every file, and write the episodic table to out_dir/episodic.json.
+
+    The folder is locked for the run (a second run on it fails at once, naming the
+    holder). An existing log is never replaced without `overwrite`; each log is written
+    as NAME.mcap.XXXX.partial and renamed when complete, so a killed run leaves the old
+    logs untouched and its episode in progress under the .partial name (`owmm recover`)."""
+    with folder_lock(out_dir):
+        return _record_locked(spec, out_dir, model, progress, overwrite)
+
+
+def _record_locked(spec: RecordSpec, out_dir: Path, model: Model | None, progress: bool,
+                   overwrite: bool) -> dict[str, Any]:
+    seeds = range(spec.scene_seed, spec.scene_seed + spec.episodes)
+    for seed in seeds:
+        refuse_output(out_dir / f"{episode_id(spec.split, seed)}.mcap", overwrite=overwrite, what="log")
     owned = model is None
     model = model or load_model(spec.policy)
     results: list[EpisodeResult] = []
@@ -45,12 +58,14 @@ def record_episodes(spec: RecordSpec, out_dir: Path, model: Model | None = None,
         with Progress(TextColumn("[bold]record[/bold] {task.description}"), BarColumn(), MofNCompleteColumn(),
                       TimeElapsedColumn(), disable=not progress, transient=True) as bar:
             task = bar.add_task(spec.split, total=spec.episodes)
-            for seed in range(spec.scene_seed, spec.scene_seed + spec.episodes):
+            for seed in seeds:
                 eid = episode_id(spec.split, seed)
                 bar.update(task, description=eid)
-                results.append(record_episode(spec.split, seed, model, out_dir / f"{eid}.mcap",
-                                              max_steps=spec.max_steps, width=spec.width,
-                                              height=spec.height, hfov=spec.hfov))
+                final = out_dir / f"{eid}.mcap"
+                with atomic_output(final, overwrite=overwrite, keep_on_error=True) as tmp:
+                    result = record_episode(spec.split, seed, model, tmp, max_steps=spec.max_steps,
+                                            width=spec.width, height=spec.height, hfov=spec.hfov)
+                results.append(replace(result, path=final))
                 bar.advance(task)
     finally:
         if owned:

@@ -130,10 +130,11 @@ def check_cmd(logs: list[Path] = typer.Argument(..., help="Episode logs (.mcap) 
 @app.command("recover")
 def recover_cmd(log: Path = typer.Argument(..., help="A truncated or footer-less episode log."),
                 output: Path = typer.Option(..., "-o", "--output", help="Where to write the repaired log."),
-                as_json: bool = typer.Option(False, "--json", help="Print the report as JSON.")) -> int:
+                as_json: bool = typer.Option(False, "--json", help="Print the report as JSON."),
+                overwrite: bool = typer.Option(False, "--overwrite", help="Replace OUTPUT if it exists.")) -> int:
     """Salvage every complete step of a truncated log into a valid, indexed file."""
     from owmm_logs.recover import recover
-    report = recover(log, output)
+    report = recover(log, output, overwrite=overwrite)
     print_report(report, as_json)
     return 0
 

@@ -44,6 +44,7 @@ def record_cmd(
     width: int = typer.Option(512, min=16, max=4096, help="Head-camera width (px)."),
     height: int = typer.Option(512, min=16, max=4096, help="Head-camera height (px)."),
     hfov: float = typer.Option(90.0, min=1.0, max=170.0, help="Head-camera horizontal field of view (degrees)."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace logs of the same episodes already in OUTPUT."),
 ) -> int:
     """Record simulated episodes: the policy answers each step, our planners execute it,
     and every step is logged. Prints the episodic metrics table (strict and lenient) and
@@ -56,7 +57,8 @@ def record_cmd(
     if output.exists() and not output.is_dir():
         raise OwmmError(f"{output}: exists and is not a folder")
     from recorders.record import EPISODIC_JSON, RecordSpec, record_episodes   # loads the simulator
-    table = record_episodes(RecordSpec(policy, split, scene_seed, episodes, max_steps, width, height, hfov), output)
+    table = record_episodes(RecordSpec(policy, split, scene_seed, episodes, max_steps, width, height, hfov), output,
+                            overwrite=overwrite)
     from rich.console import Console
     console = Console(highlight=False, width=None if __import__("sys").stdout.isatty() else 120)
     print_episodic(table, console)

@@ -61,7 +61,7 @@ def view_cmd(
     elif spawn:
         sink = SpawnSink()
     else:
-        sink = FileSink(save if save is not None else default_output(log), footer=footer)
+        sink = FileSink(save if save is not None else default_output(log), footer=footer, inputs=(log,))
 
     report = _run(log, sink, ViewOptions(replay=replay, urdf=urdf))
     warning = report.warning()

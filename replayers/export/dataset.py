@@ -33,6 +33,7 @@ from owmm_logs.agent.prompt import fingerprint_of
 from owmm_logs.agent.types import GroundTruth, Prompt, PromptImage
 from owmm_logs.digest import dumps
 from owmm_logs.episode import EpisodeInfo, RawMessage, SceneFrame, Step
+from owmm_logs.files import inside
 from replayers.export.layout import (ANNOTATION, EPISODE_SCHEMA, EPISODES, IMAGE_TOKEN, SAMPLE_SCHEMA, SAMPLES,
                                      DatasetError, require_dataset)
 
@@ -178,9 +179,13 @@ class DatasetEpisode:
         return int(self._rec.get("samples", 0))
 
     def _bytes(self, rel: str) -> bytes:
+        """An image file's bytes. A path that leads outside the dataset folder is never
+        read: its image is empty, so that the sample shows as drifted input."""
         data = self._cache.get(rel)
         if data is None:
-            path = self.root / rel
+            path = inside(self.root, rel)
+            if path is None:
+                return b""
             try:
                 data = path.read_bytes()
             except OSError:

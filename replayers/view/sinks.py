@@ -18,6 +18,7 @@ from typing import Protocol
 
 import rerun_bindings as bindings
 
+from owmm_logs.files import refuse_output
 from replayers.view.blueprint import blueprint_storage
 from replayers.view.columns import Chunk
 from replayers.view.errors import OutputError, ViewerError
@@ -52,6 +53,7 @@ class FileSink:
     path: Path
     footer: bool = False
     deterministic: bool = True       # False when the layout was not recognised (see close)
+    inputs: Sequence[Path] = ()      # files the view reads: never replaced
 
     @property
     def partial(self) -> Path:
@@ -60,6 +62,7 @@ class FileSink:
     def open(self, recording_id: str, blueprint_chunks: Sequence[Chunk]) -> Recording:
         if self.path.is_dir():
             raise OutputError(f"{self.path}: is a directory, not an .rrd file")
+        refuse_view_output(self.path, self.inputs)
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self.partial.touch()
@@ -71,9 +74,15 @@ class FileSink:
         return rec
 
     def close(self, rec: Recording, recording_id: str, ok: bool) -> None:
-        bindings.flush(recording=rec)
-        bindings.finalize_deferred_sinks(recording=rec)
-        bindings.disconnect(recording=rec)
+        try:
+            bindings.flush(recording=rec)
+            bindings.finalize_deferred_sinks(recording=rec)
+            bindings.disconnect(recording=rec)
+        except Exception as e:  # noqa: BLE001 - the SDK reports a failed write (disk full…) as RuntimeError
+            self.partial.unlink(missing_ok=True)
+            if not ok:
+                return          # the export's own error is the one to report
+            raise OutputError(f"{self.path}: cannot write ({_first_line(e)})") from None
         if not ok:
             self.partial.unlink(missing_ok=True)
             return
@@ -89,6 +98,19 @@ class FileSink:
         # may leave it short, as it may any file not yet written out.
         self.path.unlink(missing_ok=True)
         os.rename(self.partial, self.path)
+
+
+def refuse_view_output(path: Path, inputs: Sequence[Path]) -> None:
+    """An .rrd output never replaces an input, nor an existing file that is not an .rrd
+    (a recording is derived data: an existing .rrd is replaced)."""
+    refuse_output(path, inputs=inputs, overwrite=True, what="recording")
+    if path.exists() and path.suffix != ".rrd":
+        raise OutputError(f"{path}: exists and is not an .rrd file; refusing to replace it")
+
+
+def _first_line(e: BaseException) -> str:
+    lines = [ln.strip() for ln in str(e).splitlines() if ln.strip()]
+    return lines[0] if lines else type(e).__name__
 
 
 def viewer_executable() -> str | None:

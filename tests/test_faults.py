@@ -1,0 +1,140 @@
+"""Fault injection: outputs that would replace inputs or complete logs, two writers on one
+folder, paths that lead outside a dataset, secrets in answers, hostile log text, files
+that are not regular, kills. One clear line and exit 2 for a user's mistake, never a
+traceback, and no input file changed."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from owmm_logs.cli.main import main
+from owmm_logs.files import folder_lock
+from owmm_logs.reader import EpisodeReader
+from owmm_logs.synthetic import SyntheticSpec, write_synthetic_episode
+from tests.conftest import REPO, run_owmm
+
+pytestmark = pytest.mark.faults
+
+SMALL = ("--episodes", "1", "--max-steps", "3", "--width", "64", "--height", "64")
+
+
+def _cli(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
+    with pytest.raises(SystemExit) as e:
+        main(list(argv))
+    out, err = capsys.readouterr()
+    return int(e.value.code or 0), out, err
+
+
+def one_line_error(code: int, err: str, *needles: str, exit_code: int = 2) -> str:
+    assert code == exit_code, err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    for n in needles:
+        assert n in lines[0], (n, lines[0])
+    return lines[0]
+
+
+def digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@pytest.fixture()
+def log(tmp_path: Path) -> Path:
+    return write_synthetic_episode(tmp_path / "ep.mcap", SyntheticSpec(episode_id="synth-3", seed=3, steps=3,
+                                                                       width=64, height=64))
+
+
+# --- 1. view --save onto an input or an existing non-.rrd file ------------------------------
+def test_view_never_saves_over_its_log_or_another_file(log: Path, tmp_path: Path,
+                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    before = digest(log)
+    code, _, err = _cli(capsys, "view", str(log), "--save", str(log))
+    one_line_error(code, err, str(log), "input")
+    other = tmp_path / "other.mcap"
+    shutil.copy(log, other)
+    code, _, err = _cli(capsys, "view", str(log), "--save", str(other))
+    one_line_error(code, err, str(other), "not an .rrd file")
+    assert digest(log) == before and digest(other) == before
+    assert not list(tmp_path.glob(".*.partial"))
+    rrd = tmp_path / "ep.rrd"
+    rrd.write_bytes(b"old recording")                 # an existing .rrd is derived data: replaced
+    code, out, err = _cli(capsys, "view", str(log), "--save", str(rrd))
+    assert code == 0, err
+    assert rrd.read_bytes() != b"old recording"
+
+
+# --- 2. record / recover never replace a complete log without --overwrite ----------------------
+def test_record_refuses_to_replace_a_log_and_overwrite_replaces_it_whole(log: Path, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    out.mkdir()
+    existing = out / "test-000000.mcap"
+    shutil.copy(log, existing)
+    before = digest(existing)
+    p = run_owmm("record", "-o", str(out), *SMALL)
+    one_line_error(p.returncode, p.stderr, str(existing), "--overwrite")
+    assert digest(existing) == before
+    p = run_owmm("record", "-o", str(out), *SMALL, "--overwrite")
+    assert p.returncode == 0, p.stderr
+    with EpisodeReader(existing) as r:
+        assert r.episode.episode_id == "test-000000" and len(r) >= 1
+    assert not list(out.glob("*.partial"))
+
+
+def test_a_killed_record_leaves_the_old_logs_and_a_recoverable_partial(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "keep.mcap").write_bytes(b"another run's log")
+    proc = subprocess.Popen([sys.executable, "-m", "owmm_logs.cli", "record", "-o", str(out), "--episodes", "1",
+                             "--max-steps", "30", "--width", "64", "--height", "64"], cwd=REPO,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    partial: list[Path] = []
+    while time.monotonic() < deadline and proc.poll() is None:
+        partial = [p for p in out.glob("test-000000.mcap.*.partial") if p.stat().st_size > 20000]
+        if partial:
+            break
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    if proc.returncode != -signal.SIGKILL:
+        pytest.skip("the episode finished before the kill")
+    assert (out / "keep.mcap").read_bytes() == b"another run's log"
+    assert not (out / "test-000000.mcap").exists()          # never a half log under the final name
+    fixed = tmp_path / "fixed.mcap"
+    p = run_owmm("recover", str(partial[0]), "-o", str(fixed))
+    assert p.returncode == 0, p.stderr
+    with EpisodeReader(fixed) as r:
+        assert r.episode.episode_id == "test-000000"
+
+
+def test_recover_refuses_an_existing_output(log: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    dst = tmp_path / "fixed.mcap"
+    dst.write_bytes(b"precious")
+    code, _, err = _cli(capsys, "recover", str(log), "-o", str(dst))
+    one_line_error(code, err, str(dst), "--overwrite")
+    assert dst.read_bytes() == b"precious"
+    code, _, err = _cli(capsys, "recover", str(log), "-o", str(dst), "--overwrite")
+    assert code == 0, err
+    with EpisodeReader(dst) as r:
+        assert len(r) == 3
+    assert not list(tmp_path.glob("*.partial"))
+
+
+# --- 3. one writer per output folder ---------------------------------------------------------
+def test_a_second_record_on_a_held_folder_exits_2_naming_the_holder(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    with folder_lock(out):
+        p = run_owmm("record", "-o", str(out), *SMALL)
+    one_line_error(p.returncode, p.stderr, str(out), f"pid {os.getpid()}")
+    assert not list(out.glob("*.mcap*"))
