@@ -255,6 +255,9 @@ def replay_step(ctx: EpisodeContext, step: Step, history: str, model: Model,
     if strict and q.drift:
         return failed(f"input drift ({', '.join(q.drift)}); --strict does not replay drifted steps")
     assert q.prompt is not None
+    empty = [f"image {im.index}" for im in q.prompt.images if not im.data]
+    if empty:       # a dataset image path that led outside its folder: nothing to send
+        return failed(f"no bytes for {', '.join(empty)} (a path outside the dataset, or an empty file); not sent")
     rec["request_key"] = request_key(q.prompt.fingerprint, model.model_id, model.decoding)
     t_model = time.perf_counter()
     try:
