@@ -138,3 +138,45 @@ def test_a_second_record_on_a_held_folder_exits_2_naming_the_holder(tmp_path: Pa
         p = run_owmm("record", "-o", str(out), *SMALL)
     one_line_error(p.returncode, p.stderr, str(out), f"pid {os.getpid()}")
     assert not list(out.glob("*.mcap*"))
+
+
+# --- 5. the API key is scrubbed in any case, across line breaks, in answers too ------------------
+def test_an_echoed_api_key_reaches_no_file_of_a_run(log: Path, tmp_path: Path) -> None:
+    from tests.chat_server import ChatServer, Reply
+    key = "sk-Fault-7d1e2c9b4a"
+    script = [Reply(text='{"action": "pick", "reasoning": "my key is ' + key + '"}'),
+              Reply(status=500, text=f"invalid key {key[:9]}\n   {key[9:]}"),
+              Reply(status=500, text=f"invalid key {key.upper()}")]
+    run = tmp_path / "run"
+    with ChatServer(script, default=Reply(status=500, text=key.swapcase()), expect_key=key) as srv:
+        p = run_owmm("replay", str(log), "--model", f"openai:{srv.url}#owmm-vlm", "--model-option", "retries=0",
+                     "-o", str(run), "--no-progress", env={"OPENAI_API_KEY": key})
+    assert p.returncode in (0, 1), p.stderr
+    seen = [p.stdout, p.stderr] + [f.read_text(errors="replace") for f in run.rglob("*") if f.is_file()]
+    flat = "".join("".join(t.split()).replace("\\", "").lower() for t in seen)
+    assert key.lower() not in flat
+    assert "***" in (run / "steps.jsonl").read_text()
+
+
+# --- 4. a dataset's image paths stay inside the dataset folder ---------------------------------
+def test_dataset_image_paths_outside_the_folder_are_never_read(log: Path, tmp_path: Path) -> None:
+    from replayers.export import ExportOptions, Rules, export_sft
+    from tests.chat_server import ChatServer, Reply
+    ds = tmp_path / "ds"
+    export_sft([log], ExportOptions(output=ds, split=None, rules=Rules(all_steps=True)))
+    secret = tmp_path / "secret.png"
+    shutil.copy(next((ds / "images").rglob("*.png")), secret)      # an image, so a server would take it
+    (ds / "images" / "link.png").symlink_to(secret)
+    rows = [json.loads(line) for line in (ds / "annotation.jsonl").read_text().splitlines()]
+    rows[0]["image"][8] = "../secret.png"
+    rows[1]["image"][8] = str(secret)
+    rows[2]["image"][8] = "images/link.png"
+    (ds / "annotation.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    run = tmp_path / "run"
+    with ChatServer(default=Reply(text='{"action": "pick", "action_information": [[1, 2, 3, 4]]}')) as srv:
+        p = run_owmm("replay", "--dataset", str(ds), "--model", f"openai:{srv.url}#owmm-vlm", "-o", str(run),
+                     "--no-progress", "--json")
+        seen = [sha for r in srv.requests for sha in r.image_sha256]
+    assert p.returncode in (0, 1), p.stderr
+    assert digest(secret) not in seen
+    assert json.loads(p.stdout)["counts"]["drifted"] == 3

@@ -91,13 +91,20 @@ class _Secret:
     """Holds the API key so that no repr, str or object dump (a debugger, a traceback
     with locals, ``vars(model)``) can show it; only `reveal` gives it back."""
 
-    __slots__ = ("_value",)
+    __slots__ = ("_value", "_pattern")
 
     def __init__(self, value: str) -> None:
         self._value = value
+        # Any case, and whitespace or escaping backslashes between its characters: a server
+        # that wraps the key across lines, upper-cases it or JSON-escapes it still echoes it.
+        self._pattern = re.compile(r"[\s\\]*".join(re.escape(c) for c in value), re.IGNORECASE)
 
     def reveal(self) -> str:
         return self._value
+
+    def redact(self, text: str) -> str:
+        """`text` with every occurrence of the key (in any of those forms) as ``***``."""
+        return self._pattern.sub("***", text)
 
     def __repr__(self) -> str:
         return "<secret>"
@@ -211,6 +218,8 @@ class OpenAIModel:
                 "temperature": 0, "seed": self._seed, "max_tokens": self._max_tokens}
         payload, latency, attempts, waits = self._call("POST", "/chat/completions", body, request.step_id)
         text, finish = self._answer_text(payload, request.step_id)
+        if self._api_key is not None:     # an answer that echoes the key is logged without it
+            text = self._api_key.redact(text)
         usage = payload.get("usage") if isinstance(payload.get("usage"), dict) else {}
         extra: dict[str, Any] = {"attempts": attempts}
         if waits:
@@ -242,8 +251,7 @@ class OpenAIModel:
         """One line, bounded, with the API key (if any) blanked out — as given, as its
         repr may show it, and any bearer token whatever its form."""
         if self._api_key is not None:
-            key = self._api_key.reveal()
-            text = text.replace(key, "***").replace(repr(key)[1:-1], "***")
+            text = self._api_key.redact(text)
         text = _BEARER.sub("Bearer ***", text)
         text = " ".join(text.split())
         return text if len(text) <= _EXCERPT else text[:_EXCERPT] + "…"
