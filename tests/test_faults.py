@@ -180,3 +180,56 @@ def test_dataset_image_paths_outside_the_folder_are_never_read(log: Path, tmp_pa
     assert p.returncode in (0, 1), p.stderr
     assert digest(secret) not in seen
     assert json.loads(p.stdout)["counts"]["drifted"] == 3
+
+
+# --- 10. replay workers die with their parent; --resume refuses a held run folder ----------------
+def _children(pid: int) -> list[int]:
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state not in ("Z", "X")
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_a_killed_parallel_replay_takes_its_workers_along_and_resumes(tmp_path: Path) -> None:
+    from tests.chat_server import ChatServer, Reply
+    logs = tmp_path / "logs"
+    for seed in (1, 2):
+        write_synthetic_episode(logs / f"ep{seed}.mcap", SyntheticSpec(episode_id=f"synth-{seed}", seed=seed,
+                                                                       steps=6, width=64, height=64))
+    run = tmp_path / "run"
+    with ChatServer(default=Reply(text='{"action": "pick"}', sleep=0.2)) as srv:
+        args = [str(logs), "--model", f"openai:{srv.url}#owmm-vlm", "-o", str(run), "-j", "2", "--no-progress"]
+        proc = subprocess.Popen([sys.executable, "-m", "owmm_logs.cli", "replay", *args], cwd=REPO,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not any(
+                p.stat().st_size for p in (run / "parts").glob("*[!s].jsonl")):
+            time.sleep(0.05)
+        workers = _children(proc.pid)
+        assert len(workers) >= 2
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and any(_alive(w) for w in workers):
+            time.sleep(0.05)
+        assert not any(_alive(w) for w in workers)
+        with folder_lock(run):                 # a live holder: --resume refuses the folder
+            p = run_owmm("replay", *args, "--resume")
+        one_line_error(p.returncode, p.stderr, str(run), f"pid {os.getpid()}")
+        p = run_owmm("replay", *args, "--resume")
+    assert p.returncode == 0, p.stderr
+    assert len((run / "steps.jsonl").read_text().splitlines()) == 12

@@ -28,7 +28,7 @@ from typing import IO, Any
 
 import orjson
 
-from owmm_logs.files import json_line, write_atomic  # noqa: F401  (re-exported)
+from owmm_logs.files import LOCK_NAME, json_line, write_atomic  # noqa: F401  (re-exported)
 
 RUN_SCHEMA = "owmm.replay_run/1"
 _SAFE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,120}$")
@@ -95,7 +95,7 @@ class RunDir:
         return self.layers / f"{key}.mcap"
 
     def is_empty(self) -> bool:
-        return not self.root.exists() or not any(self.root.iterdir())
+        return not self.root.exists() or not any(p.name != LOCK_NAME for p in self.root.iterdir())
 
 
 def write_json(path: Path, value: Any) -> None:

@@ -24,6 +24,7 @@ from __future__ import annotations
 import json
 import logging
 import multiprocessing as mp
+import os
 import queue as queue_mod
 import signal
 import sys
@@ -31,13 +32,15 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
-from contextlib import nullcontext
+from contextlib import ExitStack, nullcontext
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
 from typing import Any, ContextManager
 
-from owmm_logs.errors import OwmmError
+from owmm_logs.errors import FolderLockedError, OwmmError
+from owmm_logs.files import folder_lock, folder_locked
+from owmm_logs.procs import die_with_parent
 from owmm_logs.vlm import Model, load_model
 from owmm_logs.vlm.spec import parse_spec
 from replayers.replay.episode import EpisodeJob, EpisodeOutcome, Progress, run_episode
@@ -99,8 +102,9 @@ def _serial(jobs: Sequence[EpisodeJob], spec: str, options: Mapping[str, Any], p
 _WORKER: dict[str, Any] = {}
 
 
-def _init_worker(spec: str, options: dict[str, Any], progress_queue: Any) -> None:
+def _init_worker(spec: str, options: dict[str, Any], progress_queue: Any, parent_pid: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)     # Ctrl-C is the parent's to handle
+    die_with_parent(parent_pid)                      # a killed parent leaves no worker writing parts/
     _WORKER["queue"] = progress_queue
     try:
         _WORKER["model"] = load_model(spec, **options)
@@ -153,7 +157,7 @@ def _pool(jobs: Sequence[EpisodeJob], spec: str, options: Mapping[str, Any], wor
     ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
     q = ctx.Queue()
     pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
-                               initargs=(spec, dict(options), q))
+                               initargs=(spec, dict(options), q, os.getpid()))
     try:
         # Longest episodes first: the pool ends on short ones and balances better.
         futures = [pool.submit(_pool_task, job) for job in sorted(jobs, key=lambda j: (-j.steps, j.key))]
@@ -289,6 +293,9 @@ def replay(inputs: Sequence[str | Path], options: ReplayOptions) -> ReplayResult
     if not o.resume and not run.is_empty():
         raise ReplayError(f"{run.root}: folder is not empty; pass --resume to continue that run "
                           f"or choose a new folder")
+    holder = folder_locked(run.root)
+    if holder is not None:
+        raise FolderLockedError(f"{run.root}: in use by {holder}; wait for it to finish")
     baseline = load_baseline(o.baseline) if o.baseline is not None else None
     if o.dataset is not None:
         if inputs:
@@ -308,10 +315,12 @@ def replay(inputs: Sequence[str | Path], options: ReplayOptions) -> ReplayResult
     threads = max(1, inflight // workers)
     model_options = _model_options(o.model, o.model_options, threads)
     model: Model | None = load_model(o.model, **model_options)
+    held = ExitStack()
     try:
         assert model is not None
         model_id, decoding = model.model_id, dict(model.decoding)
         _check_run_dir(run, model_id, decoding, o.resume)
+        held.enter_context(folder_lock(run.root))     # one run per folder; forked workers hold it too
         run.root.mkdir(parents=True, exist_ok=True)
         write_json(run.run_json, {"schema": RUN_SCHEMA, "model": model_id, "decoding": decoding,
                                   "spec": o.model, "strict": o.strict,
@@ -334,10 +343,11 @@ def replay(inputs: Sequence[str | Path], options: ReplayOptions) -> ReplayResult
             execute = (partial(_ray, jobs, o.model, model_options, workers, o.ray_address or "local")
                        if o.ray_address is not None else partial(_pool, jobs, o.model, model_options, workers))
         outcomes = execute(tick, live)
+        return _finish(run, entries, skipped, outcomes, model_id, decoding, baseline, o)
     finally:
         if model is not None:
             model.close()
-    return _finish(run, entries, skipped, outcomes, model_id, decoding, baseline, o)
+        held.close()
 
 
 def _finish(run: RunDir, entries: Sequence[LogEntry], skipped: list[Skipped], outcomes: list[EpisodeOutcome],

@@ -1,0 +1,36 @@
+"""Child processes that never outlive their parent: a killed parent takes its replay
+workers and its served viewer with it, so nothing keeps writing its outputs."""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import os
+import signal
+import sys
+import threading
+import time
+
+PR_SET_PDEATHSIG = 1
+"""prctl(2) option: the signal the kernel sends this process when its parent dies."""
+
+
+def die_with_parent(parent_pid: int | None = None, poll_s: float = 0.5) -> None:
+    """Make the calling (child) process die when its parent does: on Linux the kernel's
+    parent-death signal (SIGKILL), elsewhere a daemon thread that watches the parent id.
+    `parent_pid` is the parent's id as the parent knew it (checked once, for a parent
+    that died before this call)."""
+    expected = parent_pid if parent_pid is not None else os.getppid()
+    if sys.platform.startswith("linux"):
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        if os.getppid() != expected:       # the parent died before the signal was armed
+            os._exit(1)
+        return
+
+    def watch() -> None:      # pragma: no cover - non-Linux
+        while os.getppid() == expected:
+            time.sleep(poll_s)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="owmm-parent-watch", daemon=True).start()
