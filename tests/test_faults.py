@@ -233,3 +233,27 @@ def test_a_killed_parallel_replay_takes_its_workers_along_and_resumes(tmp_path: 
         p = run_owmm("replay", *args, "--resume")
     assert p.returncode == 0, p.stderr
     assert len((run / "steps.jsonl").read_text().splitlines()) == 12
+
+
+# --- 6. the served viewer listens where it is told: loopback unless --bind -----------------------
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc/net")
+def test_serve_web_listens_on_the_bind_address_only(log: Path, tmp_path: Path) -> None:
+    import select
+
+    from tests.chat_server import free_port
+    from tests.test_view_live import _listeners
+    web, grpc = free_port(), free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "owmm_logs.cli", "view", str(log), "--serve-web", "--bind",
+                             "127.0.0.2", "--web-port", str(web), "--grpc-port", str(grpc)], cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        assert proc.stdout is not None
+        ready, _, _ = select.select([proc.stdout], [], [], 60)
+        assert ready
+        line = proc.stdout.readline()
+        assert f"http://127.0.0.2:{web}/" in line, line
+        assert _listeners(web) == _listeners(grpc) == {"127.0.0.2"}
+    finally:
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=20) == 0
+    assert _listeners(web) == _listeners(grpc) == set()       # the server went with the command

@@ -35,6 +35,24 @@ def _wait_written(out: Path, timeout: float = 30.0) -> None:
         size = now
 
 
+def _listeners(port: int) -> set[str]:
+    """The addresses a TCP socket listens on `port` at (from /proc/net/tcp and tcp6)."""
+    out = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        try:
+            rows = Path(table).read_text().splitlines()[1:]
+        except OSError:
+            continue
+        for row in rows:
+            local, state = row.split()[1], row.split()[3]
+            addr, hexport = local.split(":")
+            if state == "0A" and int(hexport, 16) == port:
+                raw = bytes.fromhex(addr)
+                out.add(socket.inet_ntop(socket.AF_INET, raw[::-1]) if len(raw) == 4 else
+                        socket.inet_ntop(socket.AF_INET6, b"".join(raw[i:i + 4][::-1] for i in range(0, 16, 4))))
+    return out
+
+
 def _line(proc: subprocess.Popen[str], timeout: float = 120.0) -> str:
     """The next line the process prints, waiting at most `timeout` seconds."""
     assert proc.stdout is not None
@@ -61,7 +79,8 @@ def test_serve_web_streams_the_recording_and_the_layout(synthetic_log: Path, tmp
                             stdout=subprocess.PIPE, stderr=(tmp_path / "server.err").open("w"), text=True)
     try:
         line = _line(proc)
-        assert f"http://localhost:{web}/?url=" in line and f"127.0.0.1%3A{grpc}" in line, line
+        assert f"http://127.0.0.1:{web}/?url=" in line and f"127.0.0.1%3A{grpc}" in line, line
+        assert _listeners(web) == _listeners(grpc) == {"127.0.0.1"}     # loopback only, unless --bind
         with urllib.request.urlopen(f"http://127.0.0.1:{web}/", timeout=10) as page:
             assert page.status == 200 and b"<html" in page.read(4096).lower()
         out = tmp_path / "live.rrd"

@@ -41,6 +41,8 @@ def view_cmd(
                                  help="With --serve-web: the web viewer's HTTP port."),
     grpc_port: int = typer.Option(9876, "--grpc-port", min=1, max=65535,
                                   help="With --serve-web: the gRPC port the viewer streams the recording from."),
+    bind: str = typer.Option("127.0.0.1", "--bind", metavar="ADDRESS",
+                             help="With --serve-web: the address both ports listen on (0.0.0.0: every interface)."),
     spawn: bool = typer.Option(False, "--spawn", help="Open a native Rerun viewer instead of saving."),
     urdf: Path | None = typer.Option(
         None, "--urdf", help="Robot model to draw (default: the project's fetch.urdf)."),
@@ -57,7 +59,7 @@ def view_cmd(
         raise ViewError("choose one of --save, --serve-web, --spawn")
     sink: FileSink | SpawnSink | WebSink
     if serve_web:
-        sink = WebSink(web_port=web_port, grpc_port=grpc_port)
+        sink = WebSink(web_port=web_port, grpc_port=grpc_port, bind=bind)
     elif spawn:
         sink = SpawnSink()
     else:
@@ -80,6 +82,8 @@ def view_cmd(
                 time.sleep(3600)
         except KeyboardInterrupt:
             return 0
+        finally:
+            sink.stop()
     typer.echo(f"sent {report.steps} steps of {report.recording_id!r} to the viewer")
     return 0
 

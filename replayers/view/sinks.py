@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import os
 import socket
+import subprocess
 import sys
+import time
 import urllib.parse
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol
 
@@ -120,6 +122,19 @@ def viewer_executable() -> str | None:
     return str(here) if here.is_file() else None
 
 
+def server_executable() -> str:
+    """The native `rerun` binary of rerun-sdk's CLI package (its `rerun` script is a
+    Python wrapper that would outlive a stop as a second process), else the script."""
+    import importlib.util
+
+    spec = importlib.util.find_spec("rerun_cli")
+    for folder in (spec.submodule_search_locations or []) if spec is not None else []:
+        native = Path(folder) / ("rerun.exe" if os.name == "nt" else "rerun")
+        if native.is_file() and os.access(native, os.X_OK):
+            return str(native)
+    return viewer_executable() or "rerun"
+
+
 @dataclass
 class SpawnSink:
     """Stream to a native viewer spawned for it (rerun-sdk's `rerun` viewer; `headless`: no
@@ -152,52 +167,100 @@ class SpawnSink:
 
 @dataclass
 class WebSink:
-    """Serve the recording over gRPC and a web viewer connected to it (until interrupted)."""
+    """Serve the recording over gRPC and a web viewer connected to it (until `stop`), both
+    on `bind` only: 127.0.0.1 by default, another address (``0.0.0.0``: every interface)
+    when asked. The server is rerun's own viewer binary run as `rerun --serve-web --bind`
+    (the SDK's in-process servers always listen on every interface); it dies with us."""
     web_port: int = 9090
     grpc_port: int = 9876
+    bind: str = "127.0.0.1"
     url: str = ""
+    pid: int | None = None            # the server's process, once started
+    _proc: subprocess.Popen[bytes] | None = field(default=None, init=False, repr=False)
+
+    @property
+    def host(self) -> str:
+        """Where this machine reaches the server (a wildcard bind is reached on loopback)."""
+        return "127.0.0.1" if self.bind in ("0.0.0.0", "", "::") else self.bind
 
     def open(self, recording_id: str, blueprint_chunks: Sequence[Chunk]) -> Recording:
-        # The SDK reports a gRPC port in use only in its log, after the export: ask first.
         for what, port in (("web", self.web_port), ("gRPC", self.grpc_port)):
-            if not _free(port):
+            if not _free(port, self.bind):
                 raise ViewerError(f"cannot serve the viewer: the {what} port {port} is in use")
         rec = new_recording(recording_id)
+        args = [server_executable(), "--serve-web", "--bind", self.bind, "--port", str(self.grpc_port),
+                "--web-viewer-port", str(self.web_port), "--server-memory-limit", GRPC_MEMORY_LIMIT]
         try:
-            uri = bindings.serve_grpc(self.grpc_port, GRPC_MEMORY_LIMIT,
-                                      default_blueprint=blueprint_storage(blueprint_chunks, APPLICATION_ID),
-                                      recording=rec)
-            bindings.serve_web_viewer(web_port=self.web_port, open_browser=False, connect_to=uri)
-        except RuntimeError as e:    # a port in use, typically
-            raise ViewerError(f"cannot serve the viewer on ports {self.web_port} (web) and {self.grpc_port} (gRPC): "
-                              f"{str(e).strip().splitlines()[0]}") from None
-        self.url = f"http://localhost:{self.web_port}/?url={urllib.parse.quote(uri, safe='')}"
+            proc = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                    stderr=subprocess.DEVNULL, preexec_fn=_child_of_us)
+        except OSError as e:
+            raise ViewerError(f"cannot start the Rerun server ({e.strerror or e})") from None
+        self._proc, self.pid = proc, proc.pid
+        if not (_listening(self.grpc_port, self.host, proc, START_S)
+                and _listening(self.web_port, self.host, proc, START_S)):
+            self.stop()
+            raise ViewerError(f"cannot serve the viewer on {self.bind} ports {self.web_port} (web) and "
+                              f"{self.grpc_port} (gRPC): the server did not start")
+        uri = f"rerun+http://{self.host}:{self.grpc_port}/proxy"
+        bindings.connect_grpc(uri, default_blueprint=blueprint_storage(blueprint_chunks, APPLICATION_ID),
+                              recording=rec)
+        self.url = f"http://{self.host}:{self.web_port}/?url={urllib.parse.quote(uri, safe='')}"
         return rec
 
     def close(self, rec: Recording, recording_id: str, ok: bool) -> None:
         _flush_live(rec)
+        if not ok:
+            self.stop()
+
+    def stop(self) -> None:
+        """End the server (and what it serves)."""
+        proc = self._proc
+        if proc is not None and proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
 
 
+def _child_of_us() -> None:
+    from owmm_logs.procs import die_with_parent
+    die_with_parent()
+
+
+START_S = 30.0
+"""How long the web sink's server may take to listen."""
 GRPC_MEMORY_LIMIT = "1GiB"
 """What the web sink's gRPC server buffers for viewers (rerun-sdk's default)."""
 LIVE_FLUSH_S = 300.0
 """How long a live sink may take to accept the last of the data."""
 
 
-def _free(port: int) -> bool:
-    """Whether a server could listen on `port` (as rerun's do, on every interface)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+def _free(port: int, bind: str = "0.0.0.0") -> bool:
+    """Whether a server could listen on `port` at `bind`."""
+    family = socket.AF_INET6 if ":" in bind else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as sock:
         try:
-            sock.bind(("0.0.0.0", port))
+            sock.bind((bind, port))
         except OSError:
             return False
     return True
 
 
-def _listening(port: int) -> bool:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.settimeout(1.0)
-        return sock.connect_ex(("127.0.0.1", port)) == 0
+def _listening(port: int, host: str = "127.0.0.1", proc: subprocess.Popen[bytes] | None = None,
+               wait_s: float = 1.0) -> bool:
+    """Whether something listens on host:port, waiting up to `wait_s` (while `proc`, the
+    server being started, is alive)."""
+    deadline = time.monotonic() + wait_s
+    while True:
+        with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET, socket.SOCK_STREAM) as sock:
+            sock.settimeout(1.0)
+            if sock.connect_ex((host, port)) == 0:
+                return True
+        if time.monotonic() >= deadline or (proc is not None and proc.poll() is not None):
+            return False
+        time.sleep(0.05)
 
 
 def _flush_live(rec: Recording) -> None:
