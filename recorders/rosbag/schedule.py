@@ -33,6 +33,9 @@ NS = 1_000_000_000
 DEFAULT_EVERY_S = 2.0
 DEFAULT_SCENE_FRAMES = 8
 OUTSIDE_SLACK_NS = NS // 2   # a listed time this far outside the camera's range is skipped
+MAX_SECONDS = float(2**63 // NS)   # ~292 years: any time or interval beyond has no nanosecond stamp
+MAX_STEPS = 100_000
+"""The most targets a schedule may produce (a log of that many steps is ~tens of GB)."""
 
 
 @dataclass(frozen=True)
@@ -56,8 +59,11 @@ class Schedule:
     def targets(self, first_ns: int, last_ns: int, bag_start_ns: int) -> list[int]:
         """Target times (ns) over a camera stream spanning [first_ns, last_ns]."""
         if self.kind == "every":
-            step = int(round(self.seconds * NS))
+            step = max(1, int(round(self.seconds * NS)))
             n = (last_ns - first_ns) // step + 1
+            if n > MAX_STEPS:
+                raise ScheduleError(f"{self.text!r} gives {n} targets over {(last_ns - first_ns) / NS:.3f} s of "
+                                    f"camera frames; at most {MAX_STEPS} (choose a longer interval)")
             return [first_ns + k * step for k in range(int(n))]
         if self.kind == "spread":
             span = last_ns - first_ns
@@ -72,8 +78,9 @@ def _seconds(spec: str, option: str, value: str) -> float:
         s = float(value)
     except ValueError:
         raise ScheduleError(f"{option} {spec!r}: {value!r} is not a number of seconds") from None
-    if not math.isfinite(s) or s <= 0:
-        raise ScheduleError(f"{option} {spec!r}: the interval must be a positive number of seconds")
+    if not math.isfinite(s) or s <= 0 or s > MAX_SECONDS:
+        raise ScheduleError(f"{option} {spec!r}: the interval must be a positive number of seconds "
+                            f"(at most {MAX_SECONDS:.0f})")
     return s
 
 
@@ -103,8 +110,8 @@ def _parse(spec: str, option: str, kinds: Sequence[str]) -> Schedule:
             n = int(arg)
         except ValueError:
             n = 0
-        if n < 1:
-            raise ScheduleError(f"{option} {spec!r}: spread takes a positive number of frames")
+        if not 1 <= n <= MAX_STEPS:
+            raise ScheduleError(f"{option} {spec!r}: spread takes a positive number of frames (at most {MAX_STEPS})")
         return Schedule("spread", text, count=n)
     return Schedule("times", text, times=tuple(read_times(Path(arg), option)))
 
@@ -113,15 +120,15 @@ def _time_point(path: Path, where: str, value: Any) -> TimePoint:
     if isinstance(value, bool):
         value = None
     if isinstance(value, (int, float)):
-        if not math.isfinite(value) or value < 0:
-            raise ScheduleError(f"{path}: {where}: time {value!r} must be ≥ 0 seconds")
+        if not math.isfinite(value) or not 0 <= value <= MAX_SECONDS:
+            raise ScheduleError(f"{path}: {where}: time {value!r} must be ≥ 0 seconds (and at most {MAX_SECONDS:.0f})")
         return TimePoint(int(round(float(value) * NS)), False)
     if isinstance(value, str):
         v = value.strip()
         try:
             if v.endswith("ns"):
                 ns = int(v[:-2].strip())
-                if ns < 0:
+                if not 0 <= ns < 2**63:
                     raise ValueError
                 return TimePoint(ns, True)
             return _time_point(path, where, float(v[:-1] if v.endswith("s") else v))
@@ -138,12 +145,12 @@ def read_times(path: Path, option: str = "--steps") -> list[TimePoint]:
     if path.suffix.lower() == ".toml":
         try:
             doc = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as e:
+        except (tomllib.TOMLDecodeError, RecursionError) as e:
             raise ScheduleError(f"{path}: not valid TOML ({e})") from None
     elif path.suffix.lower() == ".json":
         try:
             doc = json.loads(text)
-        except ValueError as e:
+        except (ValueError, RecursionError) as e:
             raise ScheduleError(f"{path}: not valid JSON ({e})") from None
     if doc is None:
         points = []
