@@ -49,19 +49,25 @@ def json_line(value: Any) -> bytes:
     return canonical_json(value) + b"\n"
 
 
-def file_mode() -> int:
-    """The mode a plain `open(path, "w")` gives a new file: 0o666 less the umask (temporary
-    files start at 0o600, which a rename would otherwise keep)."""
+def umask() -> int:
+    """The process's umask (read from /proc where there is one: setting it to read it
+    is not thread-safe)."""
     try:
         with open("/proc/self/status", encoding="ascii") as f:
             for line in f:
                 if line.startswith("Umask:"):
-                    return 0o666 & ~int(line.split()[1], 8)
+                    return int(line.split()[1], 8)
     except (OSError, ValueError):
         pass
-    mask = os.umask(0o022)      # no /proc: read it by setting it (and put it back at once)
+    mask = os.umask(0o022)
     os.umask(mask)
-    return 0o666 & ~mask
+    return mask
+
+
+def file_mode() -> int:
+    """The mode a plain `open(path, "w")` gives a new file: 0o666 less the umask (temporary
+    files start at 0o600, which a rename would otherwise keep)."""
+    return 0o666 & ~umask()
 
 
 def regular_file(path: str | os.PathLike[str], what: str = "file") -> Path:
@@ -152,6 +158,34 @@ def atomic_output(path: Path, *, overwrite: bool = True, keep_on_error: bool = F
             tmp.unlink(missing_ok=True)
         raise
     publish(tmp, path, overwrite=overwrite)
+
+
+@contextmanager
+def atomic_folder(path: Path) -> Iterator[Path]:
+    """Yield a new temporary folder beside `path` to fill; rename it to `path` (which
+    must be absent or an empty folder) when the block ends normally, remove it on an
+    exception: a failed or interrupted job leaves no half-written folder behind."""
+    import shutil
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=PARTIAL_SUFFIX, dir=path.parent))
+    try:
+        os.chmod(tmp, folder_mode())
+        yield tmp
+        if path.is_dir() and not any(path.iterdir()):
+            path.rmdir()
+        try:
+            os.rename(tmp, path)
+        except OSError:
+            raise OutputExistsError(f"{path}: appeared while it was written; choose a new folder") from None
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def folder_mode() -> int:
+    """The mode `mkdir` gives a new folder: 0o777 less the umask."""
+    return 0o777 & ~umask()
 
 
 @contextmanager

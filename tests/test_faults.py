@@ -257,3 +257,113 @@ def test_serve_web_listens_on_the_bind_address_only(log: Path, tmp_path: Path) -
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=20) == 0
     assert _listeners(web) == _listeners(grpc) == set()       # the server went with the command
+
+
+# --- 7 and 9. damaged or extreme input is one line, exit 2, nothing partial left ------------------
+def _flip(src: Path, dst: Path, needle: bytes) -> Path:
+    """A copy of `src` with one bit flipped inside the first occurrence of `needle`."""
+    data = bytearray(src.read_bytes())
+    at = data.index(needle)
+    data[at + len(needle) - 1] ^= 0x04
+    dst.write_bytes(data)
+    return dst
+
+
+def test_view_of_a_flipped_bit_in_a_json_record_is_one_line(tmp_path: Path,
+                                                             capsys: pytest.CaptureFixture[str]) -> None:
+    plain = tmp_path / "plain.mcap"
+    from owmm_logs.writer import EpisodeWriter
+    src = write_synthetic_episode(tmp_path / "z.mcap", SyntheticSpec(episode_id="s-1", seed=1, steps=2,
+                                                                      width=64, height=64))
+    with EpisodeReader(src) as r, EpisodeWriter(plain, r.episode, compression="none") as w:
+        w.copy_messages([(m.topic, m.log_time, m.data) for m in r.iter_raw()])
+    bad = _flip(plain, tmp_path / "bad.mcap", b'"input_fingerprint":')      # ':' becomes '>'
+
+    out = tmp_path / "bad.rrd"
+    code, _, err = _cli(capsys, "view", str(bad), "--save", str(out))
+    one_line_error(code, err, str(bad), "damaged")
+    assert not out.exists() and not list(tmp_path.glob(".*.partial"))
+
+
+DEEP_JSON = "[" * 100_000 + "]" * 100_000
+DEEP_TOML = "a = " + "[" * 100_000 + "]" * 100_000 + "\n"
+
+
+@pytest.mark.parametrize("option,name,text,needle", [
+    ("--labels", "deep.json", DEEP_JSON, "not valid JSON"),
+    ("--labels", "deep.toml", DEEP_TOML, "not valid TOML"),
+    ("--map", "deep.toml", DEEP_TOML, "not valid TOML"),
+    ("--steps", "deep.json", DEEP_JSON, "not valid JSON"),
+    ("--steps", "t.txt", "1e308\n", "at most"),
+    ("--tf-tolerance", None, "inf", "--tf-tolerance must be ≥ 0"),
+    ("--depth-tolerance", None, "1e300", "--depth-tolerance must be ≥ 0"),
+    ("--steps", None, "every:1e308", "interval must be"),
+    ("--steps", None, "every:1e-8", "at most 100000"),          # 9: ~10^8 steps per second of bag
+    ("--scene-frames", None, "spread:1000000000", "at most 100000"),
+])
+def test_convert_refuses_extreme_options_in_one_line(option: str, name: str | None, text: str, needle: str,
+                                                     tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from tests.test_convert import make
+    bag = make(tmp_path, "r", seconds=1.0)
+    value = text
+    if name is not None:
+        (tmp_path / name).write_text(text)
+        value = f"times:{tmp_path / name}" if option == "--steps" else str(tmp_path / name)
+    out = tmp_path / "o.mcap"
+    code, _, err = _cli(capsys, "convert", str(bag), "-o", str(out), option, value)
+    one_line_error(code, err, needle, *([str(tmp_path / name)] if name is not None else []))
+    assert not out.exists() and not list(tmp_path.glob("o.mcap*"))
+
+
+def test_export_of_an_image_format_a_dataset_cannot_hold(log: Path, tmp_path: Path,
+                                                          capsys: pytest.CaptureFixture[str]) -> None:
+    from owmm_logs import contract, rosmsg
+    from owmm_logs.writer import EpisodeWriter
+    tiff = tmp_path / "tiff.mcap"
+    with EpisodeReader(log) as r, EpisodeWriter(tiff, r.episode) as w:
+        def edit(topic: str, data: bytes) -> bytes:
+            if topic not in (contract.RGB, contract.SCENE_IMAGES):
+                return data
+            m = rosmsg.deserialize(data, contract.TOPICS[topic].type)
+            img = rosmsg.compressed_image(rosmsg.from_time(m.header.stamp), m.header.frame_id, "tiff", bytes(m.data))
+            return bytes(rosmsg.serialize(img, contract.TOPICS[topic].type))
+        w.copy_messages([(m.topic, m.log_time, edit(m.topic, m.data)) for m in r.iter_raw()])
+    out = tmp_path / "ds"
+    code, _, err = _cli(capsys, "export-sft", str(tiff), "-o", str(out))
+    assert "Traceback" not in err
+    if code == 0:
+        assert (out / "meta.json").is_file() and (out / "stats.json").is_file()
+        assert json.loads((out / "stats.json").read_text())["dropped"]["bad_image"] == 3
+    else:
+        one_line_error(code, err, str(tiff))
+        assert not out.exists()
+    assert not list(tmp_path.glob(".ds.*"))
+
+
+def test_an_export_that_fails_midway_leaves_no_folder(tmp_path: Path) -> None:
+    from replayers.export import ExportOptions, Rules, export_sft
+    logs = tmp_path / "logs"
+    for seed in (1, 2):
+        write_synthetic_episode(logs / f"e{seed}.mcap", SyntheticSpec(episode_id=f"e-{seed}", seed=seed, steps=2,
+                                                                      width=64, height=64))
+    out = tmp_path / "ds"
+
+    def tick_then_fail(total: int):  # type: ignore[no-untyped-def]
+        def tick(n: int) -> None:
+            raise KeyboardInterrupt
+        return tick
+    with pytest.raises(KeyboardInterrupt):
+        export_sft([logs], ExportOptions(output=out, split=None, rules=Rules(all_steps=True)), progress=tick_then_fail)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["logs"]
+
+
+def test_view_on_a_full_disk_is_one_line_and_leaves_nothing(log: Path, tmp_path: Path) -> None:
+    """The file-size limit stands in for a full disk: writes fail with EFBIG the same way."""
+    script = ("import resource, signal, sys; signal.signal(signal.SIGXFSZ, signal.SIG_IGN); "
+              "resource.setrlimit(resource.RLIMIT_FSIZE, (20000, 20000)); "
+              "from owmm_logs.cli.main import main; main(sys.argv[1:])")
+    out = tmp_path / "v.rrd"
+    p = subprocess.run([sys.executable, "-c", script, "view", str(log), "--save", str(out)], cwd=REPO,
+                       capture_output=True, text=True, timeout=120)
+    one_line_error(p.returncode, p.stderr, str(out))
+    assert not out.exists() and not list(tmp_path.glob(".*.partial"))

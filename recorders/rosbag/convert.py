@@ -26,7 +26,7 @@ from recorders.rosbag.labels import Labels, load_labels
 from recorders.rosbag.output import write_log
 from recorders.rosbag.plan import NS, Plan, Tolerances, make_plan
 from recorders.rosbag.progress import Bar
-from recorders.rosbag.schedule import parse_scene_frames, parse_steps
+from recorders.rosbag.schedule import MAX_SECONDS, parse_scene_frames, parse_steps
 from recorders.rosbag.topicmap import load_topic_map
 
 
@@ -124,8 +124,8 @@ def convert(inputs: list[str | Path], output: str | Path, opts: ConvertOptions =
     tmap = load_topic_map(opts.profile, opts.topic_map)
     labels = load_labels(opts.labels) if opts.labels is not None else None
     for name, v in (("--depth-tolerance", opts.depth_tolerance_s), ("--tf-tolerance", opts.tf_tolerance_s)):
-        if not v >= 0:
-            raise ConvertError(f"{name} must be ≥ 0 seconds, got {v}")
+        if not 0 <= v <= MAX_SECONDS:
+            raise ConvertError(f"{name} must be ≥ 0 seconds (and at most {MAX_SECONDS:.0f}), got {v}")
     tol = Tolerances(int(round(opts.depth_tolerance_s * NS)), int(round(opts.tf_tolerance_s * NS)))
     if out.is_dir():
         raise ConvertError(f"{out}: is a directory; give the output log's file name (OUT.mcap)")

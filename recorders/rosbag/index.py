@@ -282,6 +282,6 @@ def parse_json(text: str) -> dict[str, Any] | None:
     """A JSON object from an agent String topic, or None."""
     try:
         v = json.loads(text)
-    except ValueError:
+    except (ValueError, RecursionError):
         return None
     return v if isinstance(v, dict) else None

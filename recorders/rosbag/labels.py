@@ -99,16 +99,16 @@ def _parse_doc(path: Path, text: str) -> Any:
     if suffix == ".toml":
         try:
             return tomllib.loads(text)
-        except tomllib.TOMLDecodeError as e:
+        except (tomllib.TOMLDecodeError, RecursionError) as e:     # nested too deeply: RecursionError
             raise LabelsError(f"{path}: not valid TOML ({e})") from None
     try:
         return json.loads(text)
-    except ValueError as e:
+    except (ValueError, RecursionError) as e:
         if suffix == ".json":
             raise LabelsError(f"{path}: not valid JSON ({e})") from None
     try:
         return tomllib.loads(text)
-    except tomllib.TOMLDecodeError:
+    except (tomllib.TOMLDecodeError, RecursionError):
         raise LabelsError(f"{path}: neither JSON nor TOML") from None
 
 

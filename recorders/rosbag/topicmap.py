@@ -105,7 +105,7 @@ def load_topic_map(profile_name: str = "fetch", path: str | Path | None = None) 
     text = read_user_text(p, "topic map file", TopicMapError)
     try:
         doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
+    except (tomllib.TOMLDecodeError, RecursionError) as e:     # nested too deeply: RecursionError
         raise TopicMapError(f"{p}: not valid TOML ({e})") from None
     unknown = set(doc) - {"profile", "robot", "topics", "frames"}
     if unknown:

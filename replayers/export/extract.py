@@ -31,7 +31,7 @@ from owmm_logs.episode import EpisodeInfo, SceneFrame, Step
 from owmm_logs.errors import ModelError
 from owmm_logs.geometry import Intrinsics
 from owmm_logs.vlm.oracle import OracleModel
-from replayers.export.layout import IMAGE_TOKEN, sample_id
+from replayers.export.layout import IMAGE_TOKEN, known_image_format, sample_id
 from replayers.export.select import GOAL_SIDE, NAV, OBJECT_SIDE, StepFacts
 
 _ORACLE = OracleModel()
@@ -188,7 +188,7 @@ def extract(ep: EpisodeInputs, step: Step, tolerance_m: float) -> Candidate:
     if prompt.fingerprint != request.get("input_fingerprint") or any(IMAGE_TOKEN in t for t in prompt.text_parts):
         return problem("prompt_drift")
     sizes = ep.sizes + (image_size(ego.data),)
-    if any(size is None for size in sizes):
+    if any(size is None for size in sizes) or not all(known_image_format(im.format) for im in prompt.images):
         return problem("bad_image")
     try:
         answer = _ORACLE.text_for(gt, sample_id(ep.info.episode_id, step.index))

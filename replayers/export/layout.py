@@ -48,6 +48,11 @@ class DatasetError(LogError):
     reason, treats a damaged dataset episode the way it treats a damaged log."""
 
 
+def known_image_format(fmt: str) -> bool:
+    """Whether a dataset can hold an image of format `fmt` (a log's CompressedImage.format)."""
+    return fmt.lower() in _EXTENSIONS
+
+
 def image_relpath(sha256: str, fmt: str) -> str:
     """Where the image with digest `sha256` lives, relative to DATASET_DIR."""
     ext = _EXTENSIONS.get(fmt.lower())

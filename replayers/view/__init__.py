@@ -19,7 +19,8 @@ import os
 
 # A saved view has no footer on purpose (see `rrdfile`): keep rerun's warning about that off
 # the terminal unless the user configured rerun's logging. rerun reads RUST_LOG on import.
-os.environ.setdefault("RUST_LOG", "warn,re_log_encoding::rrd::file_sink=error")
+# A failed write (disk full) is reported by the file sink in one line of ours, not rerun's.
+os.environ.setdefault("RUST_LOG", "warn,re_log_encoding::rrd::file_sink=off,re_sdk::recording_stream=off")
 
 import rerun_bindings as _bindings  # noqa: E402
 

@@ -17,6 +17,7 @@ from pathlib import Path
 import rerun_bindings as bindings
 
 from owmm_logs import contract
+from owmm_logs.errors import CorruptLogError
 from owmm_logs.geometry import Intrinsics
 from owmm_logs.reader import EpisodeReader
 from replayers.view.blueprint import blueprint_chunks, default_blueprint, fix_ids
@@ -114,7 +115,7 @@ def _export(log: Path, sink: Sink, options: ViewOptions, on_step: Callable[[int,
         bp_chunks = blueprint_chunks(blueprint, ChunkFactory(IdSource(f"{rid}/blueprint"), 0))
         total = len(reader)
         rec = sink.open(rid, bp_chunks)
-        ok = False
+        ok, done = False, 0
         try:
             send = _sender(rec)
             send(_properties(ctx))
@@ -138,9 +139,14 @@ def _export(log: Path, sink: Sink, options: ViewOptions, on_step: Callable[[int,
                 layer.finish(ctx)
                 send(layer.drain(ctx))
             ok = True
+        except _DATA_ERRORS as e:    # a damaged message (a flipped bit): one line, nothing saved
+            raise CorruptLogError(log, f"step {done}: damaged message ({type(e).__name__}: {e})"[:300]) from None
         finally:
             sink.close(rec, rid, ok)
     return ViewReport(log, rid, done, replay.path if replay is not None else None, ctx.missing)
+
+
+_DATA_ERRORS = (ValueError, KeyError, TypeError, IndexError)
 
 
 def _sender(rec: Recording) -> Callable[[Iterable[Chunk]], None]:

@@ -81,10 +81,11 @@ class FileSink:
             bindings.finalize_deferred_sinks(recording=rec)
             bindings.disconnect(recording=rec)
         except Exception as e:  # noqa: BLE001 - the SDK reports a failed write (disk full…) as RuntimeError
+            why = _write_failure(self.partial) or _first_line(e)
             self.partial.unlink(missing_ok=True)
             if not ok:
                 return          # the export's own error is the one to report
-            raise OutputError(f"{self.path}: cannot write ({_first_line(e)})") from None
+            raise OutputError(f"{self.path}: cannot write ({why})") from None
         if not ok:
             self.partial.unlink(missing_ok=True)
             return
@@ -108,6 +109,19 @@ def refuse_view_output(path: Path, inputs: Sequence[Path]) -> None:
     refuse_output(path, inputs=inputs, overwrite=True, what="recording")
     if path.exists() and path.suffix != ".rrd":
         raise OutputError(f"{path}: exists and is not an .rrd file; refusing to replace it")
+
+
+def _write_failure(path: Path) -> str | None:
+    """Why a write to `path` fails now (no space left, file too large…), found by trying
+    one more block: the SDK's own error names only its writer thread."""
+    try:
+        with open(path, "ab") as f:
+            f.write(bytes(1 << 16))
+            f.flush()
+            os.fsync(f.fileno())
+    except OSError as e:
+        return e.strerror or str(e)
+    return None
 
 
 def _first_line(e: BaseException) -> str:
