@@ -81,12 +81,37 @@ def regular_file(path: str | os.PathLike[str], what: str = "file") -> Path:
         if e.errno == errno.ELOOP:
             raise NotARegularFileError(p, "symbolic link loop") from None
         raise
-    if stat.S_ISDIR(st.st_mode):
-        raise NotARegularFileError(p, f"is a directory, not a {what}")
-    if not stat.S_ISREG(st.st_mode):
-        kind = "a FIFO" if stat.S_ISFIFO(st.st_mode) else "a socket" if stat.S_ISSOCK(st.st_mode) else "a device"
-        raise NotARegularFileError(p, f"is {kind}, not a regular {what}")
+    _require_regular(p, st.st_mode, what)
     return p
+
+
+def read_regular(path: str | os.PathLike[str], what: str = "file") -> bytes:
+    """The bytes of a regular file. A FIFO, device or folder is refused without blocking
+    (it is opened non-blocking and checked before a byte is read)."""
+    p = Path(path)
+    try:
+        fd = os.open(p, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
+    except OSError as e:
+        if e.errno == errno.ELOOP:
+            raise NotARegularFileError(p, "symbolic link loop") from None
+        if e.errno == errno.EISDIR:
+            raise NotARegularFileError(p, f"is a directory, not a {what}") from None
+        raise
+    try:
+        _require_regular(p, os.fstat(fd).st_mode, what)
+        os.set_blocking(fd, True)
+        with os.fdopen(fd, "rb", closefd=False) as f:
+            return f.read()
+    finally:
+        os.close(fd)
+
+
+def _require_regular(p: Path, mode: int, what: str) -> None:
+    if stat.S_ISDIR(mode):
+        raise NotARegularFileError(p, f"is a directory, not a {what}")
+    if not stat.S_ISREG(mode):
+        kind = "a FIFO" if stat.S_ISFIFO(mode) else "a socket" if stat.S_ISSOCK(mode) else "a device"
+        raise NotARegularFileError(p, f"is {kind}, not a regular {what}")
 
 
 def inside(root: Path, rel: str | os.PathLike[str]) -> Path | None:

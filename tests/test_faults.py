@@ -367,3 +367,39 @@ def test_view_on_a_full_disk_is_one_line_and_leaves_nothing(log: Path, tmp_path:
                        capture_output=True, text=True, timeout=120)
     one_line_error(p.returncode, p.stderr, str(out))
     assert not out.exists() and not list(tmp_path.glob(".*.partial"))
+
+
+# --- 8. a FIFO where a file belongs is refused at once -----------------------------------------
+def test_recover_of_a_fifo_is_refused_without_blocking(tmp_path: Path) -> None:
+    fifo = tmp_path / "ep.mcap"
+    os.mkfifo(fifo)
+    p = run_owmm("recover", str(fifo), "-o", str(tmp_path / "o.mcap"), timeout=60)
+    one_line_error(p.returncode, p.stderr, str(fifo), "FIFO")
+
+
+def test_a_cassette_answer_that_is_a_fifo_fails_its_step_not_the_run(log: Path, tmp_path: Path) -> None:
+    cas = tmp_path / "cas"
+    p = run_owmm("replay", str(log), "--model", f"cassette:{cas}?mode=record-new&model=oracle", "-o",
+                 str(tmp_path / "rec"), "--no-progress")
+    assert p.returncode == 0, p.stderr
+    answers = sorted(a for a in cas.rglob("*.json") if a.name != "cassette.json")
+    assert answers
+    answers[0].unlink()
+    os.mkfifo(answers[0])
+    p = run_owmm("replay", str(log), "--model", f"cassette:{cas}", "-o", str(tmp_path / "run"), "--no-progress",
+                 "--json", timeout=60)
+    assert "Traceback" not in p.stderr
+    counts = json.loads(p.stdout)["counts"]
+    assert counts["errors"] == 1 and counts["steps"] == 3
+    steps = [json.loads(line) for line in (tmp_path / "run" / "steps.jsonl").read_text().splitlines()]
+    assert any("FIFO" in (s["error"] or "") for s in steps)
+
+
+@pytest.mark.parametrize("option", ["--labels", "--map"])
+def test_convert_refuses_a_fifo_as_an_option_file(option: str, tmp_path: Path) -> None:
+    from tests.test_convert import make
+    bag = make(tmp_path, "r", seconds=1.0)
+    fifo = tmp_path / "opt.toml"
+    os.mkfifo(fifo)
+    p = run_owmm("convert", str(bag), "-o", str(tmp_path / "o.mcap"), option, str(fifo), timeout=60)
+    one_line_error(p.returncode, p.stderr, str(fifo), "FIFO")

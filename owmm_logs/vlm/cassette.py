@@ -40,7 +40,7 @@ from typing import Any, Literal
 
 from owmm_logs import files
 from owmm_logs.digest import is_sha256_hex, request_key
-from owmm_logs.errors import CassetteMissError, ModelError, ModelSpecError
+from owmm_logs.errors import CassetteMissError, ModelError, ModelSpecError, NotARegularFileError
 from owmm_logs.vlm.base import Model, ModelAnswer, ModelRequest
 
 Mode = Literal["replay", "record-new", "record-all"]
@@ -132,11 +132,11 @@ class CassetteModel:
     # --- files ---------------------------------------------------------------
     def _read_manifest(self) -> dict[str, Any] | None:
         path = self.directory / MANIFEST
-        if not path.is_file():
+        if not path.exists():
             return None
         try:
-            manifest = json.loads(path.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            manifest = json.loads(files.read_regular(path, "cassette manifest").decode("utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError, NotARegularFileError) as exc:
             raise ModelError(f"cassette: cannot read {path}: {exc}") from None
         if (not isinstance(manifest, dict) or manifest.get("schema") != MANIFEST_SCHEMA
                 or not isinstance(manifest.get("model"), str)
@@ -160,9 +160,11 @@ class CassetteModel:
     def _load(self, key: str) -> ModelAnswer | None:
         path = self.path_for(key)
         try:
-            raw = path.read_text(encoding="utf-8")
+            raw = files.read_regular(path, "cassette answer").decode("utf-8")
         except FileNotFoundError:
             return None
+        except NotARegularFileError as exc:          # a FIFO would block the replay for ever
+            raise ModelError(f"cassette: {exc}") from None
         except (OSError, UnicodeDecodeError) as exc:
             raise ModelError(f"cassette: cannot read {path}: {exc}") from None
         try:

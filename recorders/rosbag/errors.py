@@ -8,7 +8,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from owmm_logs.errors import OwmmError
+from owmm_logs.errors import NotARegularFileError, OwmmError
+from owmm_logs.files import read_regular
 
 
 class ConvertError(OwmmError):
@@ -52,8 +53,10 @@ def read_user_text(path: Path, what: str, error: type[ConvertError]) -> str:
     """The UTF-8 text of a file the user named (`what`: "labels file", …), or `error`
     with one line naming it."""
     try:
-        return path.read_text(encoding="utf-8")
+        return read_regular(path, what).decode("utf-8")
     except FileNotFoundError:
         raise error(f"{path}: no such {what}") from None
+    except NotARegularFileError as e:
+        raise error(str(e)) from None
     except (OSError, UnicodeDecodeError) as e:
         raise error(f"{path}: unreadable {what} ({type(e).__name__})") from None

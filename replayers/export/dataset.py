@@ -33,7 +33,8 @@ from owmm_logs.agent.prompt import fingerprint_of
 from owmm_logs.agent.types import GroundTruth, Prompt, PromptImage
 from owmm_logs.digest import dumps
 from owmm_logs.episode import EpisodeInfo, RawMessage, SceneFrame, Step
-from owmm_logs.files import inside
+from owmm_logs.errors import NotARegularFileError
+from owmm_logs.files import inside, read_regular
 from replayers.export.layout import (ANNOTATION, EPISODE_SCHEMA, EPISODES, IMAGE_TOKEN, SAMPLE_SCHEMA, SAMPLES,
                                      DatasetError, require_dataset)
 
@@ -187,8 +188,8 @@ class DatasetEpisode:
             if path is None:
                 return b""
             try:
-                data = path.read_bytes()
-            except OSError:
+                data = read_regular(path, "image file")
+            except (OSError, NotARegularFileError):
                 raise DatasetError(path, "image file missing or unreadable") from None
         return data
 
