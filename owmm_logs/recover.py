@@ -43,6 +43,7 @@ class RecoveryReport:
     had_result: bool = False
     damaged_chunks: int = 0           # unreadable chunks skipped (damage inside an indexed file)
     steps_lost: int = 0               # steps with a record but an unreadable part
+    preamble_lost: list[str] = field(default_factory=list)   # required once-per-episode topics not salvaged
 
     @property
     def lost_bytes(self) -> int:
@@ -58,10 +59,14 @@ class RecoveryReport:
         if self.damaged_chunks:
             out.append(f"skipped {self.damaged_chunks} damaged chunk(s); {self.steps_lost} step(s) with an "
                        "unreadable part were dropped")
+        if self.preamble_lost:
+            out.append(f"the episode preamble was lost (damaged): the output lacks {', '.join(self.preamble_lost)}, "
+                       "which every step's request refers to, so it cannot be replayed as logged and "
+                       "`owmm check` reports it")
         if lost:
             detail = ", ".join(f"{t} ×{n}" for t, n in sorted(self.lost_messages.items()))
             out.append(f"lost {lost} message(s) of incomplete steps ({detail})")
-        elif not self.damaged_chunks:
+        elif not self.damaged_chunks and not self.preamble_lost:
             out.append("no message of a complete step was lost")
         if self.steps_kept == 0:
             out.append("no complete step could be salvaged: the output holds no step")
@@ -224,6 +229,7 @@ def _recover(p: Path, size: int, dst: Path) -> RecoveryReport:
 
     # The first unit holds the preamble and step 0: split the latched preamble topics off.
     preamble_topics = _PREAMBLE_TOPICS
+    preamble_kept: set[str] = set()
     kept = 0
     with EpisodeWriter(dst, info) as w:
         for ch in channels.values():
@@ -238,6 +244,7 @@ def _recover(p: Path, size: int, dst: Path) -> RecoveryReport:
                 if pre:
                     w.copy_messages(pre)
                     kept += len(pre)
+                    preamble_kept.update(m[0] for m in pre)
             if record is None:
                 continue
             w.copy_messages(msgs, (int(record["start_ns"]), int(record["end_ns"])))
@@ -250,6 +257,7 @@ def _recover(p: Path, size: int, dst: Path) -> RecoveryReport:
             if pre:
                 w.copy_messages(pre)
                 kept += len(pre)
+                preamble_kept.update(m[0] for m in pre)
             leftovers = [m for m in current if m[0] not in preamble_topics]
         lost.update(m[0] for m in leftovers)
         res = metadata.get(contract.RESULT_METADATA)
@@ -263,8 +271,12 @@ def _recover(p: Path, size: int, dst: Path) -> RecoveryReport:
         else:
             w.set_result("truncated", reason=f"recovered {steps_kept} complete step(s) of a truncated log; "
                                              f"{sum(lost.values())} message(s) of incomplete steps lost", **gaps)
+    has_agent = any(ch.topic == contract.REQUEST for ch in channels.values()) or any(
+        m[0] == contract.REQUEST for msgs, _ in units for m in msgs)
+    preamble_lost = sorted(t for t in contract.required_topics(info.source, has_agent)
+                           if t in _PREAMBLE_TOPICS and t not in preamble_kept)
     return RecoveryReport(str(p), str(dst), size, readable, had_footer, stop_reason, steps_kept, kept,
-                          dict(sorted(lost.items())), res is not None, damaged_chunks, steps_lost)
+                          dict(sorted(lost.items())), res is not None, damaged_chunks, steps_lost, preamble_lost)
 
 
 _PREAMBLE_TOPICS = frozenset(t for t, spec in contract.TOPICS.items() if not spec.per_step)

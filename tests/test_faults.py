@@ -403,3 +403,24 @@ def test_convert_refuses_a_fifo_as_an_option_file(option: str, tmp_path: Path) -
     os.mkfifo(fifo)
     p = run_owmm("convert", str(bag), "-o", str(tmp_path / "o.mcap"), option, str(fifo), timeout=60)
     one_line_error(p.returncode, p.stderr, str(fifo), "FIFO")
+
+
+# --- 11. recover says when the preamble (scene frames) was lost ---------------------------------
+def test_recover_of_a_damaged_preamble_says_it_was_lost(log: Path, tmp_path: Path,
+                                                        capsys: pytest.CaptureFixture[str]) -> None:
+    from mcap.reader import make_reader
+    with open(log, "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    first = min(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)     # the preamble chunk
+    data = bytearray(log.read_bytes())
+    data[first.chunk_start_offset + first.chunk_length // 2] ^= 0xFF
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(data)
+    fixed = tmp_path / "fixed.mcap"
+    code, out, err = _cli(capsys, "recover", str(bad), "-o", str(fixed))
+    assert code == 0, err
+    assert "preamble was lost" in out and "/owmm/scene_frames/compressed" in out
+    assert "nothing" not in out and "no message of a complete step was lost" not in out
+    code, out, err = _cli(capsys, "recover", str(log), "-o", str(tmp_path / "whole.mcap"), "--json")
+    assert json.loads(out)["preamble_lost"] == []
