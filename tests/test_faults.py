@@ -424,3 +424,29 @@ def test_recover_of_a_damaged_preamble_says_it_was_lost(log: Path, tmp_path: Pat
     assert "nothing" not in out and "no message of a complete step was lost" not in out
     code, out, err = _cli(capsys, "recover", str(log), "-o", str(tmp_path / "whole.mcap"), "--json")
     assert json.loads(out)["preamble_lost"] == []
+
+
+# --- 12. text from a log is printed with its control characters escaped -------------------------
+HOSTILE = "\x1b[2J\x1b]0;owned\x07\x1b]8;;http://evil.example\x1b\\click\x1b]8;;\x1b\\[link=http://evil]x[/link]\u202e"
+
+
+def test_escape_sequences_in_a_log_never_reach_the_terminal(log: Path, tmp_path: Path) -> None:
+    import dataclasses
+
+    from owmm_logs.writer import EpisodeWriter
+    bad = tmp_path / "hostile.mcap"
+    with EpisodeReader(log) as r:
+        info = dataclasses.replace(r.episode, episode_id="ep" + HOSTILE, task="Move" + HOSTILE,
+                                   scene="scene" + HOSTILE, split="test" + HOSTILE)
+        with EpisodeWriter(bad, info) as w:
+            w.copy_messages([(m.topic, m.log_time, m.data) for m in r.iter_raw()])
+            w.set_result("success", reason="done" + HOSTILE)
+    runs = [run_owmm("info", str(bad)), run_owmm("check", str(bad)),
+            run_owmm("replay", str(bad), "--model", "oracle", "-o", str(tmp_path / "run"), "--no-progress"),
+            run_owmm("export-sft", str(bad), "-o", str(tmp_path / "ds"), "--split", "nope")]
+    for p in runs:
+        assert "Traceback" not in p.stderr
+        for stream in (p.stdout, p.stderr):
+            assert not any(c in stream for c in "\x1b\x07\u202e"), repr(stream)
+    assert "\\x1b]0;owned" in runs[0].stdout and "[link=http://evil]x[/link]" in runs[0].stdout
+    assert "scene\\x1b[2J" in runs[2].stdout

@@ -7,6 +7,7 @@ from pathlib import Path
 import typer
 
 from owmm_logs.cli.main import app, print_report
+from owmm_logs.printable import printable
 
 
 _HELP = (
@@ -60,6 +61,6 @@ def convert_cmd(
         task=task, episode_id=episode_id, scene=scene, depth_tolerance_s=depth_tolerance,
         tf_tolerance_s=tf_tolerance, strict=strict))
     for w in report.warnings:
-        typer.echo(f"owmm: warning: {w}", err=True)
+        typer.echo(f"owmm: warning: {printable(w)}", err=True)
     print_report(report, as_json)
     return 0

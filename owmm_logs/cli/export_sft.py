@@ -10,6 +10,7 @@ from typing import Any, Optional
 import typer
 
 from owmm_logs.cli.main import app
+from owmm_logs.printable import printable
 
 
 def _progress(enabled: bool) -> tuple[list[Any], Any]:
@@ -81,14 +82,13 @@ def export_sft_cmd(
     try:
         result = export_sft(logs, opts, progress=start)
     except KeyboardInterrupt:
-        typer.echo(f"owmm: interrupted; {output} is incomplete (no meta.json) — delete it and export again",
-                   err=True)
+        typer.echo(f"owmm: interrupted; nothing was written to {output}", err=True)
         return 130
     finally:
         for bar in bars:
             bar.stop()
     for line in result.problems:
-        typer.echo(f"owmm: warning: skipped {line}", err=True)
+        typer.echo(f"owmm: warning: skipped {printable(line)}", err=True)
     if as_json:
         typer.echo(json.dumps(result.stats, indent=2, sort_keys=True))
     else:

@@ -54,30 +54,31 @@ def log_info(path: Path) -> dict[str, Any]:
 
 
 def _print_info(d: dict[str, Any]) -> None:
+    from owmm_logs.printable import for_console as safe
     out = _console()
-    out.print(f"[bold]{d['path']}[/bold]")
+    out.print(f"[bold]{safe(d['path'])}[/bold]")
     rows = [("episode", d["episode_id"]), ("task", d["task"]), ("scene", f"{d['scene']} ({d['split']} split, seed {d['seed']})"),
             ("source", f"{d['source']} · robot {d['robot']} · owmm-logs {d['tool_version']} · contract {d['contract_version']}"),
             ("steps", f"{d['steps']} · {d['scene_frames']} scene frames"),
             ("duration", f"{d['duration_s']:.3f} s (sim time)"), ("size", _human_bytes(d["size_bytes"]))]
     for k, v in rows:
-        out.print(f"  {k:<9} {v}")
+        out.print(f"  {k:<9} {safe(v)}")
     from rich.table import Table
     t = Table(title=None, show_edge=False, pad_edge=False)
     t.add_column("topic")
     t.add_column("type")
     t.add_column("messages", justify="right")
     for c in d["channels"]:
-        t.add_row(c["topic"], c["type"], str(c["count"]))
+        t.add_row(safe(c["topic"]), safe(c["type"]), str(c["count"]))
     out.print(t)
     res = d["result"]
     if res is None:
         out.print("  result    none recorded (the episode did not finish)")
     else:
-        out.print(f"  result    {res.get('outcome')}" + (f" — {res['reason']}" if res.get("reason") else ""))
+        out.print(f"  result    {safe(res.get('outcome'))}" + (f" — {safe(res['reason'])}" if res.get("reason") else ""))
         metrics = res.get("metrics") or {}
         for k in sorted(metrics):
-            out.print(f"    {k:<32} {metrics[k]}")
+            out.print(f"    {safe(k):<32} {safe(metrics[k])}")
 
 
 @app.command("info")
@@ -102,6 +103,7 @@ def check_cmd(logs: list[Path] = typer.Argument(..., help="Episode logs (.mcap) 
     """
     from owmm_logs.check import check_log
     from owmm_logs.errors import LogError
+    from owmm_logs.printable import printable
     worst = 0
     results = []
     for path in logs:
@@ -119,7 +121,7 @@ def check_cmd(logs: list[Path] = typer.Argument(..., help="Episode logs (.mcap) 
             if not as_json:
                 typer.echo(f"{path}: {len(violations)} violation(s)")
                 for v in violations:
-                    typer.echo(f"  {v}")
+                    typer.echo(f"  {printable(v)}")
         elif not as_json:
             typer.echo(f"{path}: ok")
     if as_json:

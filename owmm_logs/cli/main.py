@@ -12,6 +12,7 @@ from typing import Any
 import typer
 
 from owmm_logs.errors import OwmmError
+from owmm_logs.printable import printable
 
 app = typer.Typer(
     name="owmm",
@@ -66,7 +67,7 @@ def print_report(report: Any, as_json: bool) -> None:
         typer.echo(json.dumps(report.to_json(), indent=2, sort_keys=True))
     else:
         for line in report.lines():
-            typer.echo(line)
+            typer.echo(printable(line))
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -82,11 +83,11 @@ def main(argv: list[str] | None = None) -> None:
         e.show()  # type: ignore[attr-defined]
         sys.exit(getattr(e, "exit_code", 2))
     except OwmmError as e:
-        typer.echo(f"owmm: error: {e}", err=True)
+        typer.echo(f"owmm: error: {printable(e)}", err=True)
         sys.exit(e.exit_code)
     except OSError as e:   # a path the user gave cannot be read or written
         where = e.filename if e.filename is not None else "owmm"
-        typer.echo(f"owmm: error: {where}: {e.strerror or e}", err=True)
+        typer.echo(f"owmm: error: {printable(where)}: {printable(e.strerror or e)}", err=True)
         sys.exit(2)
     except KeyboardInterrupt:
         typer.echo("owmm: interrupted", err=True)

@@ -11,6 +11,7 @@ import typer
 
 from owmm_logs.cli.main import app
 from owmm_logs.errors import ModelSpecError, OwmmError
+from owmm_logs.printable import printable
 
 
 def parse_model_options(items: list[str]) -> dict[str, Any]:
@@ -101,5 +102,5 @@ def replay_cmd(
                        f"({s['changed']} step(s) changed, {s['regressed']} regressed)")
         typer.echo(f"wrote {output}/summary.json, steps.jsonl, report.md, junit.xml")
     for line in result.problems:
-        typer.echo(f"owmm: {line}", err=True)
+        typer.echo(f"owmm: {printable(line)}", err=True)
     return result.exit_code

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 import typer
 
 from owmm_logs.cli.main import app
+from owmm_logs.printable import printable
 
 if TYPE_CHECKING:   # replayers.view (and rerun) load only when the command runs
     from replayers.view import Sink, ViewOptions, ViewReport
@@ -68,7 +69,7 @@ def view_cmd(
     report = _run(log, sink, ViewOptions(replay=replay, urdf=urdf))
     warning = report.warning()
     if warning is not None:
-        typer.echo(f"owmm: warning: {warning}", err=True)
+        typer.echo(f"owmm: warning: {printable(warning)}", err=True)
     if isinstance(sink, FileSink):
         if not sink.deterministic:
             typer.echo(f"owmm: warning: {sink.path}: unrecognised rerun file layout; "

@@ -13,6 +13,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 from owmm_logs.metrics import GROUNDING_ORDER, SingleStepAccumulator
+from owmm_logs.printable import for_console, printable
 
 SUMMARY_SCHEMA = "owmm.replay_summary/1"
 MAX_LISTED_ERRORS = 200
@@ -109,8 +110,8 @@ def table_rows(summary: Mapping[str, Any]) -> list[list[str]]:
                 *(mean_std(m["grounding"][k]) for k in GROUNDING_ORDER)]
 
     rows = [row("overall", summary["counts"], summary["metrics"])]
-    rows += [row(f"split {k}", v["counts"], v["metrics"]) for k, v in summary["by_split"].items()]
-    rows += [row(f"scene {k}", v["counts"], v["metrics"]) for k, v in summary["by_scene"].items()]
+    rows += [row(f"split {printable(k)}", v["counts"], v["metrics"]) for k, v in summary["by_split"].items()]
+    rows += [row(f"scene {printable(k)}", v["counts"], v["metrics"]) for k, v in summary["by_scene"].items()]
     return rows
 
 
@@ -125,7 +126,7 @@ def print_table(summary: Mapping[str, Any], console: Any) -> None:
     for i, h in enumerate(TABLE_HEADERS):
         t.add_column(h, justify="left" if i == 0 else "right")
     for r in table_rows(summary):
-        t.add_row(*r)
+        t.add_row(*(for_console(c) for c in r))
     console.print(t)
     c = summary["counts"]
     console.print(f"{c['episodes']} episode(s), {c['steps']} step(s), {c['errors']} error(s), "
