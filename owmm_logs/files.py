@@ -30,7 +30,7 @@ def write_atomic(path: Path, data: bytes, *, durable: bool = False) -> None:
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         os.fchmod(fd, file_mode())
-        with os.fdopen(fd, "wb") as f:
+        with named_errors(path), os.fdopen(fd, "wb") as f:
             f.write(data)
             if durable:
                 f.flush()
@@ -41,6 +41,18 @@ def write_atomic(path: Path, data: bytes, *, durable: bool = False) -> None:
             os.unlink(tmp)
         except FileNotFoundError:
             pass
+        raise
+
+
+@contextmanager
+def named_errors(path: str | os.PathLike[str] | None) -> Iterator[None]:
+    """An OSError raised in the block without a file name (a write that found the disk
+    full or the file too large) gets `path` as its file name, so that it says which."""
+    try:
+        yield
+    except OSError as e:
+        if e.filename is None and path is not None:
+            raise OSError(e.errno, e.strerror or str(e), os.fspath(path)) from None
         raise
 
 
@@ -70,7 +82,7 @@ def file_mode() -> int:
     return 0o666 & ~umask()
 
 
-def regular_file(path: str | os.PathLike[str], what: str = "file") -> Path:
+def regular_file(path: str | os.PathLike[str], what: str = "a file") -> Path:
     """`path` as a Path when it names a regular file (links followed); otherwise a
     FileNotFoundError / NotARegularFileError naming it and the reason (a FIFO would block
     its reader, a link loop is not "no such file")."""
@@ -85,7 +97,7 @@ def regular_file(path: str | os.PathLike[str], what: str = "file") -> Path:
     return p
 
 
-def read_regular(path: str | os.PathLike[str], what: str = "file") -> bytes:
+def read_regular(path: str | os.PathLike[str], what: str = "a file") -> bytes:
     """The bytes of a regular file. A FIFO, device or folder is refused without blocking
     (it is opened non-blocking and checked before a byte is read)."""
     p = Path(path)
@@ -95,7 +107,7 @@ def read_regular(path: str | os.PathLike[str], what: str = "file") -> bytes:
         if e.errno == errno.ELOOP:
             raise NotARegularFileError(p, "symbolic link loop") from None
         if e.errno == errno.EISDIR:
-            raise NotARegularFileError(p, f"is a directory, not a {what}") from None
+            raise NotARegularFileError(p, f"is a directory, not {what}") from None
         raise
     try:
         _require_regular(p, os.fstat(fd).st_mode, what)
@@ -108,10 +120,10 @@ def read_regular(path: str | os.PathLike[str], what: str = "file") -> bytes:
 
 def _require_regular(p: Path, mode: int, what: str) -> None:
     if stat.S_ISDIR(mode):
-        raise NotARegularFileError(p, f"is a directory, not a {what}")
+        raise NotARegularFileError(p, f"is a directory, not {what}")
     if not stat.S_ISREG(mode):
         kind = "a FIFO" if stat.S_ISFIFO(mode) else "a socket" if stat.S_ISSOCK(mode) else "a device"
-        raise NotARegularFileError(p, f"is {kind}, not a regular {what}")
+        raise NotARegularFileError(p, f"is {kind}, not a regular file")
 
 
 def inside(root: Path, rel: str | os.PathLike[str]) -> Path | None:

@@ -49,7 +49,7 @@ def existing_file(path: str | os.PathLike[str]) -> Path:
     """`path` as a Path, or a LogNotFoundError saying why it is not a readable file."""
     p = Path(path)
     try:
-        return regular_file(p, "episode log (.mcap)")
+        return regular_file(p, "an episode log (.mcap)")
     except (FileNotFoundError, NotADirectoryError):
         raise LogNotFoundError(p, "no such file") from None
     except NotARegularFileError as e:

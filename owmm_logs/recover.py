@@ -221,6 +221,9 @@ def _recover(p: Path, size: int, dst: Path) -> RecoveryReport:
 
     md = metadata.get(contract.EPISODE_METADATA)
     if md is None:
+        if stop_reason == "end of file" and not damaged_chunks:
+            raise CorruptLogError(p, "not an owmm episode log (no owmm.episode metadata) and not damaged: "
+                                     "nothing to recover; `owmm convert` turns a rosbag into an episode log")
         raise CorruptLogError(p, "no owmm.episode metadata before the damage: nothing identifies the episode")
     try:
         info = EpisodeInfo.from_metadata(md)

@@ -25,6 +25,7 @@ from owmm_logs import __version__, cdr_fast, contract, rosmsg
 from owmm_logs.digest import dumps
 from owmm_logs.episode import EpisodeInfo
 from owmm_logs.errors import WriterError
+from owmm_logs.files import named_errors
 from owmm_logs.geometry import Intrinsics, Transform
 
 LIBRARY = f"owmm-logs {__version__}"
@@ -158,6 +159,10 @@ class EpisodeWriter:
         pending.items.append((int(stamp_ns), self._seq, topic, data))
 
     def _commit(self, pending: _Pending) -> None:
+        with named_errors(self.path):     # a full disk names the file
+            self._write_unit(pending)
+
+    def _write_unit(self, pending: _Pending) -> None:
         # Stable time order inside a unit (seq breaks ties, so data is never compared);
         # the step record, written last at end_ns, stays last.
         items = pending.items
@@ -262,6 +267,10 @@ class EpisodeWriter:
                         "metrics": dumps(metrics or {}), "extra": dumps(extra)}
 
     def close(self) -> None:
+        with named_errors(self.path):
+            self._close()
+
+    def _close(self) -> None:
         if self._closed:
             return
         if self._step is not None:       # an unfinished step is not part of the episode

@@ -450,3 +450,81 @@ def test_escape_sequences_in_a_log_never_reach_the_terminal(log: Path, tmp_path:
             assert not any(c in stream for c in "\x1b\x07\u202e"), repr(stream)
     assert "\\x1b]0;owned" in runs[0].stdout and "[link=http://evil]x[/link]" in runs[0].stdout
     assert "scene\\x1b[2J" in runs[2].stdout
+
+
+# --- 13. smaller: errors name the file and the reason; exit codes; file modes --------------------
+def _limited(args: list[str], limit: int) -> subprocess.CompletedProcess[str]:
+    """`owmm ARGS` with a file-size limit (writes past it fail with EFBIG, as on a full disk)."""
+    script = ("import resource, signal, sys; signal.signal(signal.SIGXFSZ, signal.SIG_IGN); "
+              f"resource.setrlimit(resource.RLIMIT_FSIZE, ({limit}, {limit})); "
+              "from owmm_logs.cli.main import main; main(sys.argv[1:])")
+    return subprocess.run([sys.executable, "-c", script, *args], cwd=REPO, capture_output=True, text=True,
+                          timeout=120)
+
+
+def test_a_full_disk_names_the_file(log: Path, tmp_path: Path) -> None:
+    p = _limited(["recover", str(log), "-o", str(tmp_path / "fixed.mcap")], 4000)
+    line = one_line_error(p.returncode, p.stderr, str(tmp_path / "fixed.mcap"), "File too large")
+    assert "owmm: error: owmm:" not in line
+    assert not list(tmp_path.glob("fixed.mcap*"))
+    p = _limited(["export-sft", str(log), "-o", str(tmp_path / "ds"), "--no-progress"], 3000)
+    one_line_error(p.returncode, p.stderr, "ds", "File too large")
+    assert not (tmp_path / "ds").exists() and not list(tmp_path.glob(".ds.*"))
+
+
+def test_a_symlink_loop_is_named_as_one(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    loop = tmp_path / "loop.mcap"
+    loop.symlink_to(loop)
+    for cmd in (["info", str(loop)], ["check", str(loop)], ["recover", str(loop), "-o", str(tmp_path / "o.mcap")]):
+        code, _, err = _cli(capsys, *cmd)
+        one_line_error(code, err, str(loop), "symbolic link loop")
+
+
+def test_usage_errors_are_one_line(capsys: pytest.CaptureFixture[str]) -> None:
+    code, _, err = _cli(capsys, "info", "--bogus")
+    one_line_error(code, err, "--bogus", "owmm info -h")
+    code, _, err = _cli(capsys, "view")
+    one_line_error(code, err, "Missing argument")
+
+
+def test_export_of_only_unreadable_logs_says_why(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"\x00" * 64)
+    code, _, err = _cli(capsys, "export-sft", str(junk), "-o", str(tmp_path / "ds"))
+    one_line_error(code, err, "1 unreadable", str(junk), "not an MCAP file")
+
+
+def test_recover_of_a_valid_rosbag_says_it_is_not_damaged(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from tests.test_convert import make
+    bag = make(tmp_path, "r", seconds=1.0, fmt="ros2-mcap")
+    bag_file = bag if bag.is_file() else next(bag.glob("*.mcap"))
+    code, _, err = _cli(capsys, "recover", str(bag_file), "-o", str(tmp_path / "o.mcap"))
+    one_line_error(code, err, str(bag_file), "not damaged")
+    assert "before the damage" not in err
+
+
+def test_a_replay_whose_every_request_failed_exits_1(log: Path, tmp_path: Path) -> None:
+    from tests.chat_server import ChatServer, Reply
+    with ChatServer(default=Reply(status=500, text="overloaded")) as srv:
+        p = run_owmm("replay", str(log), "--model", f"openai:{srv.url}#owmm-vlm", "--model-option", "retries=0",
+                     "-o", str(tmp_path / "run"), "--no-progress")
+    assert p.returncode == 1, p.stderr
+    assert "every step failed (3 of 3)" in p.stderr and "HTTP 500" in p.stderr
+
+
+def test_outputs_get_the_umask_mode(log: Path, tmp_path: Path) -> None:
+    old = os.umask(0o022)
+    try:
+        p = run_owmm("replay", str(log), "--model", "oracle", "-o", str(tmp_path / "run"), "--no-progress")
+        assert p.returncode == 0, p.stderr
+        p = run_owmm("export-sft", str(log), "-o", str(tmp_path / "ds"))
+        assert p.returncode == 0, p.stderr
+        p = run_owmm("recover", str(log), "-o", str(tmp_path / "fixed.mcap"))
+        assert p.returncode == 0, p.stderr
+    finally:
+        os.umask(old)
+    made = [tmp_path / "run", *(tmp_path / "run").rglob("*"), tmp_path / "ds", *(tmp_path / "ds").rglob("*"),
+            tmp_path / "fixed.mcap"]
+    for path in made:
+        want = 0o755 if path.is_dir() else 0o644
+        assert path.stat().st_mode & 0o777 == want, path

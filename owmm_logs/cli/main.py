@@ -60,6 +60,17 @@ def _usage_errors() -> tuple[type[BaseException], ...]:
 _USAGE_ERRORS = _usage_errors()
 
 
+def usage_line(e: BaseException) -> str:
+    """A usage error as one line: click's message and where to read the command's help."""
+    message = e.format_message() if hasattr(e, "format_message") else str(e)
+    ctx, names = getattr(e, "ctx", None), []
+    while ctx is not None and ctx.parent is not None:
+        names.append(ctx.info_name)
+        ctx = ctx.parent
+    where = f" (see '{' '.join(['owmm', *reversed(names)])} -h')" if ctx is not None else ""
+    return printable(" ".join(message.split())) + where
+
+
 def print_report(report: Any, as_json: bool) -> None:
     """A command's report: `report.to_json()` as JSON, or its `lines()` as text."""
     if as_json:
@@ -79,8 +90,8 @@ def main(argv: list[str] | None = None) -> None:
     except typer.Abort:
         typer.echo("owmm: interrupted", err=True)
         sys.exit(130)
-    except _USAGE_ERRORS as e:   # bad arguments: click's own message, exit 2
-        e.show()  # type: ignore[attr-defined]
+    except _USAGE_ERRORS as e:   # bad arguments: click's message as one line, exit 2
+        typer.echo(f"owmm: error: {usage_line(e)}", err=True)
         sys.exit(getattr(e, "exit_code", 2))
     except OwmmError as e:
         typer.echo(f"owmm: error: {printable(e)}", err=True)

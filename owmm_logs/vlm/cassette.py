@@ -135,7 +135,7 @@ class CassetteModel:
         if not path.exists():
             return None
         try:
-            manifest = json.loads(files.read_regular(path, "cassette manifest").decode("utf-8"))
+            manifest = json.loads(files.read_regular(path, "a cassette manifest").decode("utf-8"))
         except (OSError, UnicodeDecodeError, json.JSONDecodeError, NotARegularFileError) as exc:
             raise ModelError(f"cassette: cannot read {path}: {exc}") from None
         if (not isinstance(manifest, dict) or manifest.get("schema") != MANIFEST_SCHEMA
@@ -160,7 +160,7 @@ class CassetteModel:
     def _load(self, key: str) -> ModelAnswer | None:
         path = self.path_for(key)
         try:
-            raw = files.read_regular(path, "cassette answer").decode("utf-8")
+            raw = files.read_regular(path, "a cassette answer").decode("utf-8")
         except FileNotFoundError:
             return None
         except NotARegularFileError as exc:          # a FIFO would block the replay for ever

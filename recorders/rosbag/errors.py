@@ -53,7 +53,7 @@ def read_user_text(path: Path, what: str, error: type[ConvertError]) -> str:
     """The UTF-8 text of a file the user named (`what`: "labels file", …), or `error`
     with one line naming it."""
     try:
-        return read_regular(path, what).decode("utf-8")
+        return read_regular(path, f"a {what}").decode("utf-8")
     except FileNotFoundError:
         raise error(f"{path}: no such {what}") from None
     except NotARegularFileError as e:

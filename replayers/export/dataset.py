@@ -188,7 +188,7 @@ class DatasetEpisode:
             if path is None:
                 return b""
             try:
-                data = read_regular(path, "image file")
+                data = read_regular(path, "an image file")
             except (OSError, NotARegularFileError):
                 raise DatasetError(path, "image file missing or unreadable") from None
         return data

@@ -20,7 +20,7 @@ from typing import Any
 
 from owmm_logs.episode import EpisodeInfo
 from owmm_logs.errors import LogError, OwmmError
-from owmm_logs.files import atomic_folder
+from owmm_logs.files import atomic_folder, named_errors
 from owmm_logs.reader import EpisodeReader
 from replayers.export.extract import Candidate, EpisodeInputs, extract
 from replayers.export.layout import dataset_name
@@ -94,10 +94,12 @@ def export_sft(inputs: Sequence[str | Path], options: ExportOptions,
         if o.split is not None and entries:
             found = ", ".join(sorted({e.split for e in entries}))
             raise ExportError(f"no episode of split {o.split!r} in the inputs (their splits: {found})")
-        raise ExportError("no episode log to export" + (f" ({len(skipped)} unreadable)" if skipped else ""))
+        raise ExportError("no episode log to export" + (f" ({len(skipped)} unreadable; {skipped[0].log}: "
+                                                         f"{skipped[0].reason})" if skipped else ""))
     tick = progress(sum(e.steps for e in wanted)) if progress is not None else (lambda n: None)
     problems = [f"{s.log}: {s.reason}" for s in skipped]
-    with atomic_folder(o.output) as folder, DatasetWriter(folder, o.name or dataset_name(o.split), o.root) as writer:
+    with named_errors(o.output), atomic_folder(o.output) as folder, \
+            DatasetWriter(folder, o.name or dataset_name(o.split), o.root) as writer:
         for entry in wanted:
             try:
                 ep, candidates = _read_episode(entry.log, o.rules, tick)

@@ -28,7 +28,7 @@ from typing import IO, Any
 
 import orjson
 
-from owmm_logs.files import LOCK_NAME, json_line, write_atomic  # noqa: F401  (re-exported)
+from owmm_logs.files import LOCK_NAME, json_line, named_errors, write_atomic  # noqa: F401  (re-exported)
 
 RUN_SCHEMA = "owmm.replay_run/1"
 _SAFE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,120}$")
@@ -141,8 +141,9 @@ class JsonlAppender:
         self._f.seek(keep)
 
     def write(self, value: Any) -> None:
-        self._f.write(json_line(value))
-        self._f.flush()
+        with named_errors(self.path):
+            self._f.write(json_line(value))
+            self._f.flush()
 
     def close(self) -> None:
         self._f.close()

@@ -382,5 +382,10 @@ def _finish(run: RunDir, entries: Sequence[LogEntry], skipped: list[Skipped], ou
         problems.append(f"--strict: {summary['counts']['drifted']} step(s) with drifted input were not replayed")
     if o.strict and failures:
         problems.append(f"--strict: {failures[0].log}: {failures[0].reason}")
+    counts = summary["counts"]
+    if counts["steps"] and counts["errors"] == counts["steps"]:
+        first = next((r.get("error") for r in records if r.get("error")), None)
+        problems.append(f"every step failed ({counts['steps']} of {counts['steps']})"
+                        + (f"; the first: {first}" if first else ""))
     code = 2 if o.strict and failures else 1 if problems else 0
     return ReplayResult(run.root, summary, regression, outcomes, code, problems)
