@@ -37,6 +37,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
+from owmm_logs.procs import child_pids, is_alive  # noqa: E402
 
 
 def owmm_command() -> list[str]:
@@ -150,25 +151,6 @@ def damage_trial(t: Tally, work: Path, log: Path, rng: random.Random, n: int) ->
 
 
 # --- kills --------------------------------------------------------------------------------
-def _children(pid: int) -> list[int]:
-    out = []
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[1]) == pid:
-            out.append(int(stat.parent.name))
-    return out
-
-
-def _alive(pid: int) -> bool:
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] not in ("Z", "X")
-    except OSError:
-        return False
-
-
 def kill_record_trial(t: Tally, work: Path, log: Path, rng: random.Random, n: int) -> None:
     t.trials["kill:record"] += 1
     out = work / f"rec{n}"
@@ -207,16 +189,16 @@ def kill_replay_trial(t: Tally, work: Path, logs: Path, rng: random.Random, n: i
     proc = subprocess.Popen([*OWMM, "replay", *args], cwd=REPO, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)
     time.sleep(rng.uniform(0.4, 1.8))
-    workers = _children(proc.pid)
+    workers = child_pids(proc.pid)
     proc.send_signal(signal.SIGKILL)
     _, err = proc.communicate()
     t.exits[f"replay(killed):{proc.returncode}"] += 1
     if "Traceback" in err:
         t.tracebacks += 1
     deadline = time.monotonic() + 10
-    while time.monotonic() < deadline and any(_alive(w) for w in workers):
+    while time.monotonic() < deadline and any(is_alive(w) for w in workers):
         time.sleep(0.05)
-    t.orphans += sum(_alive(w) for w in workers)
+    t.orphans += sum(is_alive(w) for w in workers)
     if run.exists():
         t.run("replay(resume)", ["replay", *args, "--resume"], inputs)
     if any(digest(p) != d for p, d in before.items()):

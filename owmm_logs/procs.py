@@ -10,6 +10,7 @@ import signal
 import sys
 import threading
 import time
+from pathlib import Path
 
 PR_SET_PDEATHSIG = 1
 """prctl(2) option: the signal the kernel sends this process when its parent dies."""
@@ -34,3 +35,24 @@ def die_with_parent(parent_pid: int | None = None, poll_s: float = 0.5) -> None:
         os._exit(1)
 
     threading.Thread(target=watch, name="owmm-parent-watch", daemon=True).start()
+
+
+def child_pids(pid: int) -> list[int]:
+    """The ids of `pid`'s live children (Linux: read from /proc; elsewhere none)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+def is_alive(pid: int) -> bool:
+    """Whether process `pid` runs (a zombie, dead but not yet reaped, does not)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] not in ("Z", "X")
+    except (OSError, IndexError):
+        return False

@@ -19,6 +19,7 @@ import pytest
 
 from owmm_logs.cli.main import main
 from owmm_logs.files import folder_lock
+from owmm_logs.procs import child_pids, is_alive
 from owmm_logs.reader import EpisodeReader
 from owmm_logs.synthetic import SyntheticSpec, write_synthetic_episode
 from tests.conftest import REPO, run_owmm
@@ -183,26 +184,6 @@ def test_dataset_image_paths_outside_the_folder_are_never_read(log: Path, tmp_pa
 
 
 # --- 10. replay workers die with their parent; --resume refuses a held run folder ----------------
-def _children(pid: int) -> list[int]:
-    out = []
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[1]) == pid:
-            out.append(int(stat.parent.name))
-    return out
-
-
-def _alive(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except OSError:
-        return False
-    return state not in ("Z", "X")
-
-
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_a_killed_parallel_replay_takes_its_workers_along_and_resumes(tmp_path: Path) -> None:
     from tests.chat_server import ChatServer, Reply
@@ -219,14 +200,14 @@ def test_a_killed_parallel_replay_takes_its_workers_along_and_resumes(tmp_path: 
         while time.monotonic() < deadline and not any(
                 p.stat().st_size for p in (run / "parts").glob("*[!s].jsonl")):
             time.sleep(0.05)
-        workers = _children(proc.pid)
+        workers = child_pids(proc.pid)
         assert len(workers) >= 2
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
         deadline = time.monotonic() + 20
-        while time.monotonic() < deadline and any(_alive(w) for w in workers):
+        while time.monotonic() < deadline and any(is_alive(w) for w in workers):
             time.sleep(0.05)
-        assert not any(_alive(w) for w in workers)
+        assert not any(is_alive(w) for w in workers)
         with folder_lock(run):                 # a live holder: --resume refuses the folder
             p = run_owmm("replay", *args, "--resume")
         one_line_error(p.returncode, p.stderr, str(run), f"pid {os.getpid()}")
@@ -358,13 +339,11 @@ def test_an_export_that_fails_midway_leaves_no_folder(tmp_path: Path) -> None:
 
 
 def test_view_on_a_full_disk_is_one_line_and_leaves_nothing(log: Path, tmp_path: Path) -> None:
-    """The file-size limit stands in for a full disk: writes fail with EFBIG the same way."""
-    script = ("import resource, signal, sys; signal.signal(signal.SIGXFSZ, signal.SIG_IGN); "
-              "resource.setrlimit(resource.RLIMIT_FSIZE, (20000, 20000)); "
-              "from owmm_logs.cli.main import main; main(sys.argv[1:])")
+    """The file-size limit stands in for a full disk: writes fail with EFBIG the same way.
+    The limit lies past the layout rerun writes when the file is opened (~20 kB; its
+    whole .rrd is ~280 kB), so the failure comes while steps are sent."""
     out = tmp_path / "v.rrd"
-    p = subprocess.run([sys.executable, "-c", script, "view", str(log), "--save", str(out)], cwd=REPO,
-                       capture_output=True, text=True, timeout=120)
+    p = _limited(["view", str(log), "--save", str(out)], 150_000)
     one_line_error(p.returncode, p.stderr, str(out))
     assert not out.exists() and not list(tmp_path.glob(".*.partial"))
 
