@@ -4,7 +4,6 @@ workers and its served viewer with it, so nothing keeps writing its outputs."""
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 import os
 import signal
 import sys
@@ -14,6 +13,9 @@ from pathlib import Path
 
 PR_SET_PDEATHSIG = 1
 """prctl(2) option: the signal the kernel sends this process when its parent dies."""
+# The C library, loaded once here: a child between fork and exec must not look it up
+# (finding a library by name may start a process).
+_LIBC = ctypes.CDLL(None, use_errno=True) if sys.platform.startswith("linux") else None
 
 
 def die_with_parent(parent_pid: int | None = None, poll_s: float = 0.5) -> None:
@@ -22,9 +24,8 @@ def die_with_parent(parent_pid: int | None = None, poll_s: float = 0.5) -> None:
     `parent_pid` is the parent's id as the parent knew it (checked once, for a parent
     that died before this call)."""
     expected = parent_pid if parent_pid is not None else os.getppid()
-    if sys.platform.startswith("linux"):
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
-        libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    if _LIBC is not None:
+        _LIBC.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
         if os.getppid() != expected:       # the parent died before the signal was armed
             os._exit(1)
         return

@@ -21,6 +21,7 @@ from typing import Protocol
 import rerun_bindings as bindings
 
 from owmm_logs.files import refuse_output
+from owmm_logs.procs import die_with_parent
 from replayers.view.blueprint import blueprint_storage
 from replayers.view.columns import Chunk
 from replayers.view.errors import OutputError, ViewerError
@@ -206,7 +207,7 @@ class WebSink:
                 "--web-viewer-port", str(self.web_port), "--server-memory-limit", GRPC_MEMORY_LIMIT]
         try:
             proc = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                    stderr=subprocess.DEVNULL, preexec_fn=_child_of_us)
+                                    stderr=subprocess.DEVNULL, preexec_fn=die_with_parent)
         except OSError as e:
             raise ViewerError(f"cannot start the Rerun server ({e.strerror or e})") from None
         self._proc, self.pid = proc, proc.pid
@@ -236,11 +237,6 @@ class WebSink:
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
-
-
-def _child_of_us() -> None:
-    from owmm_logs.procs import die_with_parent
-    die_with_parent()
 
 
 START_S = 30.0
