@@ -41,7 +41,7 @@ def size_of(path: Path) -> int:
 
 def ours(bag: Path) -> None:
     out = OUT / "convert_bench_out.mcap"
-    subprocess.run([str(BIN / "owmm"), "convert", str(bag), "-o", str(out)], check=True,
+    subprocess.run([str(BIN / "owmm"), "convert", str(bag), "-o", str(out), "--overwrite"], check=True,
                    capture_output=True)
 
 

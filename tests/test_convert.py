@@ -165,7 +165,7 @@ def test_odometry_stands_in_for_missing_odom_tf_and_a_missing_map_frame_is_odom(
     with EpisodeReader(out) as r:
         for step in r:
             assert np.allclose(step.camera_pose, camera_pose((step.rgb_stamp_ns - T0) / NS), atol=1e-9)
-    report = conv(make(tmp_path, "nomap", map_frame=False), out, steps="every:2")
+    report = conv(make(tmp_path, "nomap", map_frame=False), out, steps="every:2", overwrite=True)
     assert any("tf has no 'map' frame" in w for w in report.warnings)
     with EpisodeReader(out) as r:
         step = r.step(0)
@@ -285,7 +285,7 @@ def test_cli_end_to_end_passes_check_and_prints_json(tmp_path: Path) -> None:
     assert rep["steps"] == 4 and rep["format"] == "rosbag1" and rep["missing"] == [] and p.stderr == ""
     chk = run_owmm("check", str(out))
     assert chk.returncode == 0 and "ok" in chk.stdout
-    assert not list(out.parent.glob("*.part"))
+    assert not list(out.parent.glob("*.part*"))
 
 
 def test_help_answers(capsys: pytest.CaptureFixture[str]) -> None:

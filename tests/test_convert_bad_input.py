@@ -53,7 +53,7 @@ def test_missing_contract_topics_convert_what_there_is_and_warn(
     strict = tmp_path / "strict.mcap"
     code, _, err = cli(capsys, "convert", str(bag), "-o", str(strict), "--strict")
     _one_line_error(code, err, "--strict", "the bag lacks", role)
-    assert not strict.exists() and not list(tmp_path.glob("*.part"))
+    assert not strict.exists() and not list(tmp_path.glob("*.part*"))
 
 
 def test_no_tf_means_no_poses_and_no_scene_frames(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -159,7 +159,7 @@ def test_damaged_chunks_are_one_line_never_a_traceback(tmp_path: Path, capsys: p
     for src in (ros1, mcap):
         for at in (0.0, 0.1, 0.35, 0.6, 0.9, 0.999):
             bad = _corrupt(src, tmp_path / f"bad{src.suffix}", at, zeros=256)
-            code, _, err = cli(capsys, "convert", str(bad), "-o", str(tmp_path / "o.mcap"))
+            code, _, err = cli(capsys, "convert", str(bad), "-o", str(tmp_path / "o.mcap"), "--overwrite")
             assert code in (0, 2) and "Traceback" not in err
             if code == 2:
                 _one_line_error(code, err, str(bad))

@@ -507,3 +507,17 @@ def test_outputs_get_the_umask_mode(log: Path, tmp_path: Path) -> None:
     for path in made:
         want = 0o755 if path.is_dir() else 0o644
         assert path.stat().st_mode & 0o777 == want, path
+
+
+def test_convert_refuses_to_replace_a_log_without_overwrite(log: Path, tmp_path: Path,
+                                                            capsys: pytest.CaptureFixture[str]) -> None:
+    from tests.test_convert import make
+    bag = make(tmp_path, "r", seconds=1.0)
+    out = tmp_path / "o.mcap"
+    shutil.copy(log, out)
+    code, _, err = _cli(capsys, "convert", str(bag), "-o", str(out))
+    one_line_error(code, err, str(out), "--overwrite")
+    assert digest(out) == digest(log)
+    code, _, err = _cli(capsys, "convert", str(bag), "-o", str(out), "--overwrite")
+    assert code == 0, err
+    assert digest(out) != digest(log) and not list(tmp_path.glob("o.mcap.*"))

@@ -52,6 +52,7 @@ def convert_cmd(
                                 help="Fail (exit 2, nothing written) on any warning: missing topics, "
                                      "tolerance violations, undecodable frames."),
     as_json: bool = typer.Option(False, "--json", help="Print the conversion report as JSON."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace OUT.mcap if it exists."),
 ) -> int:
     """Convert bags into one episode log (see _HELP)."""
     from recorders.rosbag import ConvertOptions, convert
@@ -59,7 +60,7 @@ def convert_cmd(
     report = convert(list(inputs), output, ConvertOptions(
         profile=profile, topic_map=topic_map, steps=steps, scene_frames=scene_frames, labels=labels,
         task=task, episode_id=episode_id, scene=scene, depth_tolerance_s=depth_tolerance,
-        tf_tolerance_s=tf_tolerance, strict=strict))
+        tf_tolerance_s=tf_tolerance, strict=strict, overwrite=overwrite))
     for w in report.warnings:
         typer.echo(f"owmm: warning: {printable(w)}", err=True)
     print_report(report, as_json)

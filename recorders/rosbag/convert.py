@@ -13,12 +13,12 @@ a log is a sequence of steps, and a step is a camera frame.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from owmm_logs.episode import EpisodeInfo
+from owmm_logs.files import atomic_output, refuse_output
 from recorders.rosbag.bag import Bag, open_bag
 from recorders.rosbag.errors import ConvertError, StrictError
 from recorders.rosbag.index import BagIndex, build_index
@@ -45,6 +45,7 @@ class ConvertOptions:
     tf_tolerance_s: float = 0.1
     strict: bool = False
     progress: bool | None = None         # None: when stderr is a terminal
+    overwrite: bool = False              # replace an existing output log
 
 
 @dataclass
@@ -131,6 +132,7 @@ def convert(inputs: list[str | Path], output: str | Path, opts: ConvertOptions =
         raise ConvertError(f"{out}: is a directory; give the output log's file name (OUT.mcap)")
     if any(Path(p).resolve() == out.resolve() for p in inputs):
         raise ConvertError(f"{out}: the output would overwrite an input")
+    refuse_output(out, inputs=[Path(p) for p in inputs], overwrite=opts.overwrite, what="log")
 
     with open_bag(inputs) as bag, Bar(opts.progress) as bar:
         ix = build_index(bag, tmap, bar)
@@ -139,17 +141,12 @@ def convert(inputs: list[str | Path], output: str | Path, opts: ConvertOptions =
         if opts.strict:
             _strict(warnings)
         info = _episode_info(opts, labels, bag, ix, plan, tmap.robot, tmap.name, tol)
-        part = out.with_name(out.name + ".part")
-        try:
+        with atomic_output(out, overwrite=opts.overwrite) as part:
             with bar.task("writing", len(plan.steps) + plan.scene_count) as advance:
                 stats = write_log(part, info, bag, ix, plan, advance,
                                   {"conversion_warnings": len(warnings)})
             if opts.strict:
                 _strict(stats.warnings)
-            os.replace(part, out)
-        except BaseException:
-            part.unlink(missing_ok=True)
-            raise
     warnings += stats.warnings
     if stats.request_images_differ:
         warnings.append(f"{stats.request_images_differ} agent request(s) name image bytes the log does not "
