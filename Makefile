@@ -5,7 +5,7 @@ BIN     = $(VENV)/bin
 BASE    = $(VENV)/.installed-base
 TESTENV = $(VENV)/.installed-test
 
-.PHONY: demo test test-all bench sample-logs clean
+.PHONY: demo test test-all faults soak bench sample-logs clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -28,6 +28,14 @@ demo: $(BASE)
 
 test: $(TESTENV)
 	$(BIN)/python -m pytest -q
+
+# The fault-injection suite alone (it also runs in `make test`).
+faults: $(TESTENV)
+	$(BIN)/python -m pytest -q -m faults
+
+# Random kills and damage for 10 minutes (not CI): prints counts that must be 0.
+soak: $(TESTENV)
+	$(BIN)/python bench/soak.py --minutes 10
 
 test-all: $(TESTENV)
 	$(BIN)/python -m pytest -q -m ""

@@ -11,6 +11,7 @@ import textwrap
 from pathlib import Path
 
 import numpy as np
+import pytest
 from mcap.writer import Writer
 
 from owmm_logs import contract, rosmsg
@@ -104,6 +105,7 @@ WRITER_SCRIPT = textwrap.dedent('''
 ''')
 
 
+@pytest.mark.faults
 def test_killed_writer_loses_at_most_the_step_in_progress(tmp_path: Path) -> None:
     path = tmp_path / "killed.mcap"
     proc = subprocess.Popen([sys.executable, "-c", WRITER_SCRIPT, str(path)], stdout=subprocess.PIPE,

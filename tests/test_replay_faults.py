@@ -124,6 +124,7 @@ def _same_results(a: Path, b: Path) -> None:
         assert (b / "replay" / p.name).read_bytes() == p.read_bytes(), p.name
 
 
+@pytest.mark.faults
 def test_a_killed_run_resumes_to_the_same_results_without_redoing_steps(logs: Path, tmp_path: Path) -> None:
     with ChatServer(default=Reply(ANSWER, sleep=0.06)) as srv:
         args = [str(logs), "--model", _spec(srv), "--no-progress"]
@@ -150,6 +151,7 @@ def test_a_killed_run_resumes_to_the_same_results_without_redoing_steps(logs: Pa
     _same_results(tmp_path / "whole", killed)
 
 
+@pytest.mark.faults
 def test_ctrl_c_stops_cleanly_and_resume_finishes(logs: Path, tmp_path: Path) -> None:
     with ChatServer(default=Reply(ANSWER, sleep=0.1)) as srv:
         args = [str(logs / "ep2.mcap"), "--model", _spec(srv), "--no-progress"]

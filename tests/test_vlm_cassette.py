@@ -144,6 +144,7 @@ def test_atomic_write_cleans_up_on_error(tmp_path: Path) -> None:
     assert os.listdir(target.parent) == ["a.json"]
 
 
+@pytest.mark.faults
 def test_killed_writer_leaves_the_old_answer(tmp_path: Path) -> None:
     """A process killed after writing the new bytes but before the rename (SIGKILL at
     the worst moment) leaves the previous answer intact and readable."""
