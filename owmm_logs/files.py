@@ -3,9 +3,7 @@ output folder locks, the refusal to replace inputs or existing files, JSON lines
 
 from __future__ import annotations
 
-import errno
 import os
-import stat
 import sys
 import tempfile
 from collections.abc import Iterable, Iterator
@@ -14,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from owmm_logs.digest import canonical_json
-from owmm_logs.errors import FolderLockedError, NotARegularFileError, OutputExistsError
+from owmm_logs.errors import FolderLockedError, OutputExistsError
 
 LOCK_NAME = ".owmm.lock"
 PARTIAL_SUFFIX = ".partial"
@@ -80,61 +78,6 @@ def file_mode() -> int:
     """The mode a plain `open(path, "w")` gives a new file: 0o666 less the umask (temporary
     files start at 0o600, which a rename would otherwise keep)."""
     return 0o666 & ~umask()
-
-
-def regular_file(path: str | os.PathLike[str], what: str = "a file") -> Path:
-    """`path` as a Path when it names a regular file (links followed); otherwise a
-    FileNotFoundError / NotARegularFileError naming it and the reason (a FIFO would block
-    its reader, a link loop is not "no such file")."""
-    p = Path(path)
-    try:
-        st = p.stat()
-    except OSError as e:
-        if e.errno == errno.ELOOP:
-            raise NotARegularFileError(p, "symbolic link loop") from None
-        raise
-    _require_regular(p, st.st_mode, what)
-    return p
-
-
-def read_regular(path: str | os.PathLike[str], what: str = "a file") -> bytes:
-    """The bytes of a regular file. A FIFO, device or folder is refused without blocking
-    (it is opened non-blocking and checked before a byte is read)."""
-    p = Path(path)
-    try:
-        fd = os.open(p, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
-    except OSError as e:
-        if e.errno == errno.ELOOP:
-            raise NotARegularFileError(p, "symbolic link loop") from None
-        if e.errno == errno.EISDIR:
-            raise NotARegularFileError(p, f"is a directory, not {what}") from None
-        raise
-    try:
-        _require_regular(p, os.fstat(fd).st_mode, what)
-        os.set_blocking(fd, True)
-        with os.fdopen(fd, "rb", closefd=False) as f:
-            return f.read()
-    finally:
-        os.close(fd)
-
-
-def _require_regular(p: Path, mode: int, what: str) -> None:
-    if stat.S_ISDIR(mode):
-        raise NotARegularFileError(p, f"is a directory, not {what}")
-    if not stat.S_ISREG(mode):
-        kind = "a FIFO" if stat.S_ISFIFO(mode) else "a socket" if stat.S_ISSOCK(mode) else "a device"
-        raise NotARegularFileError(p, f"is {kind}, not a regular file")
-
-
-def inside(root: Path, rel: str | os.PathLike[str]) -> Path | None:
-    """`root / rel` when it resolves (links followed) to a path inside `root`, else None:
-    an absolute path, `..` or a link leading out of `root` is refused, never opened."""
-    base = root.resolve()
-    try:
-        path = (base / rel).resolve()
-    except (OSError, RuntimeError, ValueError):    # a link loop, a NUL byte
-        return None
-    return path if path.is_relative_to(base) and path != base else None
 
 
 def refuse_output(path: Path, *, inputs: Iterable[Path] = (), overwrite: bool = False,

@@ -25,7 +25,7 @@ from owmm_logs import contract, rosmsg
 from owmm_logs.episode import EpisodeInfo, RawMessage, SceneFrame, Step
 from owmm_logs.errors import (CorruptLogError, LogNotFoundError, NotAnMcapError, NotARegularFileError,
                               NotRos2ProfileError, StepIndexError, TruncatedLogError)
-from owmm_logs.files import regular_file
+from owmm_logs.input_files import regular_file
 from owmm_logs.mcap_chunks import ChunkMessage, chunk_messages
 from owmm_logs.tf import TfBuffer
 

@@ -41,6 +41,7 @@ from typing import Any, Literal
 from owmm_logs import files
 from owmm_logs.digest import is_sha256_hex, request_key
 from owmm_logs.errors import CassetteMissError, ModelError, ModelSpecError, NotARegularFileError
+from owmm_logs.input_files import read_regular
 from owmm_logs.vlm.base import Model, ModelAnswer, ModelRequest
 
 Mode = Literal["replay", "record-new", "record-all"]
@@ -135,7 +136,7 @@ class CassetteModel:
         if not path.exists():
             return None
         try:
-            manifest = json.loads(files.read_regular(path, "a cassette manifest").decode("utf-8"))
+            manifest = json.loads(read_regular(path, "a cassette manifest").decode("utf-8"))
         except (OSError, UnicodeDecodeError, json.JSONDecodeError, NotARegularFileError) as exc:
             raise ModelError(f"cassette: cannot read {path}: {exc}") from None
         if (not isinstance(manifest, dict) or manifest.get("schema") != MANIFEST_SCHEMA
@@ -160,7 +161,7 @@ class CassetteModel:
     def _load(self, key: str) -> ModelAnswer | None:
         path = self.path_for(key)
         try:
-            raw = files.read_regular(path, "a cassette answer").decode("utf-8")
+            raw = read_regular(path, "a cassette answer").decode("utf-8")
         except FileNotFoundError:
             return None
         except NotARegularFileError as exc:          # a FIFO would block the replay for ever

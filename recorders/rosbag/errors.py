@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from owmm_logs.errors import NotARegularFileError, OwmmError
-from owmm_logs.files import read_regular
+from owmm_logs.input_files import read_regular
 
 
 class ConvertError(OwmmError):

@@ -34,7 +34,7 @@ from owmm_logs.agent.types import GroundTruth, Prompt, PromptImage
 from owmm_logs.digest import dumps
 from owmm_logs.episode import EpisodeInfo, RawMessage, SceneFrame, Step
 from owmm_logs.errors import NotARegularFileError
-from owmm_logs.files import inside, read_regular
+from owmm_logs.input_files import inside, read_regular
 from replayers.export.layout import (ANNOTATION, EPISODE_SCHEMA, EPISODES, IMAGE_TOKEN, SAMPLE_SCHEMA, SAMPLES,
                                      DatasetError, require_dataset)
 
