@@ -27,6 +27,8 @@ from tests.conftest import REPO, run_owmm
 pytestmark = pytest.mark.faults
 
 SMALL = ("--episodes", "1", "--max-steps", "3", "--width", "64", "--height", "64")
+CLI_MODULE = main.__module__.rsplit(".", 1)[0]           # the package `python -m` runs as `owmm`
+OWMM = [sys.executable, "-m", CLI_MODULE]
 
 
 def _cli(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
@@ -96,7 +98,7 @@ def test_a_killed_record_leaves_the_old_logs_and_a_recoverable_partial(tmp_path:
     out = tmp_path / "out"
     out.mkdir()
     (out / "keep.mcap").write_bytes(b"another run's log")
-    proc = subprocess.Popen([sys.executable, "-m", "owmm_logs.cli", "record", "-o", str(out), "--episodes", "1",
+    proc = subprocess.Popen([*OWMM, "record", "-o", str(out), "--episodes", "1",
                              "--max-steps", "30", "--width", "64", "--height", "64"], cwd=REPO,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 120
@@ -194,7 +196,7 @@ def test_a_killed_parallel_replay_takes_its_workers_along_and_resumes(tmp_path: 
     run = tmp_path / "run"
     with ChatServer(default=Reply(text='{"action": "pick"}', sleep=0.2)) as srv:
         args = [str(logs), "--model", f"openai:{srv.url}#owmm-vlm", "-o", str(run), "-j", "2", "--no-progress"]
-        proc = subprocess.Popen([sys.executable, "-m", "owmm_logs.cli", "replay", *args], cwd=REPO,
+        proc = subprocess.Popen([*OWMM, "replay", *args], cwd=REPO,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and not any(
@@ -224,7 +226,7 @@ def test_serve_web_listens_on_the_bind_address_only(log: Path, tmp_path: Path) -
     from tests.chat_server import free_port
     from tests.test_view_live import _listeners
     web, grpc = free_port(), free_port()
-    proc = subprocess.Popen([sys.executable, "-m", "owmm_logs.cli", "view", str(log), "--serve-web", "--bind",
+    proc = subprocess.Popen([*OWMM, "view", str(log), "--serve-web", "--bind",
                              "127.0.0.2", "--web-port", str(web), "--grpc-port", str(grpc)], cwd=REPO,
                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     try:
@@ -436,7 +438,7 @@ def _limited(args: list[str], limit: int) -> subprocess.CompletedProcess[str]:
     """`owmm ARGS` with a file-size limit (writes past it fail with EFBIG, as on a full disk)."""
     script = ("import resource, signal, sys; signal.signal(signal.SIGXFSZ, signal.SIG_IGN); "
               f"resource.setrlimit(resource.RLIMIT_FSIZE, ({limit}, {limit})); "
-              "from owmm_logs.cli.main import main; main(sys.argv[1:])")
+              f"from {main.__module__} import main; main(sys.argv[1:])")
     return subprocess.run([sys.executable, "-c", script, *args], cwd=REPO, capture_output=True, text=True,
                           timeout=120)
 
