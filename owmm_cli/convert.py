@@ -7,6 +7,7 @@ from pathlib import Path
 import typer
 
 from owmm_cli.output import print_report
+from owmm_logs.printable import printable
 
 
 HELP = (
@@ -50,6 +51,7 @@ def convert_cmd(
                                 help="Fail (exit 2, nothing written) on any warning: missing topics, "
                                      "tolerance violations, undecodable frames."),
     as_json: bool = typer.Option(False, "--json", help="Print the conversion report as JSON."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace OUT.mcap if it exists."),
 ) -> int:
     """Convert bags into one episode log (see HELP)."""
     from recorders.rosbag import ConvertOptions, convert
@@ -57,8 +59,8 @@ def convert_cmd(
     report = convert(list(inputs), output, ConvertOptions(
         profile=profile, topic_map=topic_map, steps=steps, scene_frames=scene_frames, labels=labels,
         task=task, episode_id=episode_id, scene=scene, depth_tolerance_s=depth_tolerance,
-        tf_tolerance_s=tf_tolerance, strict=strict))
+        tf_tolerance_s=tf_tolerance, strict=strict, overwrite=overwrite))
     for w in report.warnings:
-        typer.echo(f"owmm: warning: {w}", err=True)
+        typer.echo(f"owmm: warning: {printable(w)}", err=True)
     print_report(report, as_json)
     return 0

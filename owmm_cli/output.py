@@ -8,6 +8,8 @@ from typing import Any, Protocol
 
 import typer
 
+from owmm_logs.printable import printable
+
 
 class Report(Protocol):
     def to_json(self) -> Any: ...
@@ -21,4 +23,4 @@ def print_report(report: Report, as_json: bool) -> None:
         typer.echo(json.dumps(report.to_json(), indent=2, sort_keys=True))
     else:
         for line in report.lines():
-            typer.echo(line)
+            typer.echo(printable(line))

@@ -46,6 +46,7 @@ def record_cmd(
     max_hop: float = typer.Option(1.6, "--max-hop", min=0.6, max=10.0, metavar="METRES", help="Longest navigation "
                                   "hop of the expert: each approach is asked at steps at most this far apart "
                                   "(hop lengths are drawn between 0.6 m and this)."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace logs of the same episodes already in OUTPUT."),
 ) -> int:
     """Record simulated episodes: the policy answers each step, our planners execute it,
     and every step is logged. Prints the episodic metrics table (strict and lenient) and
@@ -59,7 +60,7 @@ def record_cmd(
         raise OwmmError(f"{output}: exists and is not a folder")
     from recorders.record import EPISODIC_JSON, RecordSpec, record_episodes   # loads the simulator
     table = record_episodes(RecordSpec(policy, split, scene_seed, episodes, max_steps, width, height, hfov, max_hop),
-                            output)
+                            output, overwrite=overwrite)
     from rich.console import Console
     console = Console(highlight=False, width=None if __import__("sys").stdout.isatty() else 120)
     print_episodic(table, console)

@@ -10,6 +10,7 @@ from typing import Any, Optional
 import typer
 
 from owmm_logs.errors import ModelSpecError, OwmmError
+from owmm_logs.printable import printable
 
 
 def parse_model_options(items: list[str]) -> dict[str, Any]:
@@ -113,5 +114,5 @@ def replay_cmd(
         typer.echo(f"wrote {output}/summary.json, steps.jsonl, report.md, junit.xml"
                    + (", floor.json" if floor_table is not None else ""))
     for line in result.problems:
-        typer.echo(f"owmm: {line}", err=True)
+        typer.echo(f"owmm: {printable(line)}", err=True)
     return result.exit_code

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 
 import typer
 
+from owmm_logs.printable import printable
 
 if TYPE_CHECKING:   # replayers.view (and rerun) load only when the command runs
     from replayers.view import Sink, ViewOptions, ViewReport
@@ -41,6 +42,8 @@ def view_cmd(
     grpc_port: int = typer.Option(9876, "--grpc-port", min=0, max=65535,
                                   help="With --serve-web: the gRPC port the viewer streams the recording from "
                                        "(0: any free port, shown in the printed address)."),
+    bind: str = typer.Option("127.0.0.1", "--bind", metavar="ADDRESS",
+                             help="With --serve-web: the address both ports listen on (0.0.0.0: every interface)."),
     spawn: bool = typer.Option(False, "--spawn", help="Open a native Rerun viewer instead of saving."),
     urdf: Path | None = typer.Option(
         None, "--urdf", help="Robot model to draw (default: the project's fetch.urdf)."),
@@ -57,16 +60,16 @@ def view_cmd(
         raise ViewError("choose one of --save, --serve-web, --spawn")
     sink: FileSink | SpawnSink | WebSink
     if serve_web:
-        sink = WebSink(web_port=web_port, grpc_port=grpc_port)
+        sink = WebSink(web_port=web_port, grpc_port=grpc_port, bind=bind)
     elif spawn:
         sink = SpawnSink()
     else:
-        sink = FileSink(save if save is not None else default_output(log), footer=footer)
+        sink = FileSink(save if save is not None else default_output(log), footer=footer, inputs=(log,))
 
     report = _run(log, sink, ViewOptions(replay=replay, urdf=urdf))
     warning = report.warning()
     if warning is not None:
-        typer.echo(f"owmm: warning: {warning}", err=True)
+        typer.echo(f"owmm: warning: {printable(warning)}", err=True)
     if isinstance(sink, FileSink):
         if not sink.deterministic:
             typer.echo(f"owmm: warning: {sink.path}: unrecognised rerun file layout; "
@@ -80,6 +83,8 @@ def view_cmd(
                 time.sleep(3600)
         except KeyboardInterrupt:
             return 0
+        finally:
+            sink.stop()
     typer.echo(f"sent {report.steps} steps of {report.recording_id!r} to the viewer")
     return 0
 

@@ -25,6 +25,7 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 from owmm_logs import contract, rosmsg
 from owmm_logs.episode import EpisodeInfo
 from owmm_logs.errors import CorruptLogError, NotAnMcapError, NotRos2ProfileError
+from owmm_logs.files import atomic_output, refuse_output
 from owmm_logs.reader import MAGIC, existing_file
 from owmm_logs.writer import EpisodeWriter
 
@@ -45,6 +46,7 @@ class RecoveryReport:
     had_result: bool = False
     damaged_chunks: int = 0           # unreadable chunks skipped (damage inside an indexed file)
     steps_lost: int = 0               # steps with a record but an unreadable part
+    preamble_lost: list[str] = field(default_factory=list)   # required once-per-episode topics not salvaged
 
     @property
     def lost_bytes(self) -> int:
@@ -60,10 +62,14 @@ class RecoveryReport:
         if self.damaged_chunks:
             out.append(f"skipped {self.damaged_chunks} damaged chunk(s); {self.steps_lost} step(s) with an "
                        "unreadable part were dropped")
+        if self.preamble_lost:
+            out.append(f"the episode preamble was lost (damaged): the output lacks {', '.join(self.preamble_lost)}, "
+                       "which every step's request refers to, so it cannot be replayed as logged and "
+                       "`owmm check` reports it")
         if lost:
             detail = ", ".join(f"{t} ×{n}" for t, n in sorted(self.lost_messages.items()))
             out.append(f"lost {lost} message(s) of incomplete steps ({detail})")
-        elif not self.damaged_chunks:
+        elif not self.damaged_chunks and not self.preamble_lost:
             out.append("no message of a complete step was lost")
         if self.steps_kept == 0:
             out.append("no complete step could be salvaged: the output holds no step")
@@ -86,13 +92,23 @@ class _Tell:
         return data
 
 
-def recover(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> RecoveryReport:
+def recover(src: str | os.PathLike[str], dst: str | os.PathLike[str], *, overwrite: bool = False) -> RecoveryReport:
+    """Salvage `src` into the new log `dst` (written beside it and renamed when complete;
+    an existing `dst` is replaced only with `overwrite`, the input never)."""
     p = existing_file(src)
     size = p.stat().st_size
     if Path(dst).resolve() == p.resolve():
         raise CorruptLogError(p, "recover writes a new file; give an output path other than the input")
     if Path(dst).is_dir():
         raise CorruptLogError(dst, "is a directory; give the path of the file to write")
+    refuse_output(Path(dst), inputs=(p,), overwrite=overwrite, what="recovered log")
+    with atomic_output(Path(dst), overwrite=overwrite) as tmp:
+        report = _recover(p, size, tmp)
+    report.output = str(dst)
+    return report
+
+
+def _recover(p: Path, size: int, dst: Path) -> RecoveryReport:
     with open(p, "rb") as f:
         head = f.read(len(MAGIC))
         if len(head) < len(MAGIC) or head != MAGIC:
@@ -208,6 +224,9 @@ def recover(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> Recover
 
     md = metadata.get(contract.EPISODE_METADATA)
     if md is None:
+        if stop_reason == "end of file" and not damaged_chunks:
+            raise CorruptLogError(p, "not an owmm episode log (no owmm.episode metadata) and not damaged: "
+                                     "nothing to recover; `owmm convert` turns a rosbag into an episode log")
         raise CorruptLogError(p, "no owmm.episode metadata before the damage: nothing identifies the episode")
     try:
         info = EpisodeInfo.from_metadata(md)
@@ -216,6 +235,7 @@ def recover(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> Recover
 
     # The first unit holds the preamble and step 0: split the latched preamble topics off.
     preamble_topics = _PREAMBLE_TOPICS
+    preamble_kept: set[str] = set()
     kept = 0
     with EpisodeWriter(dst, info) as w:
         for ch in channels.values():
@@ -230,6 +250,7 @@ def recover(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> Recover
                 if pre:
                     w.copy_messages(pre)
                     kept += len(pre)
+                    preamble_kept.update(m[0] for m in pre)
             if record is None:
                 continue
             w.copy_messages(msgs, (int(record["start_ns"]), int(record["end_ns"])))
@@ -242,6 +263,7 @@ def recover(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> Recover
             if pre:
                 w.copy_messages(pre)
                 kept += len(pre)
+                preamble_kept.update(m[0] for m in pre)
             leftovers = [m for m in current if m[0] not in preamble_topics]
         lost.update(m[0] for m in leftovers)
         res = metadata.get(contract.RESULT_METADATA)
@@ -255,8 +277,12 @@ def recover(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> Recover
         else:
             w.set_result("truncated", reason=f"recovered {steps_kept} complete step(s) of a truncated log; "
                                              f"{sum(lost.values())} message(s) of incomplete steps lost", **gaps)
+    has_agent = any(ch.topic == contract.REQUEST for ch in channels.values()) or any(
+        m[0] == contract.REQUEST for msgs, _ in units for m in msgs)
+    preamble_lost = sorted(t for t in contract.required_topics(info.source, has_agent)
+                           if t in _PREAMBLE_TOPICS and t not in preamble_kept)
     report = RecoveryReport(str(p), str(dst), size, readable, had_footer, stop_reason, steps_kept, kept,
-                            dict(sorted(lost.items())), res is not None, damaged_chunks, steps_lost)
+                            dict(sorted(lost.items())), res is not None, damaged_chunks, steps_lost, preamble_lost)
     logger.info("%s → %s: %d step(s) kept, %d byte(s) lost (%s), %d damaged chunk(s)", report.source,
                 report.output, steps_kept, report.lost_bytes, stop_reason, damaged_chunks)
     return report

@@ -22,7 +22,7 @@ from tests.view_support import RERUN, read_rrd
 
 def _served_ports(line: str) -> tuple[int, int]:
     """(web, gRPC) ports from `owmm view --serve-web`'s "serving … at URL" line."""
-    m = re.search(r"http://localhost:(\d+)/\?url=(\S+)", line)
+    m = re.search(r"http://127\.0\.0\.1:(\d+)/\?url=(\S+)", line)
     assert m is not None, line
     grpc = urllib.parse.urlsplit(urllib.parse.unquote(m.group(2))).port
     assert grpc is not None, line
@@ -38,6 +38,24 @@ def _wait_written(out: Path, timeout: float = 30.0) -> None:
         now = out.stat().st_size if out.exists() else -1
         still = still + 1 if now == size and now > 0 else 0
         size = now
+
+
+def _listeners(port: int) -> set[str]:
+    """The addresses a TCP socket listens on `port` at (from /proc/net/tcp and tcp6)."""
+    out = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        try:
+            rows = Path(table).read_text().splitlines()[1:]
+        except OSError:
+            continue
+        for row in rows:
+            local, state = row.split()[1], row.split()[3]
+            addr, hexport = local.split(":")
+            if state == "0A" and int(hexport, 16) == port:
+                raw = bytes.fromhex(addr)
+                out.add(socket.inet_ntop(socket.AF_INET, raw[::-1]) if len(raw) == 4 else
+                        socket.inet_ntop(socket.AF_INET6, b"".join(raw[i:i + 4][::-1] for i in range(0, 16, 4))))
+    return out
 
 
 def _line(proc: subprocess.Popen[str], timeout: float = 120.0) -> str:
@@ -64,8 +82,10 @@ def test_serve_web_streams_the_recording_and_the_layout(synthetic_log: Path, tmp
                              "--web-port", "0", "--grpc-port", "0"],       # the server binds, and says which
                             stdout=subprocess.PIPE, stderr=(tmp_path / "server.err").open("w"), text=True)
     try:
-        web, grpc = _served_ports(_line(proc))
+        line = _line(proc)
+        web, grpc = _served_ports(line)
         assert 0 not in (web, grpc) and web != grpc
+        assert _listeners(web) == _listeners(grpc) == {"127.0.0.1"}     # loopback only, unless --bind
         with urllib.request.urlopen(f"http://127.0.0.1:{web}/", timeout=10) as page:
             assert page.status == 200 and b"<html" in page.read(4096).lower()
         out = tmp_path / "live.rrd"

@@ -10,32 +10,21 @@ import sys
 
 import pytest
 
-from replayers.view.ports import bound_port, listening_ports, process_tree_port
+from replayers.view.ports import listening_ports, process_tree_port
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="ports are read from /proc")
 
 
-def test_the_port_a_server_binds_for_port_0_is_read_back() -> None:
-    servers: list[socket.socket] = []
-
-    def start() -> None:
-        s = socket.socket()
-        s.bind(("127.0.0.1", 0))
-        s.listen()
-        servers.append(s)
-
+def test_a_listening_socket_is_seen_and_then_gone() -> None:
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen()
+    port = server.getsockname()[1]
     try:
-        port = bound_port(start)
-        assert port == servers[0].getsockname()[1]
         assert port in listening_ports()
     finally:
-        for s in servers:
-            s.close()
+        server.close()
     assert port not in listening_ports()
-
-
-def test_a_start_that_binds_nothing_gives_no_port() -> None:
-    assert bound_port(lambda: None, timeout_s=0.1) is None
 
 
 def test_the_port_a_grandchild_process_binds_is_read_back() -> None:
@@ -53,8 +42,3 @@ def test_the_port_a_grandchild_process_binds_is_read_back() -> None:
     finally:
         os.killpg(proc.pid, signal.SIGKILL)      # the wrapper and the server it started
         proc.wait(timeout=10)
-
-
-def test_the_uri_gets_the_bound_port() -> None:
-    from replayers.view.sinks import uri_with_port
-    assert uri_with_port("rerun+http://127.0.0.1:0/proxy", 43210) == "rerun+http://127.0.0.1:43210/proxy"

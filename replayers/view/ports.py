@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Callable
 from pathlib import Path
 
 _LISTEN = "0A"   # TCP_LISTEN in /proc/net/tcp's `st` column
@@ -47,22 +46,6 @@ def listening_ports(pid: str = "self") -> set[int]:
             if len(f) > 9 and f[3] == _LISTEN and f[9] in inodes:
                 ports.add(int(f[1].rsplit(":", 1)[1], 16))
     return ports
-
-
-def bound_port(start: Callable[[], object], timeout_s: float = 10.0) -> int | None:
-    """Run `start` (which makes this process listen on one more port) and return that port:
-    the one port listening afterwards that was not before. None when none shows up within
-    `timeout_s` (servers may bind on a thread of their own after `start` returns)."""
-    before = listening_ports()
-    start()
-    deadline = time.monotonic() + timeout_s
-    while True:
-        new = listening_ports() - before
-        if len(new) == 1:
-            return new.pop()
-        if time.monotonic() >= deadline:
-            return None
-        time.sleep(0.02)
 
 
 def _process_tree(pid: int) -> list[int]:

@@ -10,20 +10,26 @@ from __future__ import annotations
 import logging
 import os
 import socket
+import subprocess
 import sys
+import time
 import urllib.parse
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+import re
+import tempfile
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol
+from typing import IO, Protocol
 
 import rerun_bindings as bindings
 
+from owmm_logs.files import refuse_output
+from owmm_logs.procs import die_with_parent
 from replayers.view.blueprint import blueprint_storage
 from replayers.view.columns import Chunk
 from replayers.view.errors import OutputError, RrdLayoutError, ViewerError
 from replayers.view.ids import APPLICATION_ID
-from replayers.view.ports import bound_port, process_tree_port
+from replayers.view.ports import process_tree_port
 from replayers.view.rrdfile import canonicalise_store_ids
 
 logger = logging.getLogger(__name__)
@@ -56,6 +62,7 @@ class FileSink:
     path: Path
     footer: bool = False
     deterministic: bool = True       # False when the layout was not recognised (see close)
+    inputs: Sequence[Path] = ()      # files the view reads: never replaced
 
     @property
     def partial(self) -> Path:
@@ -64,6 +71,7 @@ class FileSink:
     def open(self, recording_id: str, blueprint_chunks: Sequence[Chunk]) -> Recording:
         if self.path.is_dir():
             raise OutputError(f"{self.path}: is a directory, not an .rrd file")
+        refuse_view_output(self.path, self.inputs)
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self.partial.touch()
@@ -75,9 +83,16 @@ class FileSink:
         return rec
 
     def close(self, rec: Recording, recording_id: str, ok: bool) -> None:
-        bindings.flush(recording=rec)
-        bindings.finalize_deferred_sinks(recording=rec)
-        bindings.disconnect(recording=rec)
+        try:
+            bindings.flush(recording=rec)
+            bindings.finalize_deferred_sinks(recording=rec)
+            bindings.disconnect(recording=rec)
+        except Exception as e:  # noqa: BLE001 - the SDK reports a failed write (disk full…) as RuntimeError
+            why = _write_failure(self.partial) or _first_line(e)
+            self.partial.unlink(missing_ok=True)
+            if not ok:
+                return          # the export's own error is the one to report
+            raise OutputError(f"{self.path}: cannot write ({why})") from None
         if not ok:
             self.partial.unlink(missing_ok=True)
             return
@@ -96,11 +111,50 @@ class FileSink:
         os.rename(self.partial, self.path)
 
 
+def refuse_view_output(path: Path, inputs: Sequence[Path]) -> None:
+    """An .rrd output never replaces an input, nor an existing file that is not an .rrd
+    (a recording is derived data: an existing .rrd is replaced)."""
+    refuse_output(path, inputs=inputs, overwrite=True, what="recording")
+    if path.exists() and path.suffix != ".rrd":
+        raise OutputError(f"{path}: exists and is not an .rrd file; refusing to replace it")
+
+
+def _write_failure(path: Path) -> str | None:
+    """Why a write to `path` fails now (no space left, file too large…), found by trying
+    one more block: the SDK's own error names only its writer thread."""
+    try:
+        with open(path, "ab") as f:
+            f.write(bytes(1 << 16))
+            f.flush()
+            os.fsync(f.fileno())
+    except OSError as e:
+        return e.strerror or str(e)
+    return None
+
+
+def _first_line(e: BaseException) -> str:
+    lines = [ln.strip() for ln in str(e).splitlines() if ln.strip()]
+    return lines[0] if lines else type(e).__name__
+
+
 def viewer_executable() -> str | None:
     """The `rerun` viewer installed with this Python's rerun-sdk (a virtual environment's
     scripts need not be on PATH), else None to let rerun search PATH."""
     here = Path(sys.executable).parent / ("rerun.exe" if os.name == "nt" else "rerun")
     return str(here) if here.is_file() else None
+
+
+def server_executable() -> str:
+    """The native `rerun` binary of rerun-sdk's CLI package (its `rerun` script is a
+    Python wrapper that would outlive a stop as a second process), else the script."""
+    import importlib.util
+
+    spec = importlib.util.find_spec("rerun_cli")
+    for folder in (spec.submodule_search_locations or []) if spec is not None else []:
+        native = Path(folder) / ("rerun.exe" if os.name == "nt" else "rerun")
+        if native.is_file() and os.access(native, os.X_OK):
+            return str(native)
+    return viewer_executable() or "rerun"
 
 
 @dataclass
@@ -141,81 +195,125 @@ class SpawnSink:
 
 @dataclass
 class WebSink:
-    """Serve the recording over gRPC and a web viewer connected to it (until interrupted).
-    A port of 0 means any free port; `open` puts the ports it bound in `web_port`,
-    `grpc_port` and `url`."""
+    """Serve the recording over gRPC and a web viewer connected to it (until `stop`), both
+    on `bind` only: 127.0.0.1 by default, another address (``0.0.0.0``: every interface)
+    when asked. The server is rerun's own viewer binary run as `rerun --serve-web --bind`
+    (the SDK's in-process servers always listen on every interface); it dies with us. A port
+    of 0 means any free port: the server says which it bound, and `open` puts them in
+    `web_port`, `grpc_port` and `url`."""
     web_port: int = 9090
     grpc_port: int = 9876
+    bind: str = "127.0.0.1"
     url: str = ""
+    pid: int | None = None            # the server's process, once started
+    _proc: subprocess.Popen[bytes] | None = field(default=None, init=False, repr=False)
+
+    @property
+    def host(self) -> str:
+        """Where this machine reaches the server (a wildcard bind is reached on loopback)."""
+        return "127.0.0.1" if self.bind in ("0.0.0.0", "", "::") else self.bind
 
     def open(self, recording_id: str, blueprint_chunks: Sequence[Chunk]) -> Recording:
-        # The SDK reports a gRPC port in use only in its log, after the export: ask first.
         for what, port in (("web", self.web_port), ("gRPC", self.grpc_port)):
-            if port != 0 and not _free(port):
+            if port != 0 and not _free(port, self.bind):
                 raise ViewerError(f"cannot serve the viewer: the {what} port {port} is in use")
         rec = new_recording(recording_id)
-        blueprint = blueprint_storage(blueprint_chunks, APPLICATION_ID)
-        uri = ""
-
-        def serve_grpc() -> None:
-            nonlocal uri
-            uri = bindings.serve_grpc(self.grpc_port, GRPC_MEMORY_LIMIT, default_blueprint=blueprint, recording=rec)
-
-        def serve_web() -> None:
-            bindings.serve_web_viewer(web_port=self.web_port, open_browser=False, connect_to=uri)
-
+        args = [server_executable(), "--serve-web", "--bind", self.bind, "--port", str(self.grpc_port),
+                "--web-viewer-port", str(self.web_port), "--server-memory-limit", GRPC_MEMORY_LIMIT]
+        announced = tempfile.TemporaryFile()     # the server's log: it names the ports it bound
         try:
-            self.grpc_port = self._serve("gRPC", self.grpc_port, serve_grpc)
-            uri = uri_with_port(uri, self.grpc_port)   # the SDK's URI says :0 for port 0
-            self.web_port = self._serve("web", self.web_port, serve_web)
-        except RuntimeError as e:    # a port in use, typically
-            raise ViewerError(f"cannot serve the viewer on ports {self.web_port} (web) and {self.grpc_port} (gRPC): "
-                              f"{str(e).strip().splitlines()[0]}") from None
-        self.url = f"http://localhost:{self.web_port}/?url={urllib.parse.quote(uri, safe='')}"
+            proc = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                    stderr=announced, preexec_fn=die_with_parent)
+        except OSError as e:
+            announced.close()
+            raise ViewerError(f"cannot start the Rerun server ({e.strerror or e})") from None
+        self._proc, self.pid = proc, proc.pid
+        with announced:
+            if 0 in (self.grpc_port, self.web_port):
+                bound = _announced_ports(announced, proc, START_S)
+                if bound is None:
+                    self.stop()
+                    raise ViewerError("the Rerun server started for port 0 did not say which ports it bound; "
+                                      "give --web-port and --grpc-port")
+                self.grpc_port, self.web_port = bound
+        if not (_listening(self.grpc_port, self.host, proc, START_S)
+                and _listening(self.web_port, self.host, proc, START_S)):
+            self.stop()
+            raise ViewerError(f"cannot serve the viewer on {self.bind} ports {self.web_port} (web) and "
+                              f"{self.grpc_port} (gRPC): the server did not start")
+        uri = f"rerun+http://{self.host}:{self.grpc_port}/proxy"
+        bindings.connect_grpc(uri, default_blueprint=blueprint_storage(blueprint_chunks, APPLICATION_ID),
+                              recording=rec)
+        self.url = f"http://{self.host}:{self.web_port}/?url={urllib.parse.quote(uri, safe='')}"
         return rec
-
-    @staticmethod
-    def _serve(what: str, port: int, start: Callable[[], None]) -> int:
-        """Start a server on `port`; the port it listens on (the one bound, for port 0)."""
-        if port != 0:
-            start()
-            return port
-        bound = bound_port(start)
-        if bound is None:
-            raise ViewerError(f"cannot serve the viewer: the port the {what} server bound for port 0 is unknown "
-                              "here; give a port")
-        return bound
 
     def close(self, rec: Recording, recording_id: str, ok: bool) -> None:
         _flush_live(rec)
+        if not ok:
+            self.stop()
+
+    def stop(self) -> None:
+        """End the server (and what it serves)."""
+        proc = self._proc
+        if proc is not None and proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
 
 
-def uri_with_port(uri: str, port: int) -> str:
-    """`uri` (``rerun+http://HOST:PORT/proxy``) with its port replaced by `port`."""
-    parts = urllib.parse.urlsplit(uri)
-    return f"{parts.scheme}://{parts.hostname}:{port}{parts.path}"
+START_S = 30.0
+"""How long the web sink's server may take to listen."""
+_ANSI = re.compile(r"\x1b\[[0-9;]*m")
+_GRPC_LINE = re.compile(r"gRPC connections on \S+:(\d+)")
+_WEB_LINE = re.compile(r"web-viewer at https?://[^\s/]+:(\d+)")
 
 
+def _announced_ports(log: IO[bytes], proc: subprocess.Popen[bytes], wait_s: float) -> tuple[int, int] | None:
+    """The (gRPC, web) ports the rerun server's log says it listens on, waiting up to
+    `wait_s` while it runs; None when it does not say."""
+    deadline = time.monotonic() + wait_s
+    while True:
+        log.seek(0)
+        text = _ANSI.sub("", log.read().decode("utf-8", "replace"))
+        grpc, web = _GRPC_LINE.search(text), _WEB_LINE.search(text)
+        if grpc and web:
+            return int(grpc.group(1)), int(web.group(1))
+        if time.monotonic() >= deadline or proc.poll() is not None:
+            return None
+        time.sleep(0.05)
 GRPC_MEMORY_LIMIT = "1GiB"
 """What the web sink's gRPC server buffers for viewers (rerun-sdk's default)."""
 LIVE_FLUSH_S = 300.0
 """How long a live sink may take to accept the last of the data."""
 
 
-def _free(port: int) -> bool:
-    """Whether a server could listen on `port` (as rerun's do, on every interface)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+def _free(port: int, bind: str = "0.0.0.0") -> bool:
+    """Whether a server could listen on `port` at `bind`."""
+    family = socket.AF_INET6 if ":" in bind else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as sock:
         try:
-            sock.bind(("0.0.0.0", port))
+            sock.bind((bind, port))
         except OSError:
             return False
     return True
 
 
-def _listening(port: int) -> bool:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.settimeout(1.0)
-        return sock.connect_ex(("127.0.0.1", port)) == 0
+def _listening(port: int, host: str = "127.0.0.1", proc: subprocess.Popen[bytes] | None = None,
+               wait_s: float = 1.0) -> bool:
+    """Whether something listens on host:port, waiting up to `wait_s` (while `proc`, the
+    server being started, is alive)."""
+    deadline = time.monotonic() + wait_s
+    while True:
+        with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET, socket.SOCK_STREAM) as sock:
+            sock.settimeout(1.0)
+            if sock.connect_ex((host, port)) == 0:
+                return True
+        if time.monotonic() >= deadline or (proc is not None and proc.poll() is not None):
+            return False
+        time.sleep(0.05)
 
 
 def _flush_live(rec: Recording) -> None:
