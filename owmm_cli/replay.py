@@ -85,16 +85,16 @@ def replay_cmd(
                          progress=progress, dataset=dataset)
     if not logs and dataset is None:
         raise OwmmError("Missing argument 'LOGS...': give episode logs or folders, or --dataset DATASET_DIR")
+    floor_table = None
     try:
         result = replay(logs or [], opts)
+        if floor:
+            from replayers.replay.floor import replay_floor
+            floor_table = replay_floor(logs or [], opts, result.summary)
     except KeyboardInterrupt:
         typer.echo(f"owmm: interrupted; finished steps are kept in {output} — rerun with --resume "
                    f"to continue", err=True)
         return 130
-    floor_table = None
-    if floor:
-        from replayers.replay.floor import replay_floor
-        floor_table = replay_floor(logs or [], opts, result.summary)
     if as_json:
         typer.echo(json.dumps(result.summary if floor_table is None else {**result.summary, "floor": floor_table},
                               indent=2, sort_keys=True))

@@ -39,11 +39,19 @@ def test_searches_are_kept_at_phase_starts_and_picks_places_at_their_first_three
                     (P, "pick", "in_progress"), (P, "pick", "in_progress"), (P, "pick", "ok"),
                     (S, "search_goal", "ok"), (N, "nav_goal", "ok"),
                     (L, "place", "in_progress"), (L, "place", "in_progress"), (L, "place", "ok"))
+    # the failed pick is an attempt of its own: the retry's three frames are its first
     assert select(steps, Rules()) == [None, "not_phase_start", None, None, None, "unreachable",
-                                      None, None, "not_first_frame", None, None, None, None, None]
-    # the paper keeps three; a rule of one keeps each phase's first frame only
-    assert select(steps, Rules(manip_frames=1))[6:9] == ["not_first_frame"] * 3
+                                      None, None, None, None, None, None, None, None]
+    # the paper keeps three; a rule of one keeps each attempt's first frame only
+    assert select(steps, Rules(manip_frames=1))[6:9] == [None, "not_first_frame", "not_first_frame"]
     assert select(steps, Rules(manip_frames=1))[11:] == [None, "not_first_frame", "not_first_frame"]
+
+
+def test_a_retry_after_a_failed_attempt_keeps_its_own_first_frames() -> None:
+    steps = episode((S, "search_source", "ok"), (N, "nav_source", "ok"), (P, "pick", "in_progress"),
+                    (P, "pick", "in_progress"), (P, "pick", "pick failed: no object within 0.15 m"),
+                    (P, "pick", "in_progress"), (P, "pick", "in_progress"), (P, "pick", "ok"))
+    assert select(steps, Rules())[2:] == [None, None, "unreachable", None, None, None]
 
 
 def test_a_stage_in_progress_is_not_an_unreachable_target_but_does_not_complete_a_pick() -> None:
@@ -135,7 +143,7 @@ def test_logged_expert_steps_are_visible_with_the_logged_prompt(logged) -> None:
             u, v, z = project(st.ground_truth.point, st.intrinsics, st.camera_pose)
             assert st.depth[int(v), int(u)] < z - 0.25
             hidden += 1
-    assert hidden < sum(st.ground_truth.action in ("pick", "place") for st in steps)
+    assert hidden <= sum(st.ground_truth.action in ("pick", "place") for st in steps) // 2
 
 
 @pytest.mark.parametrize("action", ["nav_to_point", "pick", "place"])

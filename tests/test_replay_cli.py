@@ -66,8 +66,12 @@ def test_the_run_folder_is_not_replayed_as_input(log: Path, tmp_path: Path) -> N
 
 
 def test_floor_replays_the_trivial_baselines_beside_the_model(synthetic_log: Path, tmp_path: Path) -> None:
-    run = tmp_path / "run"
-    r = run_owmm("replay", str(synthetic_log), "--model", "oracle", "-o", str(run), "--floor", "--no-progress")
+    import shutil
+    work = tmp_path / "work"                 # the run folder inside the input folder: its replay
+    work.mkdir()                             # layers must not become the baselines' inputs
+    shutil.copy(synthetic_log, work / "z.mcap")
+    run = work / "run"
+    r = run_owmm("replay", str(work), "--model", "oracle", "-o", str(run), "--floor", "--no-progress")
     assert r.returncode == 0, r.stderr
     assert "the floor" in r.stdout and "baseline:center" in r.stdout and "baseline:random?seed=0" in r.stdout
     floor = json.loads((run / "floor.json").read_text())
@@ -77,3 +81,5 @@ def test_floor_replays_the_trivial_baselines_beside_the_model(synthetic_log: Pat
     # each baseline is an ordinary run folder, scored like any model
     summary = json.loads((run / "floor" / "center" / "summary.json").read_text())
     assert summary["model"] == "baseline:center" and summary["metrics"] == center
+    assert summary["counts"]["errors"] == 0 and summary["counts"]["episodes"] == 1
+    assert summary["counts"]["steps"] == json.loads((run / "summary.json").read_text())["counts"]["steps"]

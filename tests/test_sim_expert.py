@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from owmm_logs.agent.backproject import back_project
 from owmm_logs.reader import EpisodeReader
 from owmm_logs.vlm import load_model
 from recorders.pybullet_fetch.agent_loop import record_episode
@@ -41,6 +42,9 @@ def test_navigation_hops_to_floor_waypoints_within_the_longest_hop(episode: Path
         assert math.hypot(*(point[:2] - base[:2])) <= MAX_HOP + 1e-6
         x1, y1, x2, y2 = s.ground_truth.box
         assert 0 <= x1 < x2 <= 1000 and 0 <= y1 < y2 <= 1000
+        # what the view shows at the label is the floor too (not a distractor or furniture)
+        hit = back_project(s.ground_truth.box, s.depth, s.intrinsics, s.camera_pose)
+        assert hit.valid and abs(hit.point[2]) < 0.05
 
 
 def test_the_head_keeps_the_driving_tilt(episode: Path) -> None:
@@ -60,7 +64,8 @@ def test_picks_and_places_span_three_steps_and_targets_are_not_centred(episode: 
         run = [(out, box) for a, out, box in steps if a == kind]
         assert [out for out, _ in run] == ["in_progress"] * (MANIP_STAGES - 1) + ["ok"]
     centres = [((b[0] + b[2]) / 2, (b[1] + b[3]) / 2) for a, _, b in steps if a in ("pick", "place")]
-    assert max(math.hypot(x - 500, y - 500) for x, y in centres) > 100   # where it stood, not aimed
+    # where it stood, not aimed: on average far from the centre
+    assert sum(math.hypot(x - 500, y - 500) for x, y in centres) / len(centres) > 100
 
 
 def test_another_answer_mid_pick_stows_the_arm() -> None:
@@ -90,8 +95,9 @@ def test_ground_truth_frames_are_touring_poses_at_a_spread_of_distances() -> Non
                 lo, hi = gt_distance_range(max(surf.half_extents))
                 d = math.hypot(f.base_pose[0] - surf.center[0], f.base_pose[1] - surf.center[1])
                 assert lo - 0.05 <= d <= hi + 0.05
-                assert f.head == pytest.approx((0.0, sim.head_tilt))      # the driving head
                 distances.append(d)
+            # every frame, ground truth or random, is taken with the driving head: no tell
+            assert all(f.head == pytest.approx((0.0, sim.head_tilt)) for f in pm.frames)
     assert max(distances) - min(distances) > 0.8
 
 
@@ -101,3 +107,46 @@ def test_scenes_have_distractors_on_the_open_floor() -> None:
     with Sim("test", 0, width=64, height=64) as sim:
         on_floor = [i for i in sim.scene.object_ids if sim.scene.position(i)[2] < 0.2]
         assert on_floor and sim.scene.episode.target_object_id not in on_floor
+
+
+class InterruptingModel:
+    """The oracle, except that in the middle of its first pick it answers navigation once."""
+
+    model_id = "interrupting"
+    decoding: dict = {}
+
+    def __init__(self) -> None:
+        from owmm_logs.vlm.oracle import OracleModel
+        self.oracle, self.picks, self.interrupted = OracleModel(), 0, False
+
+    def answer(self, request):
+        from owmm_logs.agent.parse import format_answer
+        from owmm_logs.vlm.base import ModelAnswer
+        gt = request.ground_truth
+        if gt.action == "pick":
+            self.picks += 1
+            if self.picks == 2 and not self.interrupted:
+                self.interrupted = True
+                return ModelAnswer(format_answer("nav_to_point", box=gt.box, reasoning="", summarization=""),
+                                   self.model_id)
+        return self.oracle.answer(request)
+
+    def close(self) -> None:
+        pass
+
+
+def test_another_answer_mid_pick_stows_the_arm_and_the_pick_starts_again(tmp_path: Path) -> None:
+    path = tmp_path / "interrupted.mcap"
+    res = record_episode("test", 101, InterruptingModel(), path, width=128, height=128)
+    assert res.outcome == "success", res.reason
+    with EpisodeReader(path) as r:
+        steps = list(r)
+    kinds = [(s.action["kind"] if s.action and s.action["valid"] else None, s.outcome) for s in steps]
+    k = next(i for i, s in enumerate(steps) if s.ground_truth.action == "pick")
+    assert kinds[k] == ("pick", "in_progress") and kinds[k + 1][0] == "nav_to_point"
+    assert steps[k + 1].arm_trajectory is not None          # the arm went back before driving
+    picks = [out for kind, out in kinds[k + 2:] if kind == "pick"]
+    assert picks[:MANIP_STAGES] == ["in_progress"] * (MANIP_STAGES - 1) + ["ok"]     # a whole new pick
+    # the expert's history tells only what was done: the step that drove instead adds no reach
+    summary = steps[k + 2].ground_truth.extra["summarization"]
+    assert summary.count("reached towards") == 2           # step k's and this step's own

@@ -43,6 +43,9 @@ class CenterBaseline(OracleModel):
         box = None if gt.action == "search_scene_frame" else CENTER_BOX
         return GroundTruth(gt.action, box=box, frame=gt.frame, extra={"reasoning": "baseline"})
 
+    def __repr__(self) -> str:
+        return "CenterBaseline()"
+
 
 class RandomBaseline:
     """`Model` answering a random valid action, frame and box, seeded per step."""
@@ -79,3 +82,6 @@ class RandomBaseline:
 
     def close(self) -> None:
         pass
+
+    def __repr__(self) -> str:
+        return f"RandomBaseline(seed={self.seed})"

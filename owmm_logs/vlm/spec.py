@@ -105,10 +105,8 @@ def _parse_baseline(spec: str, rest: str) -> ModelSpec:
             raise _fail(spec, f"baseline:random takes only seed=<int>, not {item!r}")
         if key in options:
             raise _fail(spec, "seed given twice")
-        try:
-            int(value)
-        except ValueError:
-            raise _fail(spec, f"seed must be an integer, not {value!r}") from None
+        if not value.isdigit():
+            raise _fail(spec, f"seed must be a non-negative integer, not {value!r}")
         options[key] = value
     return ModelSpec("baseline", target="random", options=MappingProxyType(options))
 

@@ -258,8 +258,8 @@ class _Episode:
         sim.time_ns = max(sim.time_ns, s.end_ns) + STEP_GAP_NS
         if action.valid and action.summarization:
             self.history = action.summarization
-        if outcome in ("ok", IN_PROGRESS):
-            self.expert.remember(gt)
+        if outcome in ("ok", IN_PROGRESS) and action.valid and action.kind == gt.action:
+            self.expert.remember(gt)      # its summary is what happened only when its action was done
         return action, gt, outcome
 
     def run(self) -> tuple[str, str, int]:

@@ -77,7 +77,8 @@ class Expert:
         # Hop lengths and place points are drawn from the episode's own stream.
         self.rng = np.random.default_rng(np.random.SeedSequence([EXPERT_SALT, SPLIT_SALT[sim.split], sim.seed]))
         self.place_point: np.ndarray | None = None
-        self.last_manipulation: tuple[tuple[float, ...], np.ndarray | None] | None = None
+        # the label of the staged pick / place under way: (its kind, box, point)
+        self.last_manipulation: tuple[str, tuple[float, ...], np.ndarray | None] | None = None
         pm = sim.premap()
         self.source_frame = pm.source_index
         self.goal_frame = pm.goal_index
@@ -123,12 +124,16 @@ class Expert:
                             reasoning=f"I cannot see {what} in the current view. Image-{frame} shows "
                                       f"the {where}, so the robot should go to that frame.",
                             summary=f"The robot searched for the {where} and chose Image-{frame}.")
+        staged = self.sim.manipulator.in_progress
+        if staged is None:
+            self.last_manipulation, self.place_point = None, None
         if phase in (PICK, PLACE):
             box, point = (self._object_box(view) if phase == PICK else self._surface_box(view))
-            if box is None and self.sim.manipulator.in_progress and self.last_manipulation is not None:
-                box, point = self.last_manipulation   # the reaching arm moved the view: go on
+            last = self.last_manipulation
+            if box is None and last is not None and last[0] == staged == phase:
+                _, box, point = last                  # the reaching arm moved the view: go on
             if box is not None:
-                self.last_manipulation = (box, point)
+                self.last_manipulation = (phase, box, point)
                 return self._manipulation(phase, box, point)
             phase = NAV_SOURCE if phase == PICK else NAV_GOAL   # not in view well enough: move
         target_id = self.object_id if phase == NAV_SOURCE else self.goal_id

@@ -242,8 +242,7 @@ def capture_premap(scene, robot: FetchRobot, camera: HeadCamera, grid: Occupancy
                         break
                 if yaw is None:
                     continue
-                tilt = float(rng.uniform(0.2, 0.45))
-                img = shoot(x, y, yaw, tilt=tilt)
+                img = shoot(x, y, yaw)    # the driving head, as the ground-truth frames: no tell
                 vis = shares(img.seg, [src_id, goal_id])
                 if vis[src_id] > 0 or vis[goal_id] > 0:
                     continue

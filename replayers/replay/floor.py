@@ -18,6 +18,7 @@ from typing import Any
 from owmm_logs.files import write_atomic
 from owmm_logs.metrics import GROUNDING_ORDER
 
+from .inputs import discover_logs
 from .runner import ReplayOptions, replay
 from .summary import mean_std, pct
 
@@ -28,10 +29,16 @@ FLOOR_SCHEMA = "owmm.replay_floor/1"
 def replay_floor(logs: Sequence[str | Path], options: ReplayOptions, model_summary: Mapping[str, Any]) -> dict[str, Any]:
     """Replay each baseline on the inputs of a finished run; write and return floor.json."""
     rows: dict[str, Any] = {options.model: model_summary["metrics"]}
+    # The inputs the model's run read, not what the folders hold now: the run folder itself
+    # (its replay layers) may lie inside an input folder.
+    inputs = [] if options.dataset is not None else [str(p) for p in discover_logs([Path(p) for p in logs],
+                                                                                    exclude=options.run_dir)]
     for name, spec in FLOOR_MODELS.items():
+        if spec in rows:
+            continue                     # the model is this baseline: its row is the run itself
         opts = replace(options, model=spec, run_dir=options.run_dir / "floor" / name, model_options={},
                        baseline=None, progress=False)
-        rows[spec] = replay(list(logs), opts).summary["metrics"]
+        rows[spec] = replay(inputs, opts).summary["metrics"]
     out = {"schema": FLOOR_SCHEMA, "model": options.model, "metrics": rows}
     write_atomic(options.run_dir / "floor.json", (json.dumps(out, indent=2, sort_keys=True) + "\n").encode())
     return out

@@ -89,7 +89,7 @@ class DatasetWriter:
             sid = sample_id(info.episode_id, s.step)
             images, sizes, text, answer = s.prompt.images, s.sizes, s.prompt.text, s.answer
             if self.shuffle_seed is not None:
-                mixed = shuffle_sample(images, sizes, text, s.prompt.history, s.ground_truth, self.shuffle_seed, sid)
+                mixed = shuffle_sample(s.prompt, sizes, s.ground_truth, self.shuffle_seed, sid)
                 images, sizes, text, answer = mixed.images, mixed.sizes, mixed.text, mixed.answer
             self._files[ANNOTATION].write(json_line({
                 "id": sid, "image": [self._image(img, seen) for img in images],

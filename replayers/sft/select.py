@@ -32,14 +32,16 @@ Step rules, in order:
    * ``not_phase_start`` — a ``search_scene_frame`` step that does not start its phase
      (the search is learnt at each phase start; repeats of it are not);
    * ``not_first_frame`` — a ``pick`` / ``place`` step after the first `Rules.manip_frames`
-     (default 3, as the paper) of its phase (a staged pick or place spans several steps);
+     (default 3, as the paper) of its attempt (a staged pick or place spans several steps; a
+     step after a failed one starts a new attempt);
    * ``nav_to_point`` steps are all candidates (waypoints along the path), see 9.
-7. ``unreachable`` — the target could not be reached: the step's own outcome is neither
-   ``ok`` nor ``in_progress`` (a stage of a pick or place before its last) (when the robot executed the ground-truth action, so the outcome is about that
-   target; a step without an outcome is not judged); or the step belongs to the object
-   side of the task (search_source, nav_source, pick) and the episode never picked the
-   object, or to the goal side (search_goal, nav_goal, place) and it never placed it (a
-   pick / place step with outcome ``ok``).
+7. ``unreachable`` — the target could not be reached. Either the step's own outcome is
+   neither ``ok`` nor ``in_progress`` (a stage of a pick or place before its last) while the
+   robot executed the ground-truth action (so the outcome is about that target; a step
+   without an outcome is not judged); or the step belongs to the object side of the task
+   (search_source, nav_source, pick) and the episode never picked the object, or to the goal
+   side (search_goal, nav_goal, place) and it never placed it (a pick / place step with
+   outcome ``ok``).
 8. Visibility, for box actions, from the step's depth image, intrinsics and camera pose:
 
    * ``invalid_backprojection`` — the ground-truth box centre has no valid depth in the
@@ -144,10 +146,13 @@ def select(facts: Sequence[StepFacts], rules: Rules, same_receptacle: bool = Fal
     out: list[str | None] = []
     previous: str | None = None
     run = 0                                   # the step's position in its phase's run (0: starts it)
+    failed = False                            # the previous step's attempt failed
     for i, f in enumerate(facts):
         phase = _phase_key(f)
-        run = 0 if i == 0 or phase != previous else run + 1
+        # a new phase, or a new attempt after a failed one, starts a run of its own
+        run = 0 if i == 0 or phase != previous or failed else run + 1
         previous = phase
+        failed = f.outcome not in (None, OUTCOME_OK, OUTCOME_IN_PROGRESS)
         out.append(f.problem or (None if rules.all_steps else _step_reason(f, run, rules, picked, placed)))
     if rules.nav_per_phase is not None and not rules.all_steps:
         by_phase: dict[str | None, list[int]] = {}

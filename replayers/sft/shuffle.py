@@ -17,7 +17,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from owmm_logs.agent.types import GroundTruth, PromptImage
+from owmm_logs.agent.prompt import build_prompt
+from owmm_logs.agent.types import GroundTruth, Prompt, PromptImage
 from owmm_logs.vlm.oracle import OracleModel
 
 _IMAGE_REF = re.compile(r"\bImage-(\d+)\b")
@@ -44,9 +45,11 @@ def _remap(text: str, new_index: dict[int, int]) -> str:
     return _IMAGE_REF.sub(lambda m: f"Image-{new_index.get(int(m.group(1)), int(m.group(1)))}", text)
 
 
-def shuffle_sample(images: tuple[PromptImage, ...], sizes: tuple[tuple[int, int], ...], text: str, history: str,
-                   gt: GroundTruth, seed: int, sample_id: str) -> ShuffledSample:
-    """The sample with its scene frames in the order `frame_order` draws (the ego view last)."""
+def shuffle_sample(prompt: Prompt, sizes: tuple[tuple[int, int], ...], gt: GroundTruth, seed: int,
+                   sample_id: str) -> ShuffledSample:
+    """The sample with its scene frames in the order `frame_order` draws (the ego view last),
+    its prompt rebuilt from them and the remapped history."""
+    images = prompt.images
     n = sum(1 for img in images if img.role == "scene")
     order = frame_order(seed, sample_id, n)             # old position → new position
     new_index = {old + 1: new + 1 for old, new in enumerate(order)}
@@ -55,13 +58,12 @@ def shuffle_sample(images: tuple[PromptImage, ...], sizes: tuple[tuple[int, int]
     for old, new in enumerate(order):
         new_images[new] = replace(images[old], index=new + 1)
         new_sizes[new] = sizes[old]
-    if history:
-        text = text.replace(history, _remap(history, new_index), 1)
+    rebuilt = build_prompt(prompt.task, new_images, images[n], _remap(prompt.history, new_index))  # type: ignore[arg-type]
     extra = dict(gt.extra)
     for key in ("reasoning", "summarization"):
         if isinstance(extra.get(key), str):
             extra[key] = _remap(extra[key], new_index)
     frame = new_index.get(int(gt.frame), gt.frame) if gt.frame is not None else None
     new_gt = replace(gt, frame=frame, extra=extra)
-    return ShuffledSample(tuple(new_images) + tuple(images[n:]), tuple(new_sizes) + tuple(sizes[n:]), text,  # type: ignore[arg-type]
+    return ShuffledSample(rebuilt.images, tuple(new_sizes) + tuple(sizes[n:]), rebuilt.text,  # type: ignore[arg-type]
                           _ORACLE.text_for(new_gt, sample_id), new_gt)

@@ -222,8 +222,10 @@ class WebSink:
                 "--web-viewer-port", str(self.web_port), "--server-memory-limit", GRPC_MEMORY_LIMIT]
         announced = tempfile.TemporaryFile()     # the server's log: it names the ports it bound
         try:
-            proc = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                    stderr=announced, preexec_fn=die_with_parent)
+            # its two "listening on" lines are info level (this process quiets rerun to warnings)
+            env = {**os.environ, "RUST_LOG": "warn,re_grpc_server=info,re_sdk::web_viewer=info"}
+            proc = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=announced, stderr=subprocess.STDOUT,
+                                    env=env, preexec_fn=die_with_parent)
         except OSError as e:
             announced.close()
             raise ViewerError(f"cannot start the Rerun server ({e.strerror or e})") from None
