@@ -192,11 +192,15 @@ class Expert:
     def _goal_point_near_base(self, inset: float = 0.1) -> np.ndarray:
         """The point of the goal's top surface nearest the base (inset from its edges): a
         large receptacle (a bed) is in reach when its near edge is, not its centre."""
-        surf = self.sim.scene.surfaces[self.goal_id]
         x, y, _ = self.sim.base_pose()
+        return self._goal_point_near((x, y), inset)
+
+    def _goal_point_near(self, xy: tuple[float, float] | np.ndarray, inset: float = 0.1) -> np.ndarray:
+        """The point of the goal's top surface nearest map point `xy`, inset from its edges."""
+        surf = self.sim.scene.surfaces[self.goal_id]
         cx, cy = surf.center[0], surf.center[1]
-        px = float(np.clip(x, min(surf.xmin + inset, cx), max(surf.xmax - inset, cx)))
-        py = float(np.clip(y, min(surf.ymin + inset, cy), max(surf.ymax - inset, cy)))
+        px = float(np.clip(xy[0], min(surf.xmin + inset, cx), max(surf.xmax - inset, cx)))
+        py = float(np.clip(xy[1], min(surf.ymin + inset, cy), max(surf.ymax - inset, cy)))
         return np.array([px, py, surf.z])
 
     def _in_reach(self, point: np.ndarray) -> bool:
@@ -341,13 +345,7 @@ class Expert:
 
     def _target_from(self, target_id: int, xy: np.ndarray) -> np.ndarray:
         """The point to reach from `xy`: the object, or the goal top's nearest inset point."""
-        if target_id == self.object_id:
-            return self.sim.object_position()
-        surf = self.sim.scene.surfaces[self.goal_id]
-        cx, cy = surf.center[0], surf.center[1]
-        px = float(np.clip(xy[0], min(surf.xmin + 0.1, cx), max(surf.xmax - 0.1, cx)))
-        py = float(np.clip(xy[1], min(surf.ymin + 0.1, cy), max(surf.ymax - 0.1, cy)))
-        return np.array([px, py, surf.z])
+        return self.sim.object_position() if target_id == self.object_id else self._goal_point_near(xy)
 
     def _last_hop(self, view: View, target_id: int, hop: float,
                   band: tuple[float, float] = STAND_BAND_M) -> tuple[tuple[float, ...], np.ndarray] | None:
