@@ -197,11 +197,15 @@ class Expert:
 
     def _goal_point_near(self, xy: tuple[float, float] | np.ndarray, inset: float = 0.1) -> np.ndarray:
         """The point of the goal's top surface nearest map point `xy`, inset from its edges."""
+        return self._goal_points_near(np.asarray(xy, float).reshape(1, 2), inset)[0]
+
+    def _goal_points_near(self, xy: np.ndarray, inset: float = 0.1) -> np.ndarray:
+        """`_goal_point_near` of each row of `xy` (N × 2) at once: N × 3."""
         surf = self.sim.scene.surfaces[self.goal_id]
         cx, cy = surf.center[0], surf.center[1]
-        px = float(np.clip(xy[0], min(surf.xmin + inset, cx), max(surf.xmax - inset, cx)))
-        py = float(np.clip(xy[1], min(surf.ymin + inset, cy), max(surf.ymax - inset, cy)))
-        return np.array([px, py, surf.z])
+        px = np.clip(xy[:, 0], min(surf.xmin + inset, cx), max(surf.xmax - inset, cx))
+        py = np.clip(xy[:, 1], min(surf.ymin + inset, cy), max(surf.ymax - inset, cy))
+        return np.column_stack([px, py, np.full(len(xy), surf.z)])
 
     def _in_reach(self, point: np.ndarray) -> bool:
         """Close enough to try: the base within `MANIP_REACH_M` and the arm able to reach."""
@@ -253,7 +257,7 @@ class Expert:
     def _surface_box(self, view: View) -> tuple[tuple[float, ...] | None, np.ndarray | None]:
         """A box around the place point: a visible, reachable point of the goal's top drawn
         when the place begins and kept through its stages."""
-        if self.sim.manipulator.in_progress != "place" or self.place_point is None:
+        if self.place_point is None:                  # `decide` clears it between manipulations
             self.place_point = self._draw_place_point(view)
         if self.place_point is None:
             return None, None
@@ -343,10 +347,6 @@ class Expert:
             return self._turn_waypoint(view, path, target)
         return self._square(best[0], WAYPOINT_PX_AT_512), best[1]
 
-    def _target_from(self, target_id: int, xy: np.ndarray) -> np.ndarray:
-        """The point to reach from `xy`: the object, or the goal top's nearest inset point."""
-        return self.sim.object_position() if target_id == self.object_id else self._goal_point_near(xy)
-
     def _last_hop(self, view: View, target_id: int, hop: float,
                   band: tuple[float, float] = STAND_BAND_M) -> tuple[tuple[float, ...], np.ndarray] | None:
         """A stand point in reach of the target, at most `hop` away in a straight free line
@@ -361,8 +361,10 @@ class Expert:
         xy = planner.grid.cells_to_world(np.stack([rows, cols], 1))
         from_here = np.hypot(xy[:, 0] - x, xy[:, 1] - y)
         near = np.nonzero((from_here >= 0.3) & (from_here <= hop))[0]
-        targets = np.array([self._target_from(target_id, xy[k]) for k in near]).reshape(-1, 3)
-        to_target = np.hypot(targets[:, 0] - xy[near, 0], targets[:, 1] - xy[near, 1]) if len(near) else np.zeros(0)
+        # what to reach from each cell: the object, or the goal top's nearest inset point
+        targets = (np.tile(self.sim.object_position(), (len(near), 1)) if target_id == self.object_id
+                   else self._goal_points_near(xy[near]))
+        to_target = np.hypot(targets[:, 0] - xy[near, 0], targets[:, 1] - xy[near, 1])
         inside = (to_target >= band[0]) & (to_target <= band[1])
         order = self.rng.permutation(int(inside.sum()))
         cand, tgts = near[inside][order], targets[inside][order]

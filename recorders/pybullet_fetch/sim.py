@@ -200,9 +200,7 @@ class Sim:
     def pick(self, target_point: Sequence[float], radius: float = STRICT_GRASP_RADIUS) -> ManipulationResult:
         """Reach `target_point`, grasp (suction) the nearest object within `radius` of the
         gripper, lift and carry. Time advances by the arm motion."""
-        res = self.manipulator.pick(target_point, self.time_ns, radius)
-        self.time_ns = max(self.time_ns, res.end_ns)
-        return res
+        return self._timed(self.manipulator.pick(target_point, self.time_ns, radius))
 
     def pick_stage(self, target_point: Sequence[float], radius: float = STRICT_GRASP_RADIUS) -> ManipulationResult:
         """One agent step's share of a staged pick (`Manipulator.pick_stage`): the arm reaches
@@ -224,9 +222,7 @@ class Sim:
 
     def place(self, target_point: Sequence[float], settle_steps: int = 0) -> ManipulationResult:
         """Carry the held object above `target_point`, release it onto the surface below."""
-        res = self.manipulator.place(target_point, self.time_ns, settle_steps=settle_steps)
-        self.time_ns = max(self.time_ns, res.end_ns)
-        return res
+        return self._timed(self.manipulator.place(target_point, self.time_ns, settle_steps=settle_steps))
 
     # ---- episode facts -------------------------------------------------------------------
     def object_to_goal_distance(self) -> float:

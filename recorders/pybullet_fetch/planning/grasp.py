@@ -10,7 +10,7 @@ release) and stow.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -114,7 +114,8 @@ class Manipulator:
 
     # ---- staged pick and place ---------------------------------------------------------------
     # A pick or place spans MANIP_STAGES agent steps, as the paper's skills span several frames:
-    # reach high above the target, then just above it, then grasp (or release) and stow. The
+    # unfold the arm (clear of the view), reach just above the target, then grasp (or release)
+    # and stow. The
     # target is the one of the first stage: later answers continue the skill (their boxes,
     # seen past the reaching arm, would back-project onto the arm).
     @property
@@ -141,7 +142,7 @@ class Manipulator:
 
     def _aim(self, goal: np.ndarray, approach_height: float) -> tuple[list[dict], str]:
         """IK goals of the next stage before the last, towards `goal` (the gripper's final
-        position): first high above it, then just above it."""
+        position, checked reachable first): the unfolded arm, then just above the goal."""
         at = solve_ik(self.robot, goal)
         if not at.ok:
             return [], at.reason
@@ -168,21 +169,8 @@ class Manipulator:
         if self.held >= 0:
             return ManipulationResult(False, "pick", "already holding an object", self.held,
                                       self.scene.bodies[self.held].name, start_ns=start_ns, end_ns=start_ns)
-        target = self._stage_target(target)
-        if self._stage >= MANIP_STAGES - 1:
-            res = self.pick(target, start_ns, radius, approach_height, from_stage=True)
-            self._stage, self._staged = 0, None
-            return replace(res, stage=MANIP_STAGES)
-        target = np.asarray(target, float)[:3]
-        goals, reason = self._aim(target + (0, 0, 0.02), approach_height)
-        if not goals:
-            stowed = self.stow(start_ns)
-            return _failed("pick", reason, start_ns, stowed)
-        traj, states = self._run(goals, start_ns)
-        self._stage, self._staged = self._stage + 1, "pick"
-        end = states[-1][0] if states else start_ns
-        return ManipulationResult(True, "pick", "", ee_position=self._ee(), start_ns=start_ns, end_ns=end,
-                                  trajectory=traj, states=states, stage=self._stage, complete=False)
+        return self._next_stage("pick", target, start_ns, approach_height, lambda t: t + (0, 0, 0.02),
+                                lambda t: self.pick(t, start_ns, radius, approach_height, from_stage=True))
 
     def place_stage(self, target: Sequence[float], start_ns: int, release_height: float = 0.04,
                     approach_height: float = 0.12, settle_steps: int = 0) -> ManipulationResult:
@@ -190,22 +178,30 @@ class Manipulator:
         self._restart_if("place")
         if self.held < 0:
             return ManipulationResult(False, "place", "not holding an object", start_ns=start_ns, end_ns=start_ns)
+        return self._next_stage("place", target, start_ns, approach_height,
+                                lambda t: self._release_goal(t, release_height),
+                                lambda t: self.place(t, start_ns, release_height, approach_height, settle_steps,
+                                                     from_stage=True))
+
+    def _next_stage(self, action: str, target: Sequence[float], start_ns: int, approach_height: float,
+                    gripper_goal: Callable[[np.ndarray], np.ndarray],
+                    last_stage: Callable[[np.ndarray], ManipulationResult]) -> ManipulationResult:
+        """One stage of a staged `action`: the arm moves towards `gripper_goal(target)`, or, at
+        the last stage, `last_stage(target)` grasps or releases."""
         target = self._stage_target(target)
         if self._stage >= MANIP_STAGES - 1:
-            res = self.place(target, start_ns, release_height, approach_height, settle_steps, from_stage=True)
+            res = last_stage(target)
             self._stage, self._staged = 0, None
             return replace(res, stage=MANIP_STAGES)
-        target = np.asarray(target, float)[:3]
-        goals, reason = self._aim(self._release_goal(target, release_height), approach_height)
+        oid, name = (self.held, self.scene.bodies[self.held].name) if self.held >= 0 else (-1, "")
+        goals, reason = self._aim(gripper_goal(target), approach_height)
         if not goals:
-            stowed = self.stow(start_ns)
-            return _failed("place", reason, start_ns, stowed, self.held, self.scene.bodies[self.held].name)
+            return _failed(action, reason, start_ns, self.stow(start_ns), oid, name)
         traj, states = self._run(goals, start_ns)
-        self._stage, self._staged = self._stage + 1, "place"
+        self._stage, self._staged = self._stage + 1, action
         end = states[-1][0] if states else start_ns
-        return ManipulationResult(True, "place", "", self.held, self.scene.bodies[self.held].name,
-                                  ee_position=self._ee(), start_ns=start_ns, end_ns=end, trajectory=traj,
-                                  states=states, stage=self._stage, complete=False)
+        return ManipulationResult(True, action, "", oid, name, ee_position=self._ee(), start_ns=start_ns,
+                                  end_ns=end, trajectory=traj, states=states, stage=self._stage, complete=False)
 
     # ---- pick -----------------------------------------------------------------------------
     def pick(self, target: Sequence[float], start_ns: int, radius: float = STRICT_GRASP_RADIUS,
