@@ -7,6 +7,8 @@ from typing import TYPE_CHECKING
 
 import typer
 
+from recorders.hops import MAX_HOP_M, MIN_HOP_M
+
 
 if TYPE_CHECKING:   # rich loads when a table is printed
     from rich.console import Console
@@ -43,9 +45,9 @@ def record_cmd(
     width: int = typer.Option(512, min=16, max=4096, help="Head-camera width (px)."),
     height: int = typer.Option(512, min=16, max=4096, help="Head-camera height (px)."),
     hfov: float = typer.Option(90.0, min=1.0, max=170.0, help="Head-camera horizontal field of view (degrees)."),
-    max_hop: float = typer.Option(1.6, "--max-hop", min=0.6, max=10.0, metavar="METRES", help="Longest navigation "
-                                  "hop of the expert: each approach is asked at steps at most this far apart "
-                                  "(hop lengths are drawn between 0.6 m and this)."),
+    max_hop: float = typer.Option(MAX_HOP_M, "--max-hop", min=MIN_HOP_M, max=10.0, metavar="METRES",
+                                  help="Longest navigation hop of the expert: each approach is asked at steps at "
+                                  f"most this far apart (hop lengths are drawn between {MIN_HOP_M} m and this)."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace logs of the same episodes already in OUTPUT."),
 ) -> int:
     """Record simulated episodes: the policy answers each step, our planners execute it,

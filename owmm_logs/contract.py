@@ -137,12 +137,12 @@ EPISODE_REQUIRED_KEYS = (
     "tool_version", "contract_version",
 )
 
-# Keys of the step record (owmm.step/1). `ground_truth` is null when unknown.
 OUTCOME_OK = "ok"
 """A step's outcome when its action was carried out."""
 OUTCOME_IN_PROGRESS = "in_progress"
 """A step's outcome when it carried out a stage of a pick or place that later steps finish."""
 
+# Keys of the step record (owmm.step/1). `ground_truth` is null when unknown.
 STEP_RECORD_KEYS = ("schema", "index", "start_ns", "end_ns", "model", "latency_s", "outcome", "ground_truth")
 REQUEST_DIGEST_KEYS = ("input_fingerprint", "request_key")
 

@@ -21,6 +21,7 @@ import numpy as np
 
 from owmm_logs import contract
 from owmm_logs.contract import OUTCOME_IN_PROGRESS as IN_PROGRESS
+from owmm_logs.contract import OUTCOME_OK as OK
 from owmm_logs.agent.backproject import Target, back_project
 from owmm_logs.agent.parse import Action, parse_action
 from owmm_logs.agent.prompt import build_prompt
@@ -135,7 +136,7 @@ class _Episode:
                 last = state.t_ns
         if final is not None and final.t_ns != last:
             self._log_state(s, final.t_ns)
-        return "ok" if final is None or final.done else "stopped before the goal"
+        return OK if final is None or final.done else "stopped before the goal"
 
     def execute(self, s: StepWriter, action: Action, target: Target | None) -> str:
         sim = self.sim
@@ -182,7 +183,7 @@ class _Episode:
                 ee_d = float(np.linalg.norm(np.asarray(res.ee_position) - obj))
                 self.facts.ee_to_object_at_pick = _min(self.facts.ee_to_object_at_pick, ee_d)
             if res.ok and res.object_id == self.expert.object_id:
-                return "ok"
+                return OK
             if res.ok:
                 return f"picked the wrong object ({res.object_name})"
             return f"pick failed: {res.reason}"
@@ -193,7 +194,7 @@ class _Episode:
             self._log_arm(s, res)
             if res.ok and not res.complete:
                 return IN_PROGRESS
-            return "ok" if res.ok else f"place failed: {res.reason}"
+            return OK if res.ok else f"place failed: {res.reason}"
         return "invalid_action"  # pragma: no cover - parse_action only yields the four kinds
 
     def _log_arm(self, s: StepWriter, res: Any) -> None:
@@ -258,7 +259,7 @@ class _Episode:
         sim.time_ns = max(sim.time_ns, s.end_ns) + STEP_GAP_NS
         if action.valid and action.summarization:
             self.history = action.summarization
-        if outcome in ("ok", IN_PROGRESS) and action.valid and action.kind == gt.action:
+        if outcome in (OK, IN_PROGRESS) and action.valid and action.kind == gt.action:
             self.expert.remember(gt)      # its summary is what happened only when its action was done
         return action, gt, outcome
 
@@ -271,7 +272,7 @@ class _Episode:
             if errors >= MODEL_ERRORS_IN_A_ROW:
                 return "model_unavailable", (f"the model failed to answer {errors} steps in a row "
                                              f"(last: {self.last_error})"), k + 1
-            if action.valid and action.kind == "place" and outcome == "ok":
+            if action.valid and action.kind == "place" and outcome == OK:
                 self.facts.object_to_goal = self.sim.object_to_goal_distance()
                 if self.facts.object_to_goal <= EPISODIC_TOLERANCES["strict"]["task_success"]:
                     return "success", f"placed the object {self.facts.object_to_goal:.2f} m from the goal", k + 1

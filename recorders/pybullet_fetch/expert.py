@@ -28,6 +28,7 @@ from owmm_logs.agent.backproject import back_project, box_from_pixels, project
 from owmm_logs.agent.types import GroundTruth
 from owmm_logs.geometry import invert, planar_pose
 
+from ..hops import MAX_HOP_M, MIN_HOP_M
 from .occupancy import segment_crosses
 from .planning import MANIP_STAGES, reach_check
 from .scenes import SPLIT_SALT
@@ -37,12 +38,10 @@ SEARCH_SOURCE, NAV_SOURCE, PICK = "search_source", "nav_source", "pick"
 SEARCH_GOAL, NAV_GOAL, PLACE = "search_goal", "nav_goal", "place"
 
 WAYPOINT_PX_AT_512 = 20      # the authors' nav labels: a 20×20 px box at 512²
-MAX_HOP_M = 1.6              # default longest hop along the path (the paper's scale: 1–2 m)
 ONWARD_IN_VIEW_RAD = 0.6     # where the robot stops, the way on should lie this near ahead
 STAND_BAND_M = (0.45, 0.9)   # base-to-target distance of a last hop's stand point
 MAX_STAND_CHECKS = 80        # stand points examined per step at most
 MAX_STAND_RENDERS = 3        # look-ahead renders per step at most
-MIN_HOP_M = 0.6              # shortest drawn hop (a last hop may be shorter)
 MANIP_REACH_M = 1.0          # base-to-target distance at which pick / place is attempted
 EXPERT_SALT = 0x0EC1E
 MIN_VISIBLE_PX = 30          # mask pixels for "visible in the current view", at 512²
