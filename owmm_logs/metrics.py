@@ -104,7 +104,8 @@ def _rate(correct: int, count: int) -> dict[str, Any]:
     return {"correct": correct, "count": count, "rate": (correct / count) if count else None}
 
 
-def _mean_std(values: list[float]) -> dict[str, Any]:
+def mean_std(values: list[float]) -> dict[str, Any]:
+    """Count, mean and population standard deviation (None for no values)."""
     n = len(values)
     if not n:
         return {"count": 0, "mean": None, "std": None}
@@ -148,7 +149,7 @@ class SingleStepAccumulator:
         a rate or mean is None where nothing was counted."""
         return {"decision_making": _rate(*self._decision),
                 "image_retrieval": _rate(*self._retrieval),
-                "grounding": {k: _mean_std(self._grounding[k]) for k in GROUNDING_ORDER}}
+                "grounding": {k: mean_std(self._grounding[k]) for k in GROUNDING_ORDER}}
 
 
 def single_step_metrics(scores: Iterable[StepScore | Mapping[str, Any]]) -> dict[str, Any]:

@@ -16,18 +16,11 @@ from collections import defaultdict
 from typing import Any
 
 from owmm_logs.agent.types import GroundTruth
-from owmm_logs.metrics import DIAG, GROUNDING_KINDS, box_center
+from owmm_logs.metrics import DIAG, GROUNDING_KINDS, box_center, mean_std
 from owmm_logs.vlm.baseline import CENTER_BOX
 
 FLOOR_TOLERANCE_M = 0.05
 """A navigation label is on the floor when its 3D point lies this close to floor height."""
-
-
-def _mean_std(values: list[float]) -> dict[str, float | None]:
-    if not values:
-        return {"mean": None, "std": None}
-    m = sum(values) / len(values)
-    return {"mean": round(m, 4), "std": round(math.sqrt(sum((v - m) ** 2 for v in values) / len(values)), 4)}
 
 
 class ValidityStats:
@@ -59,13 +52,13 @@ class ValidityStats:
             self._nav_floor += abs(float(gt.point[2])) <= FLOOR_TOLERANCE_M
 
     def to_json(self) -> dict[str, Any]:
-        labels = {a: {"count": len(self._x[a]), "center_x": _mean_std(self._x[a]), "center_y": _mean_std(self._y[a])}
+        labels = {a: {"count": len(self._x[a]), "center_x": mean_std(self._x[a]), "center_y": mean_std(self._y[a])}
                   for a in GROUNDING_KINDS}
-        floor = {kind: _mean_std(self._center[kind]) for kind in GROUNDING_KINDS.values()}
+        floor = {kind: mean_std(self._center[kind]) for kind in GROUNDING_KINDS.values()}
         return {
             "labels": labels,
             "navigation_on_floor": (round(self._nav_floor / self._nav_points, 4) if self._nav_points else None),
-            "per_episode": {"steps": _mean_std([float(n) for n in self._steps]),
-                            "samples": _mean_std([float(n) for n in self._samples])},
+            "per_episode": {"steps": mean_std([float(n) for n in self._steps]),
+                            "samples": mean_std([float(n) for n in self._samples])},
             "center_baseline_grounding": floor,
         }
