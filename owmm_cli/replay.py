@@ -113,6 +113,6 @@ def replay_cmd(
                                              width=None if sys.stdout.isatty() else 160))
         typer.echo(f"wrote {output}/summary.json, steps.jsonl, report.md, junit.xml"
                    + (", floor.json" if floor_table is not None else ""))
-    for line in result.problems:
+    for line in result.problems + (floor_table["problems"] if floor_table is not None else []):
         typer.echo(f"owmm: {printable(line)}", err=True)
     return result.exit_code

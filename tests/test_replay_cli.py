@@ -76,6 +76,7 @@ def test_floor_replays_the_trivial_baselines_beside_the_model(synthetic_log: Pat
     assert "the floor" in r.stdout and "baseline:center" in r.stdout and "baseline:random?seed=0" in r.stdout
     floor = json.loads((run / "floor.json").read_text())
     assert set(floor["metrics"]) == {"oracle", "baseline:center", "baseline:random?seed=0"}
+    assert floor["problems"] == []
     center, rand = floor["metrics"]["baseline:center"], floor["metrics"]["baseline:random?seed=0"]
     assert center["decision_making"]["rate"] == 1.0 > rand["decision_making"]["rate"]
     # each baseline is an ordinary run folder, scored like any model

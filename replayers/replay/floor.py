@@ -4,7 +4,7 @@ A score means little without the floor it stands on: the same inputs replayed wi
 `baseline:center` (the right action and frame, the centre box) and `baseline:random`
 (a random valid answer) show what a benchmark gives away for nothing. Each baseline is
 an ordinary replay into ``RUN_DIR/floor/<name>/``; ``RUN_DIR/floor.json`` holds their
-metrics beside the model's.
+metrics beside the model's, and what their runs reported (`problems`).
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ FLOOR_SCHEMA = "owmm.replay_floor/1"
 def replay_floor(logs: Sequence[str | Path], options: ReplayOptions, model_summary: Mapping[str, Any]) -> dict[str, Any]:
     """Replay each baseline on the inputs of a finished run; write and return floor.json."""
     rows: dict[str, Any] = {options.model: model_summary["metrics"]}
+    problems: list[str] = []                 # what the baselines' runs report, as a run's `problems`
     # The inputs the model's run read, not what the folders hold now: the run folder itself
     # (its replay layers) may lie inside an input folder.
     inputs = [] if options.dataset is not None else [str(p) for p in discover_logs([Path(p) for p in logs],
@@ -38,8 +39,10 @@ def replay_floor(logs: Sequence[str | Path], options: ReplayOptions, model_summa
             continue                     # the model is this baseline: its row is the run itself
         opts = replace(options, model=spec, run_dir=options.run_dir / "floor" / name, model_options={},
                        baseline=None, progress=False)
-        rows[spec] = replay(inputs, opts).summary["metrics"]
-    out = {"schema": FLOOR_SCHEMA, "model": options.model, "metrics": rows}
+        run = replay(inputs, opts)
+        rows[spec] = run.summary["metrics"]
+        problems += [f"{spec}: {line}" for line in run.problems]
+    out = {"schema": FLOOR_SCHEMA, "model": options.model, "metrics": rows, "problems": problems}
     write_atomic(options.run_dir / "floor.json", (json.dumps(out, indent=2, sort_keys=True) + "\n").encode())
     return out
 
