@@ -49,20 +49,25 @@ def record_cmd(
                                   help="Longest navigation hop of the expert: each approach is asked at steps at "
                                   f"most this far apart (hop lengths are drawn between {MIN_HOP_M} m and this)."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace logs of the same episodes already in OUTPUT."),
+    model_option: list[str] = typer.Option([], "--model-option", metavar="KEY=VALUE", help="Option of the policy's "
+                                           "model backend, as for `owmm replay` (e.g. layout=interleaved, "
+                                           "max_tokens=512, read_timeout_s=30, retries=1, device=cpu)."),
 ) -> int:
     """Record simulated episodes: the policy answers each step, our planners execute it,
     and every step is logged. Prints the episodic metrics table (strict and lenient) and
     writes it to OUTPUT/episodic.json. Exit 1 when a log fails `owmm check` or the model
     stopped answering (an episode ends after 3 model errors in a row)."""
     from owmm_logs.errors import OwmmError
+    from owmm_logs.vlm import parse_model_options
 
+    options = parse_model_options(policy, model_option)   # a mistyped option fails before the simulator loads
     if split not in ("train", "test"):
         raise OwmmError(f"--split must be train or test, not {split!r}")
     if output.exists() and not output.is_dir():
         raise OwmmError(f"{output}: exists and is not a folder")
     from recorders.record import EPISODIC_JSON, RecordSpec, record_episodes   # loads the simulator
-    table = record_episodes(RecordSpec(policy, split, scene_seed, episodes, max_steps, width, height, hfov, max_hop),
-                            output, overwrite=overwrite)
+    table = record_episodes(RecordSpec(policy, split, scene_seed, episodes, max_steps, width, height, hfov, max_hop,
+                                       model_options=options), output, overwrite=overwrite)
     from rich.console import Console
     console = Console(highlight=False, width=None if __import__("sys").stdout.isatty() else 120)
     print_episodic(table, console)

@@ -5,27 +5,12 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Any, Optional
+from typing import Optional
 
 import typer
 
-from owmm_logs.errors import ModelSpecError, OwmmError
+from owmm_logs.errors import OwmmError
 from owmm_logs.printable import printable
-
-
-def parse_model_options(items: list[str]) -> dict[str, Any]:
-    """``KEY=VALUE`` items → options for `load_model`; a VALUE that reads as JSON (a
-    number, true/false, a quoted string) is taken as such, else as plain text."""
-    out: dict[str, Any] = {}
-    for item in items:
-        key, eq, value = item.partition("=")
-        if not eq or not key.strip():
-            raise ModelSpecError(f"--model-option {item!r}: expected KEY=VALUE")
-        try:
-            out[key.strip()] = json.loads(value)
-        except json.JSONDecodeError:
-            out[key.strip()] = value
-    return out
 
 
 def replay_cmd(
@@ -57,7 +42,11 @@ def replay_cmd(
                                         "grounding.receptacle, grounding.navigation (drops, default 0.01), "
                                         "errors (default 0) or box (step box-centre move, default 50 units)."),
     model_option: list[str] = typer.Option([], "--model-option", metavar="KEY=VALUE", help="Backend option, "
-                                           "e.g. read_timeout_s=30 or retries=0 for openai."),
+                                           "typed and checked before anything runs; openai: layout=auto|interleaved|"
+                                           "placeholder, max_tokens, seed, connect_timeout_s, read_timeout_s, "
+                                           "total_timeout_s, max_response_bytes, retries, backoff_s, max_backoff_s, "
+                                           "max_retry_after_s, max_inflight, api_key_env, model; hf: max_new_tokens, "
+                                           "device, dtype, name."),
     floor: bool = typer.Option(False, "--floor", help="Also replay the trivial baselines (baseline:center, "
                                "baseline:random) on the same inputs and print their scores beside the "
                                "model's (RUN_DIR/floor.json, RUN_DIR/floor/)."),
@@ -78,8 +67,10 @@ def replay_cmd(
 
     from replayers.replay import ReplayOptions, parse_tolerances, replay
 
+    from owmm_logs.vlm import parse_model_options
+
     tolerances, box = parse_tolerances(tolerance)
-    opts = ReplayOptions(model=model, run_dir=output, model_options=parse_model_options(model_option),
+    opts = ReplayOptions(model=model, run_dir=output, model_options=parse_model_options(model, model_option),
                          baseline=baseline, workers=workers, ray_address=ray, max_inflight=max_inflight,
                          resume=resume, strict=strict, tolerances=tolerances, box_threshold=box,
                          progress=progress, dataset=dataset)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +33,7 @@ class RecordSpec:
     height: int = 512
     hfov: float = 90.0
     max_hop_m: float = MAX_HOP_M
+    model_options: dict[str, Any] = field(default_factory=dict)   # backend options of the policy's model
 
 
 def record_episodes(spec: RecordSpec, out_dir: Path, model: Model | None = None,
@@ -54,7 +55,7 @@ def _record_locked(spec: RecordSpec, out_dir: Path, model: Model | None, progres
     for seed in seeds:
         refuse_output(out_dir / f"{episode_id(spec.split, seed)}.mcap", overwrite=overwrite, what="log")
     owned = model is None
-    model = model or load_model(spec.policy)
+    model = model or load_model(spec.policy, **spec.model_options)
     results: list[EpisodeResult] = []
     try:
         with Progress(TextColumn("[bold]record[/bold] {task.description}"), BarColumn(), MofNCompleteColumn(),

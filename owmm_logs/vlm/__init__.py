@@ -30,43 +30,51 @@ from typing import Any
 
 from owmm_logs.errors import ModelSpecError
 from owmm_logs.vlm.base import Model, ModelAnswer, ModelRequest
+from owmm_logs.vlm.options import check_options, parse_option_items
 from owmm_logs.vlm.spec import CASSETTE_MODES, ModelSpec, parse_spec
 
-__all__ = ["Model", "ModelAnswer", "ModelRequest", "ModelSpec", "load_model", "parse_spec"]
+__all__ = ["Model", "ModelAnswer", "ModelRequest", "ModelSpec", "load_model", "options_kind",
+           "parse_model_options", "parse_spec"]
 
-_OPENAI_OPTIONS = ("model", "api_key_env", "seed", "max_tokens", "layout", "connect_timeout_s", "read_timeout_s",
-                   "retries", "backoff_s", "max_backoff_s", "max_retry_after_s", "max_inflight")
-_HF_OPTIONS = ("max_new_tokens", "device", "dtype", "name")
+def options_kind(spec: str) -> str:
+    """The backend kind whose options a spec takes: a recording cassette's inner model's."""
+    parsed = parse_spec(spec)
+    if parsed.kind == "cassette":
+        inner = parsed.options.get("model")
+        return parse_spec(inner).kind if inner is not None else "cassette"
+    return parsed.kind
 
 
-def _check_options(kind: str, options: dict[str, Any], allowed: tuple[str, ...]) -> None:
-    unknown = sorted(set(options) - set(allowed))
-    if unknown:
-        known = ", ".join(allowed) if allowed else "none"
-        raise ModelSpecError(f"{kind} model: unknown option{'s' if len(unknown) > 1 else ''} "
-                             f"{', '.join(unknown)} (known: {known})")
+def parse_model_options(spec: str, items: list[str]) -> dict[str, Any]:
+    """``--model-option KEY=VALUE`` items as the typed options of the backend `spec` names;
+    a bad key or value is one `ModelSpecError`, before anything is opened."""
+    kind = options_kind(spec)
+    if kind == "cassette" and items:
+        raise ModelSpecError("a replay-only cassette takes no --model-option "
+                             "(options go to the inner model of mode=record-new or record-all)")
+    return parse_option_items(kind, items)
 
 
 def load_model(spec: str, **options: Any) -> Model:
     """Open the model a spec string names; see the module docstring for options."""
     parsed = parse_spec(spec)
     if parsed.kind == "oracle":
-        _check_options("oracle", options, ())
+        check_options("oracle", options)
         from owmm_logs.vlm.oracle import OracleModel
         return OracleModel()
     if parsed.kind == "baseline":
-        _check_options("baseline", options, ())
+        check_options("baseline", options)
         from owmm_logs.vlm.baseline import CenterBaseline, RandomBaseline
         if parsed.target == "center":
             return CenterBaseline()
         return RandomBaseline(int(parsed.options.get("seed", "0")))
     if parsed.kind == "openai":
-        _check_options("openai", options, _OPENAI_OPTIONS)
+        options = check_options("openai", options)
         from owmm_logs.vlm.openai_compat import OpenAIModel
         model = options.pop("model", None) or parsed.model
         return OpenAIModel(parsed.target, model, **options)
     if parsed.kind == "hf":
-        _check_options("hf", options, _HF_OPTIONS)
+        options = check_options("hf", options)
         from owmm_logs.vlm.hf import HFModel
         return HFModel(parsed.target, **options)
     return _load_cassette(parsed, options)

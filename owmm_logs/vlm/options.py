@@ -1,0 +1,175 @@
+"""Typed backend options: what each model kind accepts, parsed and checked up front.
+
+A backend option reaches a model either from the command line (``--model-option
+KEY=VALUE``, a string) or from Python (``load_model(spec, key=value)``, a value). Both
+go through this table, so a mistyped value (``read_timeout_s=abc``, ``max_tokens=1.5``)
+is one `ModelSpecError` naming the option and what it takes — before any log is opened
+or any server is asked — and never a traceback or a silently truncated number.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from owmm_logs.errors import ModelSpecError
+
+
+@dataclass(frozen=True)
+class Option:
+    """One backend option: its type, bounds and what it does (shown in errors)."""
+    name: str
+    type: type                      # int, float, str or bool
+    help: str
+    minimum: float | None = None    # inclusive
+    positive: bool = False          # strictly > 0
+    choices: tuple[str, ...] = ()
+    nullable: bool = False          # may be given as null / None (meaning: the default)
+
+    def describe(self) -> str:
+        if self.choices:
+            return "one of " + ", ".join(self.choices)
+        kind = {int: "an integer", float: "a number", str: "text", bool: "true or false"}[self.type]
+        if self.positive:
+            kind += " > 0"
+        elif self.minimum is not None:
+            kind += f" ≥ {self.minimum:g}"
+        return kind
+
+    def check(self, value: Any, where: str) -> Any:
+        """`value` as this option's type, or a `ModelSpecError`."""
+        def bad(why: str = "") -> ModelSpecError:
+            return ModelSpecError(f"{where}: option {self.name} must be {self.describe()}, "
+                                  f"not {_show(value)}{why}")
+        if value is None:
+            if self.nullable:
+                return None
+            raise bad()
+        if self.type is bool:
+            if not isinstance(value, bool):
+                raise bad()
+            return value
+        if self.type is int:
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise bad()
+            if isinstance(value, float):
+                if not value.is_integer():
+                    raise bad()           # 1.5 is not silently 1
+                value = int(value)
+        elif self.type is float:
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise bad()
+            value = float(value)
+        elif self.type is str:
+            if not isinstance(value, str) or not value.strip():
+                raise bad()
+            if self.choices and value not in self.choices:
+                raise bad()
+            return value
+        if self.positive and value <= 0:
+            raise bad()
+        if self.minimum is not None and value < self.minimum:
+            raise bad()
+        return value
+
+    def parse(self, text: str, where: str) -> Any:
+        """A command-line string as this option's type."""
+        t = text.strip()
+        if self.nullable and t.lower() in ("none", "null", ""):
+            return None
+        value: Any = t
+        if self.type is bool:
+            low = t.lower()
+            if low in ("true", "1", "yes", "on"):
+                value = True
+            elif low in ("false", "0", "no", "off"):
+                value = False
+        elif self.type is int:
+            for conv in (int, float):      # "1.5" reaches check as 1.5: refused, not truncated
+                try:
+                    value = conv(t)
+                    break
+                except ValueError:
+                    pass
+        elif self.type is float:
+            try:
+                value = float(t)
+            except ValueError:
+                value = t
+        elif self.type is str and len(t) >= 2 and t[0] == t[-1] and t[0] in "\"'":
+            value = t[1:-1]                 # a quoted string, as a shell user may write it
+        return self.check(value, where)
+
+
+def _show(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:40] + "…"
+
+
+OPENAI_OPTIONS: tuple[Option, ...] = (
+    Option("model", str, "the served model name (overrides #MODEL)"),
+    Option("api_key_env", str, "the environment variable that holds the API key"),
+    Option("seed", int, "the sampling seed sent with every request", minimum=0),
+    Option("max_tokens", int, "most tokens in an answer", minimum=1),
+    Option("layout", str, "how the prompt's text and images are laid out",
+           choices=("auto", "interleaved", "placeholder")),
+    Option("connect_timeout_s", float, "seconds to connect", positive=True),
+    Option("read_timeout_s", float, "seconds between two received bytes", positive=True),
+    Option("total_timeout_s", float, "seconds one attempt may take in all", positive=True),
+    Option("max_response_bytes", int, "largest response body accepted", minimum=1),
+    Option("retries", int, "attempts after the first on 429, 5xx and connection errors", minimum=0),
+    Option("backoff_s", float, "first wait between attempts", minimum=0),
+    Option("max_backoff_s", float, "longest wait between attempts", minimum=0),
+    Option("max_retry_after_s", float, "longest Retry-After honoured", minimum=0),
+    Option("max_inflight", int, "most requests in flight at once", minimum=1),
+)
+
+HF_OPTIONS: tuple[Option, ...] = (
+    Option("max_new_tokens", int, "most tokens generated per answer", minimum=1),
+    Option("device", str, "torch device (default: cuda when available, else cpu)", nullable=True),
+    Option("dtype", str, "torch dtype name, e.g. bfloat16 (default: the checkpoint's)", nullable=True),
+    Option("name", str, "the name in the model id (default: folder name and digest)", nullable=True),
+)
+
+BY_KIND: Mapping[str, tuple[Option, ...]] = {"oracle": (), "baseline": (), "openai": OPENAI_OPTIONS,
+                                             "hf": HF_OPTIONS}
+
+
+def _table(kind: str) -> dict[str, Option]:
+    return {o.name: o for o in BY_KIND.get(kind, ())}
+
+
+def _unknown(kind: str, names: Iterable[str]) -> ModelSpecError:
+    names = sorted(names)
+    known = ", ".join(o.name for o in BY_KIND.get(kind, ())) or "none"
+    return ModelSpecError(f"{kind} model: unknown option{'s' if len(names) > 1 else ''} "
+                          f"{', '.join(names)} (known: {known})")
+
+
+def check_options(kind: str, options: Mapping[str, Any]) -> dict[str, Any]:
+    """Python-API options for a backend of `kind`, type-checked (ints stay ints; an
+    integral float is accepted as an int, 1.5 is not)."""
+    table = _table(kind)
+    unknown = set(options) - set(table)
+    if unknown:
+        raise _unknown(kind, unknown)
+    return {k: table[k].check(v, f"{kind} model") for k, v in options.items()}
+
+
+def parse_option_items(kind: str, items: Iterable[str]) -> dict[str, Any]:
+    """``KEY=VALUE`` strings (``--model-option``) as typed options of a `kind` backend."""
+    table = _table(kind)
+    out: dict[str, Any] = {}
+    for item in items:
+        key, eq, value = item.partition("=")
+        key = key.strip()
+        if not eq or not key:
+            raise ModelSpecError(f"--model-option {_show(item)}: expected KEY=VALUE")
+        if key not in table:
+            raise _unknown(kind, [key])
+        if key in out:
+            raise ModelSpecError(f"--model-option {key} given twice")
+        out[key] = table[key].parse(value, "--model-option")
+    return out
