@@ -50,6 +50,12 @@ def replay_cmd(
     floor: bool = typer.Option(False, "--floor", help="Also replay the trivial baselines (baseline:center, "
                                "baseline:random) on the same inputs and print their scores beside the "
                                "model's (RUN_DIR/floor.json, RUN_DIR/floor/)."),
+    max_consecutive_errors: int = typer.Option(5, "--max-consecutive-errors", min=0, metavar="K",
+                                               help="Circuit breaker: end the run after K model errors in a "
+                                               "row on a worker, with the reason (0: never); finished steps "
+                                               "are kept for --resume."),
+    allow_errors: bool = typer.Option(False, "--allow-errors", help="Exit 0 although some steps errored "
+                                      "(by default any errored step makes the exit code 1)."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar on stderr."),
     as_json: bool = typer.Option(False, "--json", help="Print summary.json instead of the table."),
 ) -> int:
@@ -61,7 +67,8 @@ def replay_cmd(
     the ground truth and the logged action. RUN_DIR gets steps.jsonl, summary.json,
     report.md, junit.xml, timings.jsonl and replay/EPISODE.mcap (the replay layer
     for `owmm view`). Exit 0, 1 on a regression against --baseline (or drift under
-    --strict), 2 on bad input.
+    --strict), or when any step errored (unless --allow-errors) or the circuit breaker
+    stopped the run; 2 on bad input.
     """
     from rich.console import Console
 
@@ -73,7 +80,8 @@ def replay_cmd(
     opts = ReplayOptions(model=model, run_dir=output, model_options=parse_model_options(model, model_option),
                          baseline=baseline, workers=workers, ray_address=ray, max_inflight=max_inflight,
                          resume=resume, strict=strict, tolerances=tolerances, box_threshold=box,
-                         progress=progress, dataset=dataset)
+                         progress=progress, dataset=dataset, max_consecutive_errors=max_consecutive_errors,
+                         allow_errors=allow_errors)
     if not logs and dataset is None:
         raise OwmmError("Missing argument 'LOGS...': give episode logs or folders, or --dataset DATASET_DIR")
     floor_table = None

@@ -38,6 +38,11 @@ class Reply:
     headers: dict[str, str] = field(default_factory=dict)
     usage: dict[str, int] | None = field(default_factory=lambda: {"prompt_tokens": 11, "completion_tokens": 7})
     raw: str | None = None          # send this body verbatim instead (malformed-response tests)
+    finish_reason: str = "stop"     # "length": the answer was cut at max_tokens
+    drip_s: float = 0.0             # send the body one byte per drip_s seconds (a dripping server)
+    no_length: bool = False         # no Content-Length: the body runs to the connection's close
+    pad: int = 0                    # pad the answer's JSON with this many spaces (a huge body)
+    system_fingerprint: str | None = None
 
 
 @dataclass
@@ -57,7 +62,8 @@ def free_port() -> int:
 
 class ChatServer:
     def __init__(self, script: list[Reply] | None = None, *, default: Reply | None = None,
-                 models: tuple[str, ...] = ("owmm-vlm",), expect_key: str | None = None) -> None:
+                 models: tuple[str, ...] = ("owmm-vlm",), expect_key: str | None = None,
+                 port: int = 0, owned_by: str | None = None) -> None:
         self.script: deque[Reply] = deque(script or [])
         self.default = default or Reply()
         self.models = models
@@ -65,11 +71,15 @@ class ChatServer:
         self.requests: list[Seen] = []      # chat requests, in arrival order
         self.errors: list[str] = []         # shape problems found
         self.chat_count = 0
+        self.models_count = 0               # GET /v1/models requests
         self.in_flight = 0
         self.max_in_flight = 0
         self._lock = threading.Lock()
         self._stop = threading.Event()
-        self._httpd = ThreadingHTTPServer(("127.0.0.1", 0), self._handler_class())
+        self.owned_by = owned_by            # what /v1/models says serves the models (None: not said)
+        # port: 0 for any free one; a fixed one to stand in for the same server again
+        # (the model id names the server, so a resumed run must find it where it was)
+        self._httpd = ThreadingHTTPServer(("127.0.0.1", port), self._handler_class())
         self._httpd.daemon_threads = True
         self._thread = threading.Thread(target=self._httpd.serve_forever, kwargs={"poll_interval": 0.05},
                                         daemon=True)
@@ -148,23 +158,43 @@ class ChatServer:
             def log_message(self, format: str, *args: Any) -> None:   # quiet
                 pass
 
-            def _send(self, status: int, payload: Any, headers: dict[str, str] | None = None) -> None:
+            def _send(self, status: int, payload: Any, headers: dict[str, str] | None = None,
+                      reply: Reply | None = None) -> None:
                 data = (payload if isinstance(payload, str) else json.dumps(payload)).encode("utf-8")
+                if reply is not None and reply.pad:
+                    data = data[:-1] + b" " * reply.pad + data[-1:]
                 try:
                     self.send_response(status)
                     self.send_header("Content-Type", "application/json")
-                    self.send_header("Content-Length", str(len(data)))
+                    if reply is not None and reply.no_length:
+                        self.send_header("Connection", "close")
+                        self.close_connection = True
+                    else:
+                        self.send_header("Content-Length", str(len(data)))
                     for k, v in (headers or {}).items():
                         self.send_header(k, v)
                     self.end_headers()
-                    self.wfile.write(data)
+                    if reply is not None and reply.drip_s:
+                        for i in range(len(data)):
+                            if server._stop.wait(reply.drip_s):
+                                return
+                            self.wfile.write(data[i:i + 1])
+                            self.wfile.flush()
+                    elif reply is not None and reply.no_length:
+                        for i in range(0, len(data), 1 << 16):   # streamed: the client may stop reading
+                            self.wfile.write(data[i:i + (1 << 16)])
+                    else:
+                        self.wfile.write(data)
                 except (BrokenPipeError, ConnectionResetError):
                     pass   # the client gave up (a timeout test)
 
             def do_GET(self) -> None:
                 if self.path.rstrip("/") == "/v1/models":
-                    self._send(200, {"object": "list",
-                                     "data": [{"id": m, "object": "model"} for m in server.models]})
+                    entry = {"object": "model"} if server.owned_by is None else {"object": "model",
+                                                                                   "owned_by": server.owned_by}
+                    with server._lock:
+                        server.models_count += 1
+                    self._send(200, {"object": "list", "data": [{"id": m, **entry} for m in server.models]})
                 else:
                     self._send(404, {"error": "not found"})
 
@@ -204,7 +234,7 @@ class ChatServer:
                 if reply.retry_after is not None:
                     headers["Retry-After"] = reply.retry_after
                 if reply.raw is not None:
-                    self._send(reply.status, reply.raw, headers)
+                    self._send(reply.status, reply.raw, headers, reply)
                     return
                 if reply.status != 200:
                     self._send(reply.status, {"error": {"message": reply.text}}, headers)
@@ -212,12 +242,14 @@ class ChatServer:
                 payload: dict[str, Any] = {
                     "id": f"chatcmpl-{server.chat_count}", "object": "chat.completion",
                     "model": body["model"],
-                    "choices": [{"index": 0, "finish_reason": "stop",
+                    "choices": [{"index": 0, "finish_reason": reply.finish_reason,
                                  "message": {"role": "assistant", "content": reply.text}}],
                 }
+                if reply.system_fingerprint is not None:
+                    payload["system_fingerprint"] = reply.system_fingerprint
                 if reply.usage is not None:
                     payload["usage"] = dict(reply.usage, total_tokens=sum(reply.usage.values()))
-                self._send(200, payload, headers)
+                self._send(200, payload, headers, reply)
 
         return Handler
 

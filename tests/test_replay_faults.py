@@ -16,6 +16,7 @@ import pytest
 from owmm_logs.agent.parse import format_answer
 from owmm_logs.reader import EpisodeReader
 from replayers.replay import ReplayOptions, replay, replay_step
+from replayers.replay.runner import ReplayError
 from replayers.replay.step import EpisodeContext
 from tests.chat_server import ChatServer, Reply
 from tests.conftest import REPO, run_owmm
@@ -55,7 +56,13 @@ def test_failed_steps_are_marked_counted_and_asked_again_on_resume(logs: Path, t
     assert '<error message="2 step(s) errored">' in (run / "junit.xml").read_text()
     assert "## Errors" in (run / "report.md").read_text()
 
-    with ChatServer(default=Reply(ANSWER)) as srv:        # the endpoint is healthy again
+    port = srv.port
+    with ChatServer(default=Reply(ANSWER)) as other:       # the same name on another server: another model
+        with pytest.raises(ReplayError, match="--resume needs the same model"):
+            replay([logs / "ep0.mcap"], ReplayOptions(model=_spec(other), run_dir=run, resume=True,
+                                                      progress=False, model_options=FAST))
+        assert other.chat_count == 0
+    with ChatServer(default=Reply(ANSWER), port=port) as srv:   # the endpoint is healthy again
         again = replay([logs / "ep0.mcap"], ReplayOptions(model=_spec(srv), run_dir=run, resume=True,
                                                          progress=False, model_options=FAST))
         assert srv.chat_count == 2                         # only the failed steps
@@ -91,7 +98,7 @@ def test_in_flight_requests_stay_within_max_inflight(logs: Path, tmp_path: Path)
                        "--workers", "2", "--max-inflight", "4", "--no-progress")
         assert res.returncode == 0, res.stderr
         assert 2 <= srv.max_in_flight <= 4 and srv.chat_count == 18
-    with ChatServer(default=Reply(ANSWER, sleep=0.02)) as srv:
+    with ChatServer(default=Reply(ANSWER, sleep=0.02), port=srv.port) as srv:   # the same server again
         res = run_owmm("replay", str(logs), "--model", _spec(srv), "-o", str(tmp_path / "one"),
                        "--workers", "2", "--max-inflight", "1", "--no-progress")
         assert res.returncode == 0, res.stderr
@@ -221,7 +228,11 @@ def test_a_malformed_step_record_is_an_error_step_not_a_crash(logs: Path, tmp_pa
     recs = lines(tmp_path / "run" / "steps.jsonl")
     assert [r["status"] for r in recs] == ["ok", "ok", "error", "ok", "ok", "ok"]
     assert recs[2]["error"].startswith("unreadable step data (ValueError: ground truth needs an 'action'")
-    assert result.summary["counts"]["errors"] == 1 and result.exit_code == 0
+    assert result.summary["counts"]["errors"] == 1 and result.exit_code == 1      # an errored step fails the run
+    assert "1 of 6 step(s) errored; the first: unreadable step data" in result.problems[0]
+    accepted = replay([log], ReplayOptions(model="oracle", run_dir=tmp_path / "run2", progress=False,
+                                           allow_errors=True))
+    assert accepted.exit_code == 0 and accepted.problems == []
 
 
 def test_a_malformed_ground_truth_box_is_an_error_step_not_a_crash(logs: Path, tmp_path: Path) -> None:

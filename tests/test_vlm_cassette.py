@@ -49,11 +49,14 @@ def test_record_new_then_replay_round_trip(tmp_path: Path) -> None:
 
     # replay with no server at all
     replay = load_model(f"cassette:{tmp_path}")
-    assert replay.model_id == "openai:owmm-vlm"
-    assert replay.decoding == {"temperature": 0, "seed": 0, "max_tokens": 1024}
+    assert replay.model_id == f"openai:owmm-vlm@127.0.0.1:{srv.port}"
+    assert replay.decoding == {"temperature": 0, "seed": 0, "max_tokens": 1024, "content_layout": "auto"}
     replayed = [replay.answer(r) for r in reqs]
     assert [a.text for a in replayed] == [a.text for a in recorded]
-    assert [a.model_id for a in replayed] == ["openai:owmm-vlm"] * 3
+    assert [a.model_id for a in replayed] == [f"openai:owmm-vlm@127.0.0.1:{srv.port}"] * 3
+    # what the server said about each answer replays with it
+    assert [(a.extra["finish_reason"], a.extra["attempts"], a.extra["layout"]) for a in replayed] == \
+        [("stop", 1, "interleaved")] * 3
     assert [(a.prompt_tokens, a.completion_tokens) for a in replayed] == [(11, 7)] * 3
     assert all(a.latency_s is None for a in replayed)
 

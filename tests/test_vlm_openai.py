@@ -48,7 +48,8 @@ def test_answer_shape_bytes_and_usage() -> None:
             ans = model.answer(req)
         assert srv.errors == []
         assert ans.text == '{"action": "pick"}'
-        assert ans.model_id == "openai:owmm-vlm" and model.model_id == "openai:owmm-vlm"
+        # the id names the server too: the same served name elsewhere is another model
+        assert ans.model_id == model.model_id == f"openai:owmm-vlm@127.0.0.1:{srv.port}"
         assert ans.prompt_tokens == 11 and ans.completion_tokens == 7
         assert ans.latency_s is not None and ans.latency_s >= 0
         assert ans.extra["attempts"] == 1 and "retry_waits_s" not in ans.extra
@@ -58,7 +59,7 @@ def test_answer_shape_bytes_and_usage() -> None:
         assert seen.body["temperature"] == 0 and seen.body["seed"] == 0 and seen.body["max_tokens"] == 1024
         assert seen.body["model"] == "owmm-vlm"
         assert seen.authorization is None   # no key configured: none sent
-        assert model.decoding == {"temperature": 0, "seed": 0, "max_tokens": 1024}
+        assert model.decoding == {"temperature": 0, "seed": 0, "max_tokens": 1024, "content_layout": "auto"}
 
 
 def test_interleaved_layout_and_decoding_options() -> None:
@@ -77,7 +78,7 @@ def test_interleaved_layout_and_decoding_options() -> None:
 def test_model_name_from_server() -> None:
     with ChatServer(models=("owmm-vlm",)) as srv:
         with load_model(f"openai:{srv.url}", **FAST) as model:
-            assert model.model_id == "openai:owmm-vlm"
+            assert model.model_id == f"openai:owmm-vlm@127.0.0.1:{srv.port}"
     with ChatServer(models=("a", "b")) as srv:
         with pytest.raises(ModelSpecError, match="several models"):
             load_model(f"openai:{srv.url}", **FAST)

@@ -49,6 +49,9 @@ MODES: tuple[str, ...] = ("replay", "record-new", "record-all")
 MANIFEST = "cassette.json"
 MANIFEST_SCHEMA = "owmm.cassette/1"
 ANSWER_SCHEMA = "owmm.cassette_answer/1"
+# What a backend says about an answer, kept with it so that a replayed step's record is
+# the recorded one's: how it ended, how many attempts it took, which server model gave it.
+META_KEYS = ("attempts", "finish_reason", "layout", "served_model", "system_fingerprint")
 
 
 def _pretty(value: Any) -> bytes:
@@ -91,6 +94,7 @@ class CassetteModel:
             manifest = self._open_for_recording(inner)
         self._model_id: str = manifest["model"]
         self._decoding: dict[str, Any] = dict(manifest["decoding"])
+        self._manifest = manifest
 
     # --- Model protocol ------------------------------------------------------
     @property
@@ -158,6 +162,22 @@ class CassetteModel:
                 f"{json.dumps(wanted['decoding'], sort_keys=True)}; record into another directory")
         return existing
 
+    def _pin_served_model(self, answer: ModelAnswer) -> None:
+        """The server-reported model of the first recorded answer is kept in the manifest;
+        an answer reported by another (a checkpoint swapped behind the same name and
+        address) is refused rather than mixed into this cassette."""
+        served = answer.extra.get("served_model")
+        if not isinstance(served, str):
+            return
+        with self._lock:
+            pinned = self._manifest.get("served_model")
+            if pinned is None:
+                self._manifest = {**self._manifest, "served_model": served}
+                write_atomic(self.directory / MANIFEST, _pretty(self._manifest))
+            elif pinned != served:
+                raise ModelError(f"cassette: the server reports model {served!r}, but {self.directory} "
+                                 f"holds answers of {pinned!r}; record into another directory")
+
     def _load(self, key: str) -> ModelAnswer | None:
         path = self.path_for(key)
         try:
@@ -175,16 +195,19 @@ class CassetteModel:
         if (not isinstance(rec, dict) or rec.get("key") != key or not isinstance(rec.get("text"), str)
                 or not isinstance(rec.get("model"), str)):
             raise ModelError(f"cassette: {path} is not a {ANSWER_SCHEMA} record for key {key}")
+        meta = rec.get("meta") if isinstance(rec.get("meta"), dict) else {}
         return ModelAnswer(text=rec["text"], model_id=rec["model"], latency_s=None,
                            prompt_tokens=rec.get("prompt_tokens"),
                            completion_tokens=rec.get("completion_tokens"),
-                           extra={"cassette": "replay"})
+                           extra={**{k: meta[k] for k in META_KEYS if k in meta}, "cassette": "replay"})
 
     def _store(self, key: str, request: ModelRequest, answer: ModelAnswer) -> None:
         if answer.model_id != self._model_id:
             raise ModelError(f"cassette: inner model answered as {answer.model_id}, "
                              f"but {self.directory} records {self._model_id}")
         assert is_sha256_hex(key)
+        self._pin_served_model(answer)
+        meta = {k: answer.extra[k] for k in META_KEYS if answer.extra.get(k) is not None}
         record = {
             "schema": ANSWER_SCHEMA,
             "key": key,
@@ -195,5 +218,7 @@ class CassetteModel:
             "prompt_tokens": answer.prompt_tokens,
             "completion_tokens": answer.completion_tokens,
         }
+        if meta:
+            record["meta"] = meta
         with self._lock:   # one writer per key at a time within this process
             write_atomic(self.path_for(key), _pretty(record))

@@ -4,9 +4,11 @@ The authors served OWMM-VLM with LMDeploy's OpenAI-compatible server at temperat
 (DESIGN.md §4); this backend asks such a server the way they did: one user message of
 text and ``image_url`` parts, each image a base64 data URL of the exact bytes stored
 in the log, no system message. The content layout is `agent.prompt.to_openai_content`'s:
-``placeholder`` (default; the authors' request, one text part with an image token per
-image, then the images, which LMDeploy's InternVL template puts in place) or
-``interleaved`` (text and image parts in prompt order, for servers that honour it).
+``interleaved`` (the standard OpenAI content parts: text and images in prompt order, as
+vLLM, ``transformers serve`` and OpenAI take them, and as the ``hf`` backend feeds a
+checkpoint) or ``placeholder`` (the authors' request, one text part with an image token
+per image, then the images, which LMDeploy's InternVL template puts in place). The
+default, ``auto``, picks by who the server says it is (``/v1/models`` ``owned_by``).
 
 Why it looks the way it does:
 
@@ -33,6 +35,7 @@ import threading
 import time
 from dataclasses import dataclass
 from typing import Any
+from urllib.parse import urlsplit
 
 import httpx
 
@@ -45,7 +48,7 @@ logger = logging.getLogger(__name__)
 
 DEFAULT_API_KEY_ENV = "OPENAI_API_KEY"
 RETRY_STATUSES = frozenset({408, 429, 500, 502, 503, 504})
-LAYOUTS = ("placeholder", "interleaved")
+LAYOUTS = ("auto", "interleaved", "placeholder")
 _EXCERPT = 200
 
 
@@ -142,6 +145,17 @@ class _Retryable(Exception):
         self.retry_after = retry_after
 
 
+class _StatusError(ModelError):
+    """The server answered an HTTP error status that retrying cannot fix (4xx)."""
+
+
+def layout_for(owned_by: str | None) -> str:
+    """The content layout for a server that names itself `owned_by` in ``/models``:
+    LMDeploy's InternVL template wants the authors' placeholder request; every other
+    server (vLLM, ``transformers serve``, OpenAI) takes the standard interleaved parts."""
+    return "placeholder" if (owned_by or "").strip().lower() == "lmdeploy" else "interleaved"
+
+
 class OpenAIModel:
     """`Model` backed by an OpenAI-compatible ``/chat/completions`` endpoint.
 
@@ -150,12 +164,25 @@ class OpenAIModel:
     `api_key_env` names the environment variable holding the key: the default,
     ``OPENAI_API_KEY``, may be unset (local servers need none); a variable named
     explicitly must be set.
+
+    The model id is ``openai:<served name>@<host:port>``: the same name on another
+    server is another model, so a cassette or a resumed run refuses its answers.
+
+    `layout` is ``auto`` (default: the server's ``/models`` entry says who serves it, see
+    `layout_for`; asked once, at the first answer when the name was given), or
+    ``interleaved`` / ``placeholder`` as forced. The layout used is in every answer.
+
+    Failure bounds: `total_timeout_s` caps one logical request (every attempt and wait
+    together; a server that drips a byte at a time is cut off there), and
+    `max_response_bytes` caps a response body (refused from its Content-Length, or when
+    the stream passes it), so neither a hanging nor a flooding server holds a step.
     """
 
     def __init__(self, base_url: str, model: str | None = None, *,
                  api_key_env: str | None = None,
-                 seed: int = 0, max_tokens: int = 1024, layout: str = "placeholder",
+                 seed: int = 0, max_tokens: int = 1024, layout: str = "auto",
                  connect_timeout_s: float = 10.0, read_timeout_s: float = 120.0,
+                 total_timeout_s: float = 180.0, max_response_bytes: int = 8 * 1024 * 1024,
                  retries: int = 3, backoff_s: float = 0.5, max_backoff_s: float = 8.0,
                  max_retry_after_s: float = 30.0, max_inflight: int = 4) -> None:
         if max_inflight < 1:
@@ -166,9 +193,12 @@ class OpenAIModel:
             raise ModelSpecError(f"openai: max_tokens must be ≥ 1, not {max_tokens}")
         if layout not in LAYOUTS:
             raise ModelSpecError(f"openai: layout must be one of {', '.join(LAYOUTS)}, not {layout!r}")
-        if connect_timeout_s <= 0 or read_timeout_s <= 0:
+        if connect_timeout_s <= 0 or read_timeout_s <= 0 or total_timeout_s <= 0:
             raise ModelSpecError("openai: timeouts must be > 0 seconds")
+        if max_response_bytes < 1:
+            raise ModelSpecError(f"openai: max_response_bytes must be ≥ 1, not {max_response_bytes}")
         self.base_url = base_url.rstrip("/")
+        self._host = (urlsplit(self.base_url).netloc or self.base_url).lower()
         env = api_key_env or DEFAULT_API_KEY_ENV
         self._api_key = _key_from_env(env)   # no plain copy in this frame's locals
         if api_key_env and self._api_key is None:
@@ -177,6 +207,10 @@ class OpenAIModel:
         self._seed = int(seed)
         self._max_tokens = int(max_tokens)
         self._layout = layout
+        self._layout_used: str | None = None if layout == "auto" else layout
+        self._layout_lock = threading.Lock()
+        self._timeouts = (float(connect_timeout_s), float(read_timeout_s), float(total_timeout_s))
+        self._max_bytes = int(max_response_bytes)
         self.policy = RetryPolicy(retries=retries, backoff_s=backoff_s, max_backoff_s=max_backoff_s,
                                   max_retry_after_s=max_retry_after_s)
         self.max_inflight = max_inflight
@@ -191,7 +225,9 @@ class OpenAIModel:
         self._model: str = model or ""    # "" until the server has named it
         try:
             if not model:
-                self._model = self._ask_model_name()
+                self._model, owned_by = self._ask_model_name()
+                if self._layout_used is None:
+                    self._layout_used = layout_for(owned_by)
         except BaseException:
             self._client.close()
             raise
@@ -199,31 +235,42 @@ class OpenAIModel:
     # --- Model protocol ------------------------------------------------------
     @property
     def model_id(self) -> str:
-        return f"openai:{self._model}"
+        return f"openai:{self._model}@{self._host}"
 
     @property
     def decoding(self) -> dict[str, Any]:
         """Sampling parameters sent with every request. A non-default content layout is
-        listed too: it changes what the model sees, so it must change the request key."""
+        listed too (as asked: ``auto`` resolves per server, and the server is in the
+        model id): it changes what the model sees, so it must change the request key."""
         out: dict[str, Any] = {"temperature": 0, "seed": self._seed, "max_tokens": self._max_tokens}
         if self._layout != "placeholder":
             out["content_layout"] = self._layout
         return out
 
+    @property
+    def layout(self) -> str:
+        """The content layout requests are sent in (asks the server once under ``auto``)."""
+        if self._layout_used is None:
+            with self._layout_lock:
+                if self._layout_used is None:
+                    self._layout_used = self._server_layout()
+        return self._layout_used
+
     def answer(self, request: ModelRequest) -> ModelAnswer:
+        layout = self.layout
         body = {"model": self._model,
-                "messages": [{"role": "user", "content": _content(request.prompt, self._layout)}],
+                "messages": [{"role": "user", "content": _content(request.prompt, layout)}],
                 "temperature": 0, "seed": self._seed, "max_tokens": self._max_tokens}
         payload, latency, attempts, waits = self._call("POST", "/chat/completions", body, request.step_id)
         text, finish = self._answer_text(payload, request.step_id)
         if self._api_key is not None:     # an answer that echoes the key is logged without it
             text = self._api_key.redact(text)
         usage = payload.get("usage") if isinstance(payload.get("usage"), dict) else {}
-        extra: dict[str, Any] = {"attempts": attempts}
+        extra: dict[str, Any] = {"attempts": attempts, "layout": layout, "finish_reason": finish,
+                                 "served_model": _short_str(payload.get("model")),
+                                 "system_fingerprint": _short_str(payload.get("system_fingerprint"))}
         if waits:
             extra["retry_waits_s"] = waits
-        if finish is not None:
-            extra["finish_reason"] = finish
         return ModelAnswer(text=text, model_id=self.model_id, latency_s=latency,
                            prompt_tokens=_int_or_none(usage.get("prompt_tokens")),
                            completion_tokens=_int_or_none(usage.get("completion_tokens")),
@@ -260,55 +307,89 @@ class OpenAIModel:
             h["Authorization"] = f"Bearer {self._api_key.reveal()}"
         return h
 
-    def _ask_model_name(self) -> str:
+    def _model_list(self) -> list[dict[str, Any]]:
         payload, _, _, _ = self._call("GET", "/models", None, "model list")
         data = payload.get("data")
-        ids = [m.get("id") for m in data if isinstance(m, dict)] if isinstance(data, list) else []
-        ids = [i for i in ids if isinstance(i, str) and i]
-        if len(ids) == 1:
-            return ids[0]
-        if not ids:
+        return [m for m in data if isinstance(m, dict) and isinstance(m.get("id"), str) and m["id"]] \
+            if isinstance(data, list) else []
+
+    def _ask_model_name(self) -> tuple[str, str | None]:
+        models = self._model_list()
+        if len(models) == 1:
+            owned = models[0].get("owned_by")
+            return models[0]["id"], owned if isinstance(owned, str) else None
+        if not models:
             raise ModelSpecError(f"openai: {self.base_url}/models names no model; "
                                  f"give one as openai:{self.base_url}#<model>")
+        ids = [m["id"] for m in models]
         shown = ", ".join(ids[:10]) + (", …" if len(ids) > 10 else "")
         raise ModelSpecError(f"openai: {self.base_url} serves several models ({shown}); "
                              f"pick one as openai:{self.base_url}#<model>")
 
+    def _server_layout(self) -> str:
+        """`layout_for` the server's entry for our model; interleaved for a server with
+        no (usable) ``/models``. A server that cannot be reached raises: the step fails,
+        and the next one asks again, rather than fixing a layout from no answer."""
+        try:
+            models = self._model_list()
+        except _StatusError:
+            return "interleaved"
+        owned = next((m.get("owned_by") for m in models if m["id"] == self._model), None)
+        return layout_for(owned if isinstance(owned, str) else None)
+
     def _call(self, method: str, path: str, body: dict[str, Any] | None,
               what: str) -> tuple[dict[str, Any], float, int, list[float]]:
-        """One logical request with retries: (JSON payload, latency of the successful
-        attempt, attempts made, waits between them)."""
+        """One logical request with retries, all within `total_timeout_s`: (JSON payload,
+        latency of the successful attempt, attempts made, waits between them)."""
         if self._closed:
             raise ModelError(f"openai: model is closed ({what})")
         url = self.base_url + path
         waits: list[float] = []
         last = ""
         attempts = 1 + self.policy.retries
+        total = self._timeouts[2]
+        deadline = time.monotonic() + total
+        made = 0
         for attempt in range(attempts):
+            made = attempt + 1
             try:
-                payload, latency = self._attempt(method, url, body, what)
-                return payload, latency, attempt + 1, waits
+                payload, latency = self._attempt(method, url, body, what, deadline)
+                return payload, latency, made, waits
             except _Retryable as exc:
                 last = exc.message
                 if attempt + 1 < attempts:
                     wait = self.policy.wait_s(attempt, exc.retry_after)
+                    if time.monotonic() + wait >= deadline:
+                        break
                     waits.append(wait)
                     logger.info("openai: %s: attempt %d of %d failed (%s); retrying in %.2f s",
                                 what, attempt + 1, attempts, last, wait)
                     time.sleep(wait)
-        raise ModelError(f"openai: {what}: no answer from {self.base_url} after {attempts} "
-                         f"attempt{'s' if attempts != 1 else ''}; last: {last}")
+        within = f" within total_timeout_s={total:g}" if time.monotonic() >= deadline or made < attempts else ""
+        raise ModelError(f"openai: {what}: no answer from {self.base_url}{within} after {made} "
+                         f"attempt{'s' if made != 1 else ''}; last: {last}")
 
     def _attempt(self, method: str, url: str, body: dict[str, Any] | None,
-                 what: str) -> tuple[dict[str, Any], float]:
-        """One HTTP attempt. Raises `_Retryable` or `ModelError`, never an httpx error:
-        those carry the request (and its Authorization header), so only a scrubbed
-        message of ours leaves this function, with no exception chained."""
+                 what: str, deadline: float) -> tuple[dict[str, Any], float]:
+        """One HTTP attempt, streamed so that the deadline and the size cap hold while the
+        body arrives. Raises `_Retryable` or `ModelError`, never an httpx error: those
+        carry the request (and its Authorization header), so only a scrubbed message of
+        ours leaves this function, with no exception chained."""
+        connect_s, read_s, total_s = self._timeouts
+        left = deadline - time.monotonic()
+        if left <= 0:
+            raise _Retryable(f"total_timeout_s={total_s:g} passed")
+        timeout = httpx.Timeout(connect=min(connect_s, left), read=min(read_s, left),
+                                write=min(read_s, left), pool=left)
         failure: _Retryable | ModelError | None = None
+        text, status, headers, overflow, overdue = "", 0, httpx.Headers(), None, False
         with self._slots:
             t0 = time.perf_counter()
             try:
-                response = self._client.request(method, url, json=body, headers=self._headers())
+                with self._client.stream(method, url, json=body, headers=self._headers(),
+                                         timeout=timeout) as response:
+                    status, headers = response.status_code, response.headers
+                    text, overflow, overdue = self._read_body(response, deadline)
                 latency = time.perf_counter() - t0
             except httpx.TimeoutException as exc:
                 failure = _Retryable(f"{type(exc).__name__} ({self._scrub(str(exc)) or 'timed out'})")
@@ -318,20 +399,45 @@ class OpenAIModel:
                 failure = ModelError(f"openai: {what}: {type(exc).__name__} ({self._scrub(str(exc))})")
         if failure is not None:
             raise failure
-        status = response.status_code
+        if overflow is not None:
+            raise ModelError(f"openai: {what}: {self.base_url} sent a response of {overflow} bytes, over "
+                             f"max_response_bytes={self._max_bytes}; not read")
+        if overdue:
+            raise ModelError(f"openai: {what}: {self.base_url} did not finish its response within "
+                             f"total_timeout_s={total_s:g} ({len(text)} characters received)")
         if status in RETRY_STATUSES:
-            raise _Retryable(f"HTTP {status} ({self._scrub(response.text)})",
-                             _parse_retry_after(response.headers.get("retry-after")))
+            raise _Retryable(f"HTTP {status} ({self._scrub(text)})",
+                             _parse_retry_after(headers.get("retry-after")))
         if status >= 400:
-            raise ModelError(f"openai: {what}: HTTP {status} from {self.base_url}: {self._scrub(response.text)}")
+            raise _StatusError(f"openai: {what}: HTTP {status} from {self.base_url}: {self._scrub(text)}")
         try:
-            payload = response.json()
-        except (json.JSONDecodeError, UnicodeDecodeError):
+            payload = json.loads(text)
+        except json.JSONDecodeError:
             payload = None
         if not isinstance(payload, dict):
             raise ModelError(f"openai: {what}: {self.base_url} answered HTTP {status} with "
-                             f"non-JSON-object body: {self._scrub(response.text)}")
+                             f"non-JSON-object body: {self._scrub(text)}")
         return payload, latency
+
+    def _read_body(self, response: httpx.Response, deadline: float) -> tuple[str, str | None, bool]:
+        """(the body as text with the API key blanked out, why it was cut: over the size
+        cap, past the deadline). The raw bytes live only in this frame, which has returned
+        before any error is raised, so no traceback's locals can show a key a server echoed."""
+        length = response.headers.get("content-length", "")
+        if length.isdigit() and int(length) > self._max_bytes:
+            return "", length, False
+        data = bytearray()
+        overflow, overdue = None, False
+        for chunk in response.iter_bytes():
+            data += chunk
+            if len(data) > self._max_bytes:
+                overflow = f"more than {self._max_bytes}"
+                break
+            if time.monotonic() > deadline:
+                overdue = True
+                break
+        text = bytes(data).decode("utf-8", "replace")
+        return (self._api_key.redact(text) if self._api_key is not None else text), overflow, overdue
 
     def _answer_text(self, payload: dict[str, Any], step_id: str) -> tuple[str, str | None]:
         choices = payload.get("choices")
@@ -348,6 +454,11 @@ class OpenAIModel:
             raise ModelError(f"openai: step {step_id}: response message content is not text")
         finish = choices[0].get("finish_reason")
         return content, finish if isinstance(finish, str) else None
+
+
+def _short_str(value: Any) -> str | None:
+    """A server-reported name as kept in a record: text, bounded."""
+    return value[:200] if isinstance(value, str) and value else None
 
 
 def _int_or_none(value: Any) -> int | None:

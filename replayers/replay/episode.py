@@ -19,6 +19,7 @@ from owmm_logs.episode import Step
 from owmm_logs.errors import LogError
 from owmm_logs.reader import EpisodeReader
 from owmm_logs.vlm.base import Model
+from replayers.replay.breaker import tripped
 from replayers.replay.layer import write_layer
 from replayers.replay.rundir import JsonlAppender, RunDir, latest_by_step, read_jsonl
 from replayers.replay.step import OK, EpisodeContext, log_name, logged_history, replay_step
@@ -49,10 +50,11 @@ class EpisodeOutcome:
     steps: int               # steps that have a record now
     replayed: int            # steps asked in this pass
     failure: str | None = None   # why the log could not be read (to its end)
+    stopped: str | None = None   # why the circuit breaker ended the run here
 
     def to_json(self) -> dict[str, Any]:
         return {"key": self.key, "log": self.log, "episode_id": self.episode_id, "steps": self.steps,
-                "replayed": self.replayed, "failure": self.failure}
+                "replayed": self.replayed, "failure": self.failure, "stopped": self.stopped}
 
 
 def _open(job: EpisodeJob) -> Any:
@@ -103,6 +105,8 @@ def run_episode(job: EpisodeJob, model: Model, progress: Progress | None = None)
         try:
             ctx = EpisodeContext.of(job.log, episode, reader.scene_frames)
             for step, history in steps_with_history(reader):
+                if tripped(model) is not None:     # the model is down: ask nothing more
+                    break
                 if step.index in done:
                     tick(1)
                 else:
@@ -128,4 +132,4 @@ def run_episode(job: EpisodeJob, model: Model, progress: Progress | None = None)
             pool.shutdown(wait=True)
     records = latest_by_step(read_jsonl(part))
     write_layer(run.layer(job.key), episode, log_name(job.log), model.model_id, records)
-    return EpisodeOutcome(job.key, job.log, episode_id, len(records), replayed, failure)
+    return EpisodeOutcome(job.key, job.log, episode_id, len(records), replayed, failure, tripped(model))

@@ -42,6 +42,14 @@ def render_report(summary: Mapping[str, Any], regression: Mapping[str, Any] | No
     out += [f"{c['episodes']} episode(s) from {c['logs']} log(s), {c['steps']} step(s): {c['scored']} scored "
             f"against ground truth, {c['errors']} error(s), {c['drifted']} with drifted input, "
             f"{c['skipped_logs']} log(s) skipped.", ""]
+    if summary.get("layouts"):
+        out += [f"Prompt content layout: {', '.join(f'`{x}`' for x in summary['layouts'])}"
+                + (f"; answers ended: {', '.join(f'{k} {v}' for k, v in summary['finish_reasons'].items())}"
+                   if summary.get("finish_reasons") else "")
+                + (f"; server model: {', '.join(summary['served_models'])}" if summary.get("served_models") else "")
+                + ".", ""]
+    if summary.get("stopped"):
+        out += [f"**Stopped early**: {summary['stopped']}.", ""]
     out += ["## Single-step evaluation (as the paper's Table 1)", ""]
     rows = [_table1_row(summary["model"], summary)]
     if baseline_summary is not None:

@@ -43,6 +43,8 @@ from owmm_logs.files import folder_lock, folder_locked
 from owmm_logs.procs import die_with_parent
 from owmm_logs.vlm import Model, load_model
 from owmm_logs.vlm.spec import parse_spec
+from replayers.replay.breaker import DEFAULT_LIMIT, CircuitBreaker
+from replayers.replay.failures import error_problems, failure_facts
 from replayers.replay.episode import EpisodeJob, EpisodeOutcome, Progress, run_episode
 from replayers.replay.inputs import LogEntry, ReplayInputError, Skipped, discover_logs, probe_logs
 from replayers.replay.regress import DEFAULT_BOX_THRESHOLD, compare_runs, load_baseline
@@ -71,6 +73,8 @@ class ReplayOptions:
     box_threshold: float = DEFAULT_BOX_THRESHOLD
     progress: bool = True
     dataset: Path | None = None      # replay an exported SFT dataset's samples instead of logs
+    max_consecutive_errors: int = DEFAULT_LIMIT   # the circuit breaker (0: never stop)
+    allow_errors: bool = False       # errored steps do not fail the run (exit 0)
 
 
 @dataclass(frozen=True)
@@ -87,13 +91,19 @@ class ReplayResult:
 # Each takes the jobs, the progress callback and `live`, the progress display to
 # enter once its workers exist: forking while the display's thread runs could leave a
 # child holding a lock that thread had.
-def _serial(jobs: Sequence[EpisodeJob], spec: str, options: Mapping[str, Any], progress: Progress,
+def _serial(jobs: Sequence[EpisodeJob], spec: str, options: Mapping[str, Any], limit: int, progress: Progress,
             live: ContextManager[Any], model: Model | None = None) -> list[EpisodeOutcome]:
     own = model is None
     model = model if model is not None else load_model(spec, **options)
+    guarded = CircuitBreaker(model, limit)
     try:
         with live:
-            return [run_episode(job, model, progress) for job in jobs]
+            outcomes = []
+            for job in jobs:
+                outcomes.append(run_episode(job, guarded, progress))
+                if guarded.tripped is not None:
+                    break
+            return outcomes
     finally:
         if own:
             model.close()
@@ -102,12 +112,12 @@ def _serial(jobs: Sequence[EpisodeJob], spec: str, options: Mapping[str, Any], p
 _WORKER: dict[str, Any] = {}
 
 
-def _init_worker(spec: str, options: dict[str, Any], progress_queue: Any, parent_pid: int) -> None:
+def _init_worker(spec: str, options: dict[str, Any], limit: int, progress_queue: Any, parent_pid: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)     # Ctrl-C is the parent's to handle
     die_with_parent(parent_pid)                      # a killed parent leaves no worker writing parts/
     _WORKER["queue"] = progress_queue
     try:
-        _WORKER["model"] = load_model(spec, **options)
+        _WORKER["model"] = CircuitBreaker(load_model(spec, **options), limit)
     except Exception as exc:  # noqa: BLE001 - reported by the first task, not as a broken pool
         _WORKER["error"] = f"a worker cannot load the model: {exc}"
 
@@ -152,20 +162,28 @@ def _drain(q: Any, progress: Progress, timeout: float | None) -> None:
         pass
 
 
-def _pool(jobs: Sequence[EpisodeJob], spec: str, options: Mapping[str, Any], workers: int,
+def _stopped(f: Any) -> bool:
+    """A finished pool future whose episode the circuit breaker ended."""
+    return f.done() and not f.cancelled() and f.exception() is None and f.result().stopped is not None
+
+
+def _pool(jobs: Sequence[EpisodeJob], spec: str, options: Mapping[str, Any], limit: int, workers: int,
           progress: Progress, live: ContextManager[Any]) -> list[EpisodeOutcome]:
     ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
     q = ctx.Queue()
     pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
-                               initargs=(spec, dict(options), q, os.getpid()))
+                               initargs=(spec, dict(options), limit, q, os.getpid()))
     try:
         # Longest episodes first: the pool ends on short ones and balances better.
         futures = [pool.submit(_pool_task, job) for job in sorted(jobs, key=lambda j: (-j.steps, j.key))]
         with live:
             while not all(f.done() for f in futures):
                 _drain(q, progress, 0.02)
+                if any(_stopped(f) for f in futures):    # the model is down: start no more episodes
+                    for f in futures:
+                        f.cancel()
             _drain(q, progress, None)
-            return [f.result() for f in futures]
+            return [f.result() for f in futures if not f.cancelled()]
     except BrokenProcessPool:
         raise ReplayError("a worker process died (killed, or out of memory?); finished steps are kept: "
                           "rerun with --resume") from None
@@ -177,14 +195,14 @@ def _pool(jobs: Sequence[EpisodeJob], spec: str, options: Mapping[str, Any], wor
         pool.shutdown(wait=True, cancel_futures=True)
 
 
-def _ray_task(job: EpisodeJob, spec: str, options: dict[str, Any]) -> EpisodeOutcome:
+def _ray_task(job: EpisodeJob, spec: str, options: dict[str, Any], limit: int) -> EpisodeOutcome:
     model = _WORKER.get(spec)
     if model is None:
-        model = _WORKER[spec] = load_model(spec, **options)
+        model = _WORKER[spec] = CircuitBreaker(load_model(spec, **options), limit)
     return run_episode(job, model)
 
 
-def _ray(jobs: Sequence[EpisodeJob], spec: str, options: Mapping[str, Any], workers: int, address: str,
+def _ray(jobs: Sequence[EpisodeJob], spec: str, options: Mapping[str, Any], limit: int, workers: int, address: str,
          progress: Progress, live: ContextManager[Any]) -> list[EpisodeOutcome]:
     try:
         import ray
@@ -207,12 +225,14 @@ def _ray(jobs: Sequence[EpisodeJob], spec: str, options: Mapping[str, Any], work
             while todo or running:
                 while todo and len(running) < workers:
                     job = todo.pop(0)
-                    running[task.remote(job, spec, dict(options))] = job
+                    running[task.remote(job, spec, dict(options), limit)] = job
                 ready, _ = ray.wait(list(running), num_returns=1)
                 for ref in ready:
                     job = running.pop(ref)
                     outcomes.append(ray.get(ref))
                     progress(job.steps)
+                    if outcomes[-1].stopped is not None:   # the model is down: start no more episodes
+                        todo.clear()
         return outcomes
     finally:
         if started:
@@ -336,12 +356,13 @@ def replay(inputs: Sequence[str | Path], options: ReplayOptions) -> ReplayResult
         live, tick = _progress_bar(sum(e.steps for e in entries), o.progress)
         execute: Callable[[Progress, ContextManager[Any]], list[EpisodeOutcome]]
         if o.ray_address is None and workers == 1:
-            execute = partial(_serial, jobs, o.model, model_options, model=model)
+            execute = partial(_serial, jobs, o.model, model_options, o.max_consecutive_errors, model=model)
         else:                                   # the workers load their own copies
             model.close()
             model = None
-            execute = (partial(_ray, jobs, o.model, model_options, workers, o.ray_address or "local")
-                       if o.ray_address is not None else partial(_pool, jobs, o.model, model_options, workers))
+            limit = o.max_consecutive_errors
+            execute = (partial(_ray, jobs, o.model, model_options, limit, workers, o.ray_address or "local")
+                       if o.ray_address is not None else partial(_pool, jobs, o.model, model_options, limit, workers))
         outcomes = execute(tick, live)
         return _finish(run, entries, skipped, outcomes, model_id, decoding, baseline, o)
     finally:
@@ -364,6 +385,7 @@ def _finish(run: RunDir, entries: Sequence[LogEntry], skipped: list[Skipped], ou
     all_skipped = [s.to_json() for s in [*skipped, *failures]]
     summary = summarize(records, model_id=model_id, decoding=decoding, logs=len(entries) + len(skipped),
                         episodes=[e.episode_id for e in entries], skipped=all_skipped)
+    summary.update(failure_facts(records, outcomes))
     write_json(run.summary, summary)
     regression = None
     if baseline is not None:
@@ -382,10 +404,6 @@ def _finish(run: RunDir, entries: Sequence[LogEntry], skipped: list[Skipped], ou
         problems.append(f"--strict: {summary['counts']['drifted']} step(s) with drifted input were not replayed")
     if o.strict and failures:
         problems.append(f"--strict: {failures[0].log}: {failures[0].reason}")
-    counts = summary["counts"]
-    if counts["steps"] and counts["errors"] == counts["steps"]:
-        first = next((r.get("error") for r in records if r.get("error")), None)
-        problems.append(f"every step failed ({counts['steps']} of {counts['steps']})"
-                        + (f"; the first: {first}" if first else ""))
+    problems += error_problems(summary, records, sum(e.steps for e in entries), o.allow_errors)
     code = 2 if o.strict and failures else 1 if problems else 0
     return ReplayResult(run.root, summary, regression, outcomes, code, problems)

@@ -34,6 +34,7 @@ from owmm_logs.metrics import center_distance, score_step
 from owmm_logs.vlm.base import Model, ModelRequest
 
 RECORD_SCHEMA = "owmm.replay_record/1"
+ANSWER_META = ("finish_reason", "attempts", "layout", "served_model", "system_fingerprint")
 OK = "ok"
 ERROR = "error"
 
@@ -273,7 +274,9 @@ def replay_step(ctx: EpisodeContext, step: Step, history: str, model: Model,
     if "attempts" in answer.extra:
         timing["attempts"] = answer.extra["attempts"]
     rec["answer"] = {"text": answer.text, "model": answer.model_id,
-                     "prompt_tokens": answer.prompt_tokens, "completion_tokens": answer.completion_tokens}
+                     "prompt_tokens": answer.prompt_tokens, "completion_tokens": answer.completion_tokens,
+                     # how the answer ended ("length": cut at max_tokens), what it took, who gave it
+                     **{k: answer.extra.get(k) for k in ANSWER_META}}
     action = parse_action(answer.text, num_frames=len(ctx.scene_images))
     try:
         target = _target(action, step)
