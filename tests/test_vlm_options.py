@@ -86,3 +86,8 @@ def test_record_passes_its_options_to_the_policy_model(tmp_path: Path) -> None:
     kinds = [p["type"] for p in body["messages"][0]["content"]]
     assert kinds.count("image_url") == 9 and kinds[1] == "image_url"     # interleaved: Image-1 right after its label
     assert (tmp_path / "rec" / "episodic.json").is_file()
+    from owmm_logs.reader import EpisodeReader
+    with EpisodeReader(next((tmp_path / "rec").glob("*.mcap"))) as log:
+        request = log.step(0).request
+    assert request["layout"] == "interleaved" and request["finish_reason"] == "stop"   # what was sent, logged
+    assert request["decoding"]["max_tokens"] == 77

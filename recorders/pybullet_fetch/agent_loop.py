@@ -233,6 +233,9 @@ class _Episode:
         try:
             answer = self.model.answer(ModelRequest(prompt, f"{self.eid}:{k}", gt))
             text, latency = answer.text, answer.latency_s
+            # how the prompt was laid out for the server, and how its answer ended ("length": cut)
+            request.update({k2: answer.extra[k2] for k2 in ("layout", "finish_reason")
+                            if answer.extra.get(k2) is not None})
         except ModelError as e:
             text, error = "", str(e)
             self.last_error = error[:200]
