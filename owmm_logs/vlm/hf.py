@@ -11,8 +11,10 @@ the exact logged bytes. Decoding is greedy (``do_sample=False``) so a replay is
 repeatable.
 
 The processor is loaded with ``AutoProcessor``; if that fails (typically a processor
-that also wants a video processor, which needs torchvision), it is rebuilt from its
-image processor and tokenizer alone — the agent never sends video.
+that also wants a video processor, which needs torchvision: InternVL — the paper's
+family, through transformers' native InternVL classes — and Qwen2.5-VL), it is rebuilt
+from its image processor and tokenizer alone, as a subclass of its own class that has
+no video part (`without_video`) — the agent never sends video.
 """
 
 from __future__ import annotations
@@ -40,6 +42,31 @@ def _require(module: str) -> Any:
                              f"(cannot import {module}: {exc})") from None
 
 
+def without_video(cls: type) -> type:
+    """`cls` (a transformers processor class) with no video processor among its parts.
+
+    Without torchvision, transformers cannot even check a video processor argument — a
+    ``None`` one included — so a processor class that lists one (InternVL, Qwen2.5-VL)
+    cannot be built. The subclass's ``__init__`` does not name it, so the processor's
+    parts are the image processor and the tokenizer alone; the agent never sends video."""
+    import inspect
+    if "video_processor" not in inspect.signature(cls.__init__).parameters:
+        return cls
+
+    def __init__(self: Any, image_processor: Any = None, tokenizer: Any = None, chat_template: Any = None,
+                 **kwargs: Any) -> None:
+        cls.__init__(self, image_processor=image_processor, tokenizer=tokenizer, video_processor=None,
+                     chat_template=chat_template, **kwargs)
+
+    # Its signature is the class's own less the video part: transformers reads a processor's
+    # parts and its saved settings (e.g. InternVL's image_seq_length) from that signature.
+    own = inspect.signature(cls.__init__)
+    __init__.__signature__ = own.replace(  # type: ignore[attr-defined]
+        parameters=[p for n, p in own.parameters.items() if n != "video_processor"])
+    return type(cls.__name__, (cls,), {"__init__": __init__, "__module__": cls.__module__,
+                                       "__doc__": cls.__doc__})
+
+
 def _processor_from_pieces(path: str) -> Any:
     """Build the checkpoint's processor class from its image processor and tokenizer
     only (no video processor), for environments without torchvision."""
@@ -60,10 +87,10 @@ def _processor_from_pieces(path: str) -> Any:
     import inspect
     accepted = set(inspect.signature(cls.__init__).parameters)
     kwargs = {k: v for k, v in config.items()
-              if k in accepted and not isinstance(v, dict) and k not in ("processor_class",)}
-    if "video_processor" in accepted:
-        kwargs["video_processor"] = None
-    return cls(image_processor=image_processor, tokenizer=tokenizer, chat_template=chat_template, **kwargs)
+              if k in accepted and not isinstance(v, dict)
+              and k not in ("processor_class", "chat_template", "image_processor", "tokenizer", "video_processor")}
+    return without_video(cls)(image_processor=image_processor, tokenizer=tokenizer, chat_template=chat_template,
+                              **kwargs)
 
 
 def _load_processor(path: str) -> Any:
