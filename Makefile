@@ -16,11 +16,12 @@ $(BASE): $(BIN)/python pyproject.toml
 	$(BIN)/pip install -q -e .
 	touch $(BASE)
 
-# Tests also cover the `hf` backend: torch first, pinned to the CPU build, so that the
+# Tests also cover the `hf` backend and run a real `transformers serve` (extra `serving`):
+# torch first, pinned to the CPU build, so that the
 # extra resolves to it instead of pulling a multi-GB CUDA build.
 $(TESTENV): $(BASE)
 	$(BIN)/pip install -q "torch==2.13.0" || echo "torch==2.13.0 unavailable: the hf tests will skip"
-	$(BIN)/pip install -q -e ".[dev,hf,ray]"
+	$(BIN)/pip install -q -e ".[dev,hf,ray,serving]"
 	touch $(TESTENV)
 
 demo: $(BASE)
