@@ -19,6 +19,7 @@ import json
 import socket
 import threading
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
@@ -63,7 +64,8 @@ def free_port() -> int:
 class ChatServer:
     def __init__(self, script: list[Reply] | None = None, *, default: Reply | None = None,
                  models: tuple[str, ...] = ("owmm-vlm",), expect_key: str | None = None,
-                 port: int = 0, owned_by: str | None = None) -> None:
+                 port: int = 0, owned_by: str | None = None,
+                 respond: "Callable[[dict[str, Any]], Reply] | None" = None) -> None:
         self.script: deque[Reply] = deque(script or [])
         self.default = default or Reply()
         self.models = models
@@ -76,6 +78,7 @@ class ChatServer:
         self.max_in_flight = 0
         self._lock = threading.Lock()
         self._stop = threading.Event()
+        self.respond = respond              # a reply computed from the request (a fake of a model)
         self.owned_by = owned_by            # what /v1/models says serves the models (None: not said)
         # port: 0 for any free one; a fixed one to stand in for the same server again
         # (the model id names the server, so a resumed run must find it where it was)
@@ -227,7 +230,7 @@ class ChatServer:
                 if problems:
                     self._send(400, {"error": {"message": "; ".join(problems)}})
                     return
-                reply = server._next()
+                reply = server.respond(body) if server.respond is not None else server._next()
                 if reply.sleep:
                     server._stop.wait(reply.sleep)
                 headers = dict(reply.headers)

@@ -8,6 +8,7 @@
     load_model("cassette:cas/run1")                                   # replay only
     load_model("cassette:cas/run1?mode=record-new&model=openai:http://127.0.0.1:23333/v1")
     load_model("cassette:cas/run1", mode="record-new", model="openai:http://…")   # same
+    load_model("modular:planner=openai:http://…#gpt-4o,grounder=robopoint:openai:http://…#robopoint")
 
 Keyword options by kind (anything else is a `ModelSpecError`):
 
@@ -73,11 +74,27 @@ def load_model(spec: str, **options: Any) -> Model:
         from owmm_logs.vlm.openai_compat import OpenAIModel
         model = options.pop("model", None) or parsed.model
         return OpenAIModel(parsed.target, model, **options)
+    if parsed.kind == "modular":
+        return _load_modular(parsed, options)
     if parsed.kind == "hf":
         options = check_options("hf", options)
         from owmm_logs.vlm.hf import HFModel
         return HFModel(parsed.target, **options)
     return _load_cassette(parsed, options)
+
+
+def _load_modular(parsed: ModelSpec, options: dict[str, Any]) -> Model:
+    """A planner and a grounder; options go to neither (give them in each inner spec's
+    own run, or record each into a cassette)."""
+    check_options("modular", options)
+    from owmm_logs.vlm.modular import ModularModel
+    planner = load_model(parsed.options["planner"])
+    try:
+        grounder = load_model(parsed.options["grounder_model"])
+    except BaseException:
+        planner.close()
+        raise
+    return ModularModel(planner, parsed.options["grounder"], grounder)
 
 
 def _load_cassette(parsed: ModelSpec, options: dict[str, Any]) -> Model:

@@ -134,7 +134,7 @@ HF_OPTIONS: tuple[Option, ...] = (
 )
 
 BY_KIND: Mapping[str, tuple[Option, ...]] = {"oracle": (), "baseline": (), "openai": OPENAI_OPTIONS,
-                                             "hf": HF_OPTIONS}
+                                             "hf": HF_OPTIONS, "modular": ()}
 
 
 def _table(kind: str) -> dict[str, Option]:

@@ -7,6 +7,11 @@ Grammar::
     openai:<base-url>[#<model>]        base-url includes the API root, e.g. http://127.0.0.1:23333/v1
     hf:<path>                          a local transformers checkpoint directory
     cassette:<dir>[?<key>=<value>[&<key>=<value>...]]
+    modular:planner=<spec>,grounder=robopoint:<spec>|pivot:<spec>
+
+A modular spec is the paper's modular baseline: a planner model and an affordance
+grounder (RoboPoint or PIVOT) behind it. ``grounder=`` comes last and runs verbatim to
+the end, e.g. ``modular:planner=openai:https://api.openai.com/v1#gpt-4o,grounder=pivot:openai:https://api.openai.com/v1#gpt-4o``.
 
 Cassette options are ``mode`` (``replay`` | ``record-new`` | ``record-all``) and
 ``model`` (the inner model's spec, for recording). ``model=`` must come last: its
@@ -27,13 +32,14 @@ from urllib.parse import urlsplit
 
 from owmm_logs.errors import ModelSpecError
 
-Kind = Literal["oracle", "baseline", "openai", "hf", "cassette"]
+Kind = Literal["oracle", "baseline", "openai", "hf", "cassette", "modular"]
 
 CASSETTE_MODES = ("replay", "record-new", "record-all")
 CASSETTE_OPTIONS = ("mode", "model")
 
 SPEC_FORMS = ("oracle, baseline:center, baseline:random[?seed=N], openai:<base-url>[#<model>], hf:<path>, "
-              "cassette:<dir>[?mode=…&model=<spec>]")
+              "cassette:<dir>[?mode=…&model=<spec>], modular:planner=<spec>,grounder=robopoint:<spec>|pivot:<spec>")
+GROUNDER_KINDS = ("robopoint", "pivot")
 
 
 @dataclass(frozen=True)
@@ -87,6 +93,8 @@ def parse_spec(spec: str) -> ModelSpec:
         return ModelSpec("hf", target=rest.strip())
     if kind == "cassette":
         return _parse_cassette(spec, rest)
+    if kind == "modular":
+        return _parse_modular(spec, rest)
     raise _fail(spec, f"unknown kind {head!r}; expected one of {SPEC_FORMS}")
 
 
@@ -163,3 +171,20 @@ def _parse_cassette(spec: str, rest: str) -> ModelSpec:
     if "mode" in options and options["mode"] not in CASSETTE_MODES:
         raise _fail(spec, f"cassette mode {options['mode']!r} is not one of {', '.join(CASSETTE_MODES)}")
     return ModelSpec("cassette", target=directory, options=MappingProxyType(options))
+
+
+def _parse_modular(spec: str, rest: str) -> ModelSpec:
+    body = rest.strip()
+    if not body.startswith("planner="):
+        raise _fail(spec, "modular needs planner=<spec>,grounder=robopoint:<spec>|pivot:<spec>")
+    planner, sep, grounder = body[len("planner="):].partition(",grounder=")
+    if not sep or not planner.strip() or not grounder.strip():
+        raise _fail(spec, "modular needs planner=<spec>,grounder=robopoint:<spec>|pivot:<spec>")
+    gkind, gsep, gspec = grounder.partition(":")
+    if gkind not in GROUNDER_KINDS or not gsep or not gspec.strip():
+        raise _fail(spec, f"the grounder must be robopoint:<spec> or pivot:<spec>, not {grounder[:40]!r}")
+    for inner in (planner, gspec):
+        if parse_spec(inner).kind == "modular":
+            raise _fail(spec, "a modular model cannot hold another modular model")
+    return ModelSpec("modular", target="", options=MappingProxyType(
+        {"planner": planner.strip(), "grounder": gkind, "grounder_model": gspec.strip()}))
