@@ -27,7 +27,8 @@ def replay_cmd(
                                             "exit 1 on regression."),
     workers: int = typer.Option(1, "--workers", "-j", help="Worker processes, each streaming its own logs."),
     ray: Optional[str] = typer.Option(None, "--ray", metavar="ADDRESS", help="Run on a Ray cluster "
-                                      "(ADDRESS, or 'local' to start one here), --workers tasks at a time; "
+                                      "(ADDRESS, or 'local' to start one here), --workers tasks at a time (a served "
+                                      "model's tasks reserve no CPU, so more than one per core); "
                                       "needs owmm-logs\\[ray] and the logs and RUN_DIR at the same paths on "
                                       "every node."),
     max_inflight: Optional[int] = typer.Option(None, "--max-inflight", help="Most model requests in flight "

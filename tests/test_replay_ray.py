@@ -24,3 +24,24 @@ def test_ray_results_are_identical_to_a_local_run(tmp_path: Path) -> None:
         assert (tmp_path / "ray" / name).read_bytes() == (tmp_path / "local" / name).read_bytes(), name
     for layer in sorted((tmp_path / "local" / "replay").iterdir()):
         assert (tmp_path / "ray" / "replay" / layer.name).read_bytes() == layer.read_bytes()
+
+
+def test_ray_tasks_of_a_served_model_reserve_no_cpu(tmp_path: Path) -> None:
+    import os
+
+    from owmm_logs.agent.parse import format_answer
+    from tests.chat_server import ChatServer, Reply
+
+    cpus = os.cpu_count() or 1
+    wide = cpus + 2                       # more tasks at once than the local cluster has cores
+    logs = tmp_path / "logs"
+    make_logs(logs, n=wide, steps=3, size=48)
+    answer = format_answer("search_scene_frame", frame=1)
+    with ChatServer(default=Reply(answer, sleep=0.4)) as srv:
+        res = run_owmm("replay", str(logs), "--model", f"openai:{srv.url}#owmm-vlm", "-o", str(tmp_path / "ray"),
+                       "--ray", "local", "--workers", str(wide), "--max-inflight", str(wide),
+                       "--model-option", "layout=interleaved", "--no-progress", timeout=300)
+        assert res.returncode == 0, res.stderr
+        assert srv.chat_count == 3 * wide and srv.errors == []
+        # a task reserving a CPU would cap this at the core count
+        assert cpus < srv.max_in_flight <= wide

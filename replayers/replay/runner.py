@@ -217,7 +217,10 @@ def _ray(jobs: Sequence[EpisodeJob], spec: str, options: Mapping[str, Any], limi
             raise ReplayError(f"--ray {address}: cannot connect ({' '.join(str(exc).split())[:200]})") from None
         started = True
     try:
-        task = ray.remote(_ray_task)
+        # A task that only waits on a server reserves no CPU: otherwise Ray runs at most one
+        # per core, however many requests the server could take (--workers / --max-inflight
+        # bound them instead).
+        task = ray.remote(num_cpus=0)(_ray_task) if io_bound(spec) else ray.remote(_ray_task)
         todo = sorted(jobs, key=lambda j: (-j.steps, j.key))
         running: dict[Any, EpisodeJob] = {}
         outcomes: list[EpisodeOutcome] = []
@@ -256,6 +259,24 @@ def _check_run_dir(run: RunDir, model_id: str, decoding: Mapping[str, Any], resu
     if prior.get("model") != model_id or prior.get("decoding") != dict(decoding):
         raise ReplayError(f"{run.root}: was run with model {prior.get('model')} "
                           f"{prior.get('decoding')}, not {model_id} {dict(decoding)}; --resume needs the same model")
+
+
+def _kinds(spec: str) -> list[str]:
+    """The backend kinds a spec runs (a recording cassette's inner model, a modular
+    model's planner and grounder)."""
+    parsed = parse_spec(spec)
+    if parsed.kind == "cassette":
+        inner = parsed.options.get("model")
+        return _kinds(inner) if inner is not None and parsed.options.get("mode", "replay") != "replay" else ["cassette"]
+    if parsed.kind == "modular":
+        return _kinds(parsed.options["planner"]) + _kinds(parsed.options["grounder_model"])
+    return [parsed.kind]
+
+
+def io_bound(spec: str) -> bool:
+    """Whether a worker of this model mostly waits on a server (and computes nothing heavy)."""
+    kinds = _kinds(spec)
+    return "openai" in kinds and "hf" not in kinds
 
 
 def _inner_kind(spec: str) -> str:
