@@ -167,3 +167,42 @@ def test_killed_writer_leaves_the_old_answer(tmp_path: Path) -> None:
     assert json.loads(target.read_text()) == {"text": "old"}
     leftovers = [p.name for p in tmp_path.iterdir() if p.name != "a.json"]
     assert all(n.startswith(".a.json.") and n.endswith(".tmp") for n in leftovers)
+
+
+def test_record_new_without_a_model_name_needs_no_server_for_recorded_answers(tmp_path: Path) -> None:
+    reqs = requests(2)
+    with ChatServer([Reply(text="a0"), Reply(text="a1")], owned_by="vllm") as srv:
+        spec = f"cassette:{tmp_path}?mode=record-new&model=openai:{srv.url}"      # no #MODEL: asks /models
+        rec = load_model(spec, **FAST)
+        assert [rec.answer(r).text for r in reqs] == ["a0", "a1"]
+        rec.close()
+        port = srv.port
+    # the server is gone: every answer is recorded, so record-new needs none of it
+    again = load_model(spec, **FAST, retries=0)
+    assert [again.answer(r).text for r in reqs] == ["a0", "a1"]
+    assert again.model_id == f"openai:owmm-vlm@127.0.0.1:{port}"
+    # a miss does ask, and says the server is down
+    with pytest.raises(ModelError, match="no answer from"):
+        again.answer(requests(3)[2])
+    # another server (the same served name) is another model: its answers are refused
+    with ChatServer(models=("owmm-vlm",)) as other:
+        with pytest.raises(ModelSpecError, match="holds answers of"):
+            load_model(f"cassette:{tmp_path}?mode=record-new&model=openai:{other.url}", **FAST)
+
+
+def test_a_different_served_model_behind_the_same_name_is_refused(tmp_path: Path) -> None:
+    reqs = requests(2)
+    with ChatServer([Reply(text="a0")]) as srv:
+        load_model(f"cassette:{tmp_path}?mode=record-new&model=openai:{srv.url}#owmm-vlm",
+                   **FAST).answer(reqs[0])
+        port = srv.port
+    manifest = json.loads((tmp_path / MANIFEST).read_text())
+    assert manifest["served_model"] == "owmm-vlm"
+    # the same address and name, but the server now reports another checkpoint
+    manifest["served_model"] = "owmm-vlm-old-checkpoint"
+    (tmp_path / MANIFEST).write_text(json.dumps(manifest))
+    with ChatServer(port=port) as srv:
+        model = load_model(f"cassette:{tmp_path}?mode=record-new&model=openai:{srv.url}#owmm-vlm", **FAST)
+        with pytest.raises(ModelError, match="the server reports model 'owmm-vlm'"):
+            model.answer(reqs[1])
+    assert len(answer_files(tmp_path)) == 1

@@ -97,6 +97,26 @@ def _load_modular(parsed: ModelSpec, options: dict[str, Any]) -> Model:
     return ModularModel(planner, parsed.options["grounder"], grounder)
 
 
+def _recorded_served_name(directory: str, inner_spec: str) -> str | None:
+    """The served name a cassette recorded from the server an ``openai:URL`` spec (no
+    ``#MODEL``) names, read from its manifest: so that record-new asks that server
+    nothing until an answer is missing — every recorded answer replays with it down.
+    None when the spec names its model, or the cassette holds another server's answers
+    (then the server is asked, and the manifest check says what differs)."""
+    from urllib.parse import urlsplit
+
+    from owmm_logs.vlm.cassette import read_manifest
+    inner = parse_spec(inner_spec)
+    if inner.kind != "openai" or inner.model is not None:
+        return None
+    manifest = read_manifest(directory)
+    model = manifest.get("model") if manifest is not None else None
+    if not isinstance(model, str) or not model.startswith("openai:"):
+        return None
+    name, at, host = model[len("openai:"):].rpartition("@")
+    return name if at and name and host == urlsplit(inner.target).netloc.lower() else None
+
+
 def _load_cassette(parsed: ModelSpec, options: dict[str, Any]) -> Model:
     from owmm_logs.vlm.cassette import CassetteModel
     mode = parsed.options.get("mode")
@@ -126,6 +146,10 @@ def _load_cassette(parsed: ModelSpec, options: dict[str, Any]) -> Model:
         assert text is not None
         if parse_spec(text).kind == "cassette":
             raise ModelSpecError("cassette: a cassette cannot wrap another cassette")
+        if mode == "record-new" and "model" not in options:
+            recorded = _recorded_served_name(parsed.target, text)
+            if recorded is not None:
+                options = {**options, "model": recorded}
         inner = load_model(text, **options)
     else:
         if options:

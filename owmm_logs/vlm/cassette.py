@@ -136,18 +136,7 @@ class CassetteModel:
 
     # --- files ---------------------------------------------------------------
     def _read_manifest(self) -> dict[str, Any] | None:
-        path = self.directory / MANIFEST
-        if not path.exists():
-            return None
-        try:
-            manifest = json.loads(read_regular(path, "a cassette manifest").decode("utf-8"))
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError, NotARegularFileError) as exc:
-            raise ModelError(f"cassette: cannot read {path}: {exc}") from None
-        if (not isinstance(manifest, dict) or manifest.get("schema") != MANIFEST_SCHEMA
-                or not isinstance(manifest.get("model"), str)
-                or not isinstance(manifest.get("decoding"), dict)):
-            raise ModelError(f"cassette: {path} is not an {MANIFEST_SCHEMA} manifest")
-        return manifest
+        return read_manifest(self.directory)
 
     def _open_for_recording(self, inner: Model) -> dict[str, Any]:
         wanted = {"schema": MANIFEST_SCHEMA, "model": inner.model_id, "decoding": dict(inner.decoding)}
@@ -222,3 +211,19 @@ class CassetteModel:
             record["meta"] = meta
         with self._lock:   # one writer per key at a time within this process
             write_atomic(self.path_for(key), _pretty(record))
+
+
+def read_manifest(directory: str | os.PathLike[str]) -> dict[str, Any] | None:
+    """A cassette's manifest, None when there is none; `ModelError` when it is unreadable."""
+    path = Path(directory) / MANIFEST
+    if not path.exists():
+        return None
+    try:
+        manifest = json.loads(read_regular(path, "a cassette manifest").decode("utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, NotARegularFileError) as exc:
+        raise ModelError(f"cassette: cannot read {path}: {exc}") from None
+    if (not isinstance(manifest, dict) or manifest.get("schema") != MANIFEST_SCHEMA
+            or not isinstance(manifest.get("model"), str)
+            or not isinstance(manifest.get("decoding"), dict)):
+        raise ModelError(f"cassette: {path} is not an {MANIFEST_SCHEMA} manifest")
+    return manifest
