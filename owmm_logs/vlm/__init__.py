@@ -14,8 +14,13 @@ Keyword options by kind (anything else is a `ModelSpecError`):
 
 * oracle, baseline — none.
 * openai — `model` (served name; overrides ``#<model>``), `api_key_env`, `seed`,
-  `max_tokens`, `layout`, `connect_timeout_s`, `read_timeout_s`, `retries`, `backoff_s`,
-  `max_backoff_s`, `max_retry_after_s`, `max_inflight` (see `OpenAIModel`).
+  `max_tokens`, `layout`, `connect_timeout_s`, `read_timeout_s`, `total_timeout_s`,
+  `max_response_bytes`, `retries`, `backoff_s`, `max_backoff_s`, `max_retry_after_s`,
+  `max_inflight` (see `OpenAIModel`).
+* modular — none (its planner and grounder are loaded from their own specs).
+
+Options are typed and checked by `options.check_options` (``--model-option`` strings by
+`parse_model_options`): a wrong type or value is a one-line `ModelSpecError`.
 * hf — `max_new_tokens`, `device`, `dtype`, `name` (see `HFModel`).
 * cassette — `mode` (``replay`` | ``record-new`` | ``record-all``) and `model`: the inner
   model as a spec string or a `Model` object; options given in the spec string and
