@@ -34,7 +34,7 @@ def test_json_rows_are_the_runs_summaries(runs: dict[str, Path]) -> None:
     table = json.loads(r.stdout)
     rows = table["single_step"]
     assert [(x["model"], x["floor"]) for x in rows] == [("oracle", False), ("baseline:center", True),
-                                                        ("baseline:random?seed=0", True), ("baseline:random?seed=3", False)]
+                                                        ("baseline:random?seed=0", True), ("baseline:random?seed=3", True)]
     for row, run in ((rows[0], runs["oracle"]), (rows[3], runs["random"])):
         m = json.loads((run / "summary.json").read_text())["metrics"]
         assert row["decision_making"] == m["decision_making"]["rate"]

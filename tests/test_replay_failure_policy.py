@@ -122,3 +122,14 @@ def test_truncated_answer_keeps_finish_reason_attempts_and_server_identity(logs:
     assert s["layouts"] == ["interleaved"] and s["served_models"] == ["owmm-vlm"]
     assert "answers ended: length 1, stop 3" in (tmp_path / "run" / "report.md").read_text()
     assert result.exit_code == 0
+
+
+@pytest.mark.faults
+def test_allow_errors_accepts_errored_steps_on_the_command_line(logs: Path, tmp_path: Path) -> None:
+    for extra, code in (([], 1), (["--allow-errors"], 0)):
+        with ChatServer([Reply(ANSWER), Reply(status=400, text="bad image")], default=Reply(ANSWER)) as srv:
+            res = run_owmm("replay", str(logs / "ep0.mcap"), "--model", f"openai:{srv.url}#owmm-vlm",
+                           "--model-option", "layout=interleaved", "-o", str(tmp_path / f"run{code}"),
+                           "--no-progress", *extra, timeout=120)
+        assert res.returncode == code, res.stderr
+        assert ("1 of 4 step(s) errored" in res.stderr) == (code == 1)

@@ -67,4 +67,8 @@ def test_answers_a_logged_step(family: tuple[str, Path], log: Path, tmp_path: Pa
     assert [r["status"] for r in recs] == ["ok", "ok"], [r["error"] for r in recs]
     assert all(r["answer"]["model"].startswith(f"hf:{ckpt.name}@") for r in recs)
     assert all(r["fingerprint"]["drift"] == [] for r in recs)       # the logged question, as logged
+    # a random model runs to max_new_tokens: said so, as a server says it
+    assert all(r["answer"]["layout"] == "interleaved" and r["answer"]["finish_reason"] in ("length", "stop")
+               for r in recs)
+    assert any(r["answer"]["finish_reason"] == "length" for r in recs)
     assert result.exit_code == 0

@@ -184,8 +184,12 @@ class HFModel:
         n_in = int(inputs["input_ids"].shape[1])
         new = out[0, n_in:]
         answer = tokenizer.decode(new, skip_special_tokens=True)
+        eos = getattr(tokenizer, "eos_token_id", None)
+        # as a server reports it: "length" when generation stopped at max_new_tokens, not at EOS
+        cut = int(new.shape[0]) >= self._max_new_tokens and (eos is None or int(new[-1]) != eos)
         return ModelAnswer(text=answer, model_id=self.model_id, latency_s=latency,
-                           prompt_tokens=n_in, completion_tokens=int(new.shape[0]))
+                           prompt_tokens=n_in, completion_tokens=int(new.shape[0]),
+                           extra={"layout": "interleaved", "finish_reason": "length" if cut else "stop"})
 
     def close(self) -> None:
         self._model = None

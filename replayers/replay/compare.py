@@ -4,7 +4,8 @@ Single-step rows come from replay runs (``RUN_DIR/summary.json``): ego-centric
 decision-making, image retrieval, affordance grounding (object / receptacle /
 navigation, mean ± std) and the model's time per step (the mean latency it reported;
 "—" where none was measured, as in a cassette replay). A run replayed with ``--floor``
-brings its trivial baselines' rows (``floor.json``), marked as the floor. Episodic
+brings its trivial baselines' rows (``floor.json``); those rows, and runs of
+``baseline:center`` / ``baseline:random`` given as such, are marked as the floor. Episodic
 tables come from ``owmm record`` runs (``DIR/episodic.json``): each run's rates, strict
 and lenient, side by side.
 
@@ -96,7 +97,8 @@ def build_comparison(runs: Sequence[Path]) -> dict[str, Any]:
             if not isinstance(summary, dict) or not isinstance(summary.get("metrics"), dict):
                 raise CompareError(f"{run / SUMMARY}: not an owmm replay summary")
             model = str(summary.get("model"))
-            single.append(_single_row(model, name, summary["metrics"], _time_per_step(run)))
+            single.append(_single_row(model, name, summary["metrics"], _time_per_step(run),
+                                      floor=model.startswith("baseline:")))     # a floor run given as such
             if (run / FLOOR).is_file():
                 floor = _json(run / FLOOR)
                 rows = floor.get("metrics") if isinstance(floor, dict) else None
