@@ -14,7 +14,13 @@ HELP = (
     "Convert a real robot recording into an episode log that `owmm check`, `replay` and `view` take.\n\n"
     "Each step is one head-camera frame with the nearest depth image, the camera info, the tf tree "
     "interpolated at the image stamp and the nearest joint state. A bag that lacks some contract topics "
-    "converts what it has and warns; a bag without a camera has nothing to convert (exit 2)."
+    "converts what it has and warns; a bag without a camera has nothing to convert (exit 2).\n\n"
+    "An owmm log — the MCAP itself, or the ROS 1 bag or rosbag2 directory `rosbags-convert` or "
+    "`ros2 bag` made of it — is restored instead: its episode record (/owmm/episode), steps and every "
+    "message of the contract's topics at full rate, so that replay scores it as the original "
+    "(--steps, --scene-frames, --labels or --map ask for a sampled conversion instead).\n\n"
+    "The report lists the topics left out. The output is checked like `owmm check`: exit 1 when it "
+    "fails (the file is kept)."
 )
 
 
@@ -63,4 +69,8 @@ def convert_cmd(
     for w in report.warnings:
         typer.echo(f"owmm: warning: {printable(w)}", err=True)
     print_report(report, as_json)
+    if report.check:      # the output was written, but it is not a conforming log
+        for v in report.check:
+            typer.echo(f"owmm: {printable(str(output))}: check: {printable(v)}", err=True)
+        return 1
     return 0

@@ -73,10 +73,12 @@ def _check(r: EpisodeReader) -> list[Violation]:
             v.add("episode", f"owmm.episode lacks '{key}'")
     if md.get("schema") != contract.EPISODE_SCHEMA:
         v.add("episode", f"owmm.episode schema is {md.get('schema')!r}, expected {contract.EPISODE_SCHEMA!r}")
-    if ep.contract_version.split(".")[0] != contract.CONTRACT_VERSION.split(".")[0]:
-        v.add("episode", f"contract version {ep.contract_version} is not compatible with {contract.CONTRACT_VERSION}")
+    if not contract.is_readable_version(ep.contract_version):
+        v.add("episode", f"contract version {ep.contract_version} is not one this version reads "
+                         f"({', '.join(contract.READABLE_VERSIONS)})")
     if contract.RESULT_METADATA not in r.metadata:
         v.add("result", "no owmm.result metadata record (the episode did not finish)")
+    _check_record_topics(v, r)
     if s.statistics is None:
         v.add("summary", "no statistics record")
     if not s.chunk_indexes:
@@ -198,7 +200,10 @@ def _check(r: EpisodeReader) -> list[Violation]:
     # --- the index record -------------------------------------------------------
     idx = r.metadata.get(contract.INDEX_METADATA)
     if idx is None:
-        v.add("index", "no owmm.index metadata (random access falls back to scanning)")
+        # A log whose metadata a ROS tool dropped keeps its facts on the record topics;
+        # the index is derived data there, rebuilt from the step records by every reader.
+        if r.record_sources.get(contract.EPISODE_METADATA) == "metadata":
+            v.add("index", "no owmm.index metadata (random access falls back to scanning)")
     else:
         try:
             listed = [tuple(map(int, x)) for x in json.loads(idx["steps"])]
@@ -210,6 +215,27 @@ def _check(r: EpisodeReader) -> list[Violation]:
     if not ranges:
         v.add("step", "the log has no steps")
     return v.items
+
+
+def _check_record_topics(v: _Collector, r: EpisodeReader) -> None:
+    """Contract 1.1: the latched record topics exist and repeat the metadata records."""
+    need = contract.has_record_topics(r.episode.contract_version)
+    for name, topic in contract.RECORD_TOPICS.items():
+        src = r.record_sources.get(name)
+        if src is None:
+            continue
+        if src == "topic":
+            continue                 # the topic is all there is (checked as a JSON topic)
+        on_topic = r.topic_record(name)
+        if on_topic is None:
+            if need:
+                v.add("topic", f"required topic {topic} is missing (contract {r.episode.contract_version} "
+                               f"repeats the {name} metadata record there)")
+        elif on_topic != r.metadata[name]:
+            keys = sorted(k for k in set(on_topic) | set(r.metadata[name])
+                          if on_topic.get(k) != r.metadata[name].get(k))
+            v.add("episode" if name == contract.EPISODE_METADATA else "result",
+                  f"{topic} differs from the {name} metadata record ({', '.join(keys)})")
 
 
 def _missing_sections(typename: str, text: str) -> list[str]:

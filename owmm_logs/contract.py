@@ -9,7 +9,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-CONTRACT_VERSION = "1.0"
+CONTRACT_VERSION = "1.1"
+# Versions readers and `owmm check` accept. 1.1 adds the latched episode/result topics.
+READABLE_VERSIONS = ("1.0", "1.1")
 PROFILE = "ros2"
 MESSAGE_ENCODING = "cdr"
 SCHEMA_ENCODING = "ros2msg"
@@ -52,6 +54,10 @@ PATH = "/owmm/planner/path"
 ARM_TRAJECTORY = "/owmm/planner/arm_trajectory"
 TARGET = "/owmm/target"
 MAP = "/map"
+# Latched copies of the metadata records (contract 1.1): ROS tools that drop MCAP
+# metadata (rosbags-convert, ros2 bag) keep messages, so the log stays an episode.
+EPISODE_TOPIC = "/owmm/episode"
+RESULT_TOPIC = "/owmm/result"
 
 # Durability in rosbag2's offered_qos_profiles: 1 = transient_local, 2 = volatile.
 _TRANSIENT_LOCAL = 1
@@ -87,6 +93,8 @@ TOPICS: dict[str, TopicSpec] = {
         TopicSpec(TARGET, "geometry_msgs/msg/PointStamped", "the step's 3D target in map", True),
         TopicSpec(MAP, "nav_msgs/msg/OccupancyGrid", "2-D occupancy grid of the scene (optional)", False,
                   latched=True),
+        TopicSpec(EPISODE_TOPIC, "std_msgs/msg/String", "the owmm.episode record (JSON)", False, latched=True),
+        TopicSpec(RESULT_TOPIC, "std_msgs/msg/String", "the owmm.result record (JSON)", False, latched=True),
     ]
 }
 
@@ -125,12 +133,31 @@ EPISODE_SCHEMA = "owmm.episode/1"
 RESULT_SCHEMA = "owmm.result/1"
 INDEX_SCHEMA = "owmm.index/1"
 
-JSON_TOPICS: dict[str, str] = {REQUEST: REQUEST_SCHEMA, ACTION: ACTION_SCHEMA, STEP: STEP_SCHEMA}
+JSON_TOPICS: dict[str, str] = {REQUEST: REQUEST_SCHEMA, ACTION: ACTION_SCHEMA, STEP: STEP_SCHEMA,
+                               EPISODE_TOPIC: EPISODE_SCHEMA, RESULT_TOPIC: RESULT_SCHEMA}
 
 # --- metadata records -------------------------------------------------------
 EPISODE_METADATA = "owmm.episode"
 RESULT_METADATA = "owmm.result"
 INDEX_METADATA = "owmm.index"   # step k → [start_ns, end_ns], for random access
+
+# Each latched record topic carries its metadata record's string map as one JSON object,
+# key for key, so that a reader rebuilds the record exactly (EpisodeInfo.from_metadata).
+RECORD_TOPICS: dict[str, str] = {EPISODE_METADATA: EPISODE_TOPIC, RESULT_METADATA: RESULT_TOPIC}
+
+
+def is_readable_version(version: str) -> bool:
+    """Whether a log of contract `version` is one this library reads and checks."""
+    return version in READABLE_VERSIONS
+
+
+def has_record_topics(version: str) -> bool:
+    """Whether a log of contract `version` must carry the latched record topics."""
+    parts = version.split(".")
+    try:
+        return (int(parts[0]), int(parts[1])) >= (1, 1)
+    except (IndexError, ValueError):
+        return False
 
 EPISODE_REQUIRED_KEYS = (
     "schema", "episode_id", "task", "scene", "split", "seed", "robot", "source",

@@ -95,6 +95,18 @@ def open_mcap_checked(path: str | os.PathLike[str]) -> tuple[Path, Any, SeekingR
         raise
 
 
+def record_of_message(data: bytes | memoryview) -> dict[str, str] | None:
+    """The metadata record a record topic's std_msgs/String carries (a JSON object of
+    strings, see contract.RECORD_TOPICS), or None when it is not one."""
+    try:
+        rec = json.loads(rosmsg.deserialize(data, "std_msgs/msg/String").data)
+    except (ValueError, MessageDecodeError):
+        return None
+    if not isinstance(rec, dict):
+        return None
+    return {str(k): v if isinstance(v, str) else json.dumps(v) for k, v in rec.items()}
+
+
 class EpisodeReader:
     """Read one episode log. Use as a context manager or call `close()`."""
 
@@ -107,14 +119,26 @@ class EpisodeReader:
             self._summary = self._mcap.get_summary()
             assert self._summary is not None
             self.metadata = self._read_metadata()
+            self._topics = {c.topic: c for c in self._summary.channels.values()}
+            # Where each episode-level record came from: "metadata", or "topic" for a log
+            # whose metadata a ROS tool dropped (contract 1.1 repeats them as latched topics).
+            self.record_sources: dict[str, str] = {}
+            for name in contract.RECORD_TOPICS:
+                if name in self.metadata:
+                    self.record_sources[name] = "metadata"
+                elif (rec := self.topic_record(name)) is not None:
+                    self.metadata[name] = rec
+                    self.record_sources[name] = "topic"
             md = self.metadata.get(contract.EPISODE_METADATA)
             if md is None:
-                raise CorruptLogError(self.path, "not an owmm episode log: no 'owmm.episode' metadata record")
+                raise CorruptLogError(self.path, "not an owmm episode log: no 'owmm.episode' metadata record "
+                                                 f"and no {contract.EPISODE_TOPIC} topic")
+            where = ("metadata" if self.record_sources[contract.EPISODE_METADATA] == "metadata"
+                     else f"record on {contract.EPISODE_TOPIC}")
             try:
                 self.episode = EpisodeInfo.from_metadata(md)
             except (KeyError, ValueError) as e:
-                raise CorruptLogError(self.path, f"malformed 'owmm.episode' metadata ({e})") from None
-            self._topics = {c.topic: c for c in self._summary.channels.values()}
+                raise CorruptLogError(self.path, f"malformed 'owmm.episode' {where} ({e})") from None
             self._ranges: list[tuple[int, int]] | None = None
             self.static_tf = TfBuffer()
             self._scene_frames: list[SceneFrame] | None = None
@@ -141,6 +165,22 @@ class EpisodeReader:
             return {m.name: dict(m.metadata) for m in self._mcap.iter_metadata()}
         except (McapError, ValueError, EOFError) as e:
             raise self._corrupt("unreadable metadata", e) from None
+
+    def topic_record(self, name: str) -> dict[str, str] | None:
+        """The record `name` ("owmm.episode", "owmm.result") as its latched topic carries
+        it (the last message), or None when the log has no such topic."""
+        topic = contract.RECORD_TOPICS[name]
+        if topic not in self._topics:
+            return None
+        last = None
+        for _ch, m in self._iter([topic]):
+            last = m
+        if last is None:
+            return None
+        rec = record_of_message(last.data)
+        if rec is None:
+            raise CorruptLogError(self.path, f"{topic} at {last.log_time} ns is not a JSON record")
+        return rec
 
     @property
     def result(self) -> dict[str, Any] | None:

@@ -26,7 +26,7 @@ from owmm_logs import contract, rosmsg
 from owmm_logs.episode import EpisodeInfo
 from owmm_logs.errors import CorruptLogError, NotAnMcapError, NotRos2ProfileError
 from owmm_logs.files import atomic_output, refuse_output
-from owmm_logs.reader import MAGIC, existing_file
+from owmm_logs.reader import MAGIC, existing_file, record_of_message
 from owmm_logs.writer import EpisodeWriter
 
 logger = logging.getLogger(__name__)
@@ -121,6 +121,7 @@ def _recover(p: Path, size: int, dst: Path) -> RecoveryReport:
         schemas: dict[int, Schema] = {}
         channels: dict[int, Channel] = {}
         metadata: dict[str, dict[str, str]] = {}
+        topic_records: dict[str, dict[str, str]] = {}   # the same records, from their latched topics
         profile: str | None = None
         units: list[tuple[list[tuple[str, int, bytes]], dict[str, Any] | None]] = []
         current: list[tuple[str, int, bytes]] = []
@@ -143,6 +144,11 @@ def _recover(p: Path, size: int, dst: Path) -> RecoveryReport:
             elif isinstance(rec, Message):
                 ch = channels.get(rec.channel_id)
                 if ch is None:
+                    return
+                if ch.topic in _RECORD_NAMES:  # rewritten by the writer from the records
+                    record_msg = record_of_message(rec.data)
+                    if record_msg is not None:
+                        topic_records[_RECORD_NAMES[ch.topic]] = record_msg
                     return
                 current.append((ch.topic, rec.log_time, rec.data))
                 if ch.topic == contract.STEP:
@@ -222,12 +228,14 @@ def _recover(p: Path, size: int, dst: Path) -> RecoveryReport:
                 stop_reason = (f"{damaged_chunks} damaged chunk(s) skipped through the index"
                                if damaged_chunks else stop_reason)
 
+    for name, rec in topic_records.items():   # metadata lost or never written (a ROS tool's copy)
+        metadata.setdefault(name, rec)
     md = metadata.get(contract.EPISODE_METADATA)
     if md is None:
         if stop_reason == "end of file" and not damaged_chunks:
-            raise CorruptLogError(p, "not an owmm episode log (no owmm.episode metadata) and not damaged: "
+            raise CorruptLogError(p, "not an owmm episode log (no owmm.episode metadata or topic) and not damaged: "
                                      "nothing to recover; `owmm convert` turns a rosbag into an episode log")
-        raise CorruptLogError(p, "no owmm.episode metadata before the damage: nothing identifies the episode")
+        raise CorruptLogError(p, "no owmm.episode metadata or topic before the damage: nothing identifies the episode")
     try:
         info = EpisodeInfo.from_metadata(md)
     except (KeyError, ValueError) as e:
@@ -289,6 +297,9 @@ def _recover(p: Path, size: int, dst: Path) -> RecoveryReport:
 
 
 _PREAMBLE_TOPICS = frozenset(t for t, spec in contract.TOPICS.items() if not spec.per_step)
+_RECORD_NAMES = {topic: name for name, topic in contract.RECORD_TOPICS.items()}
+
+
 
 
 def _missing(units: list[tuple[Any, dict[str, Any] | None]], dropped: list[int],

@@ -1,8 +1,10 @@
 """EpisodeWriter: one ROS 2 profile MCAP file per episode, crash-safe step by step.
 
 Layout of a file, in order: header (profile ros2) · `owmm.episode` metadata · the
-preamble chunk (scene frames, their poses, /tf_static) · one or more chunks per step,
-the step's record last · `owmm.result` and `owmm.index` metadata · summary.
+preamble chunk (/owmm/episode, scene frames, their poses, /tf_static) · one or more
+chunks per step, the step's record last · a chunk with /owmm/result · `owmm.result` and
+`owmm.index` metadata · summary. The two latched record topics repeat the metadata
+records as messages (contract 1.1); the writer alone writes them.
 
 Crash safety: a step's messages are buffered in memory and written, record last, when
 the step ends; then the chunk is closed and flushed to the OS. A process killed at any
@@ -31,6 +33,9 @@ from owmm_logs.geometry import Intrinsics, Transform
 LIBRARY = f"owmm-logs {__version__}"
 # A chunk closes at every step end; this bound only splits unusually large steps.
 DEFAULT_CHUNK_SIZE = 8 * 1024 * 1024
+
+
+_RECORD_TOPICS = frozenset(contract.RECORD_TOPICS.values())
 
 
 class _Pending:
@@ -82,6 +87,7 @@ class EpisodeWriter:
         self._steps: list[tuple[int, int]] = []
         self._next_index = 0
         self._result: dict[str, str] | None = None
+        self._episode_sent = False      # /owmm/episode goes out with the first unit written
         self._closed = False
 
     # --- context manager ----------------------------------------------------
@@ -166,6 +172,10 @@ class EpisodeWriter:
         # Stable time order inside a unit (seq breaks ties, so data is never compared);
         # the step record, written last at end_ns, stays last.
         items = pending.items
+        if not self._episode_sent:      # seq 0: first among the unit's earliest messages
+            self._episode_sent = True
+            items.append((min((it[0] for it in items), default=0), 0, contract.EPISODE_TOPIC,
+                          cdr.encode_string(dumps(self.episode.to_metadata()))))
         items.sort()
         last_time = self._last_time
         add = self._mcap.add_message
@@ -243,6 +253,8 @@ class EpisodeWriter:
             raise WriterError(f"step {self._step.index} is still open")
         unit = _Pending()
         for topic, log_time, data in messages:
+            if topic in _RECORD_TOPICS:    # the writer writes these itself, from its own records
+                continue
             if topic not in self._types:
                 raise WriterError(f"topic {topic} is not registered")
             self._put_raw(unit, topic, log_time, data)
@@ -277,9 +289,16 @@ class EpisodeWriter:
             self._abort_step(self._step)
         if self._preamble is not None and self._preamble.items:
             self._commit(self._preamble)
+        if not self._episode_sent:
+            self._commit(_Pending())
         if self._result is not None:
-            self._mcap.add_metadata(contract.RESULT_METADATA,
-                                    {**self._result, "steps": str(len(self._steps))})
+            result = {**self._result, "steps": str(len(self._steps))}
+            # Its own small chunk after the last step, at the last time written.
+            last = _Pending()
+            self._put_raw(last, contract.RESULT_TOPIC, max(self._last_time.values(), default=0),
+                          cdr.encode_string(dumps(result)))
+            self._commit(last)
+            self._mcap.add_metadata(contract.RESULT_METADATA, result)
         self._mcap.add_metadata(contract.INDEX_METADATA, {
             "schema": contract.INDEX_SCHEMA, "steps": dumps([list(s) for s in self._steps])})
         self._mcap.finish()

@@ -41,14 +41,17 @@ def test_missing_contract_topics_convert_what_there_is_and_warn(
     bag = make(tmp_path, "partial", **lack)
     out = tmp_path / "o.mcap"
     code, stdout, err = cli(capsys, "convert", str(bag), "-o", str(out))
-    assert code == 0, err
+    # Only a log without joint states still conforms (the keyframe subset needs the rest);
+    # one that fails `owmm check` is kept, named with its violations, and exits 1.
+    assert code == (0 if check_ok else 1), err
     warnings = _warnings(err)
     assert any("the bag lacks" in w and role in w for w in warnings), err
     with EpisodeReader(out) as r:
         assert len(r) == 3 and all(s.rgb is not None for s in r)
         assert r.episode.extra["conversion"]["missing"] == [role]
-    # Only a log without joint states still conforms (the keyframe subset needs the rest).
     assert (check_log(out) == []) == check_ok
+    violations = [ln for ln in err.splitlines() if ln.startswith(f"owmm: {out}: check: ")]
+    assert bool(violations) != check_ok and ("owmm check: ok" in stdout) == check_ok
 
     strict = tmp_path / "strict.mcap"
     code, _, err = cli(capsys, "convert", str(bag), "-o", str(strict), "--strict")
@@ -60,7 +63,9 @@ def test_no_tf_means_no_poses_and_no_scene_frames(tmp_path: Path, capsys: pytest
     bag = make(tmp_path, "notf", tf=False, tf_static=False, odom=False)
     out = tmp_path / "o.mcap"
     code, _, err = cli(capsys, "convert", str(bag), "-o", str(out))
-    assert code == 0 and any("no scene frames" in w for w in _warnings(err)), err
+    # A keyframe log needs /tf: it is written, and fails `owmm check` (exit 1).
+    assert code == 1 and any("no scene frames" in w for w in _warnings(err)), err
+    assert "check: [topic] required topic /tf is missing" in err
     with EpisodeReader(out) as r:
         assert r.scene_frames == [] and r.step(0).camera_pose is None
 

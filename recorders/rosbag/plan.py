@@ -218,6 +218,19 @@ class _Planner:
         return [self.frame(frames[i], with_depth=False) for i in chosen], skipped
 
 
+def _map_hint(tmap: TopicMap, ix: BagIndex) -> str:
+    """How to point the conversion at the camera: a --map file, or what the given one lacked."""
+    if not tmap.file:
+        return " (map the camera with --map MAP.toml)"
+    if "rgb" in ix.ignored:
+        lack = "an rgb topic of an image type"
+    elif "rgb" in tmap.file_roles:
+        lack = f"an rgb topic the bag has: its topics.rgb is {tmap.describe('rgb')}"
+    else:
+        lack = f"a topics.rgb entry, and the {tmap.name.split('+', 1)[0]} profile's camera topics are not in the bag"
+    return f" (--map {tmap.file} lacks {lack}; set topics.rgb to the bag's camera topic)"
+
+
 def make_plan(ix: BagIndex, tmap: TopicMap, steps: Schedule, scene: Schedule, tol: Tolerances,
               bag_start_ns: int, bag_topics: list[str], labels: Labels | None = None) -> Plan:
     """The conversion plan; NothingToConvertError when there is no camera stream."""
@@ -225,8 +238,7 @@ def make_plan(ix: BagIndex, tmap: TopicMap, steps: Schedule, scene: Schedule, to
         why = f"; {ix.ignored['rgb']}" if "rgb" in ix.ignored else ""
         raise NothingToConvertError(
             f"nothing to convert: no camera topic ({tmap.describe('rgb')}){why}; "
-            f"the bag has {', '.join(sorted(bag_topics)) or 'no topics'}"
-            " (map the camera with --map MAP.toml)")
+            f"the bag has {', '.join(sorted(bag_topics)) or 'no topics'}{_map_hint(tmap, ix)}")
     if not ix.rgb.frames:
         raise NothingToConvertError(f"nothing to convert: {ix.rgb.topic} has no decodable frame")
     p = _Planner(ix, tmap, tol, bag_start_ns)

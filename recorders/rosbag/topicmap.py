@@ -3,7 +3,8 @@
 A role (`rgb`, `depth`, `camera_info`, …) names a list of candidate topics in order of
 preference; the first one the bag has is used. The Fetch profile lists the raw head
 camera before its JPEG stream (raw frames become lossless PNG, which is what the
-contract gives models), and the registered depth before its `compressedDepth` stream.
+contract gives models), and the registered depth before its `compressedDepth` stream,
+then the contract's own depth topic (the unregistered stream).
 
 A `--map` file overrides the profile role by role::
 
@@ -44,6 +45,8 @@ class TopicMap:
     topics: dict[str, tuple[str, ...]] = field(default_factory=dict)
     map_frame: str = contract.MAP_FRAME
     camera_frame: str = ""          # empty: the RGB header's frame_id
+    file: str = ""                  # the --map file this map was read from ("" for a built-in profile)
+    file_roles: tuple[str, ...] = ()  # the roles that file sets
 
     def candidates(self, role: str) -> tuple[str, ...]:
         return self.topics.get(role, ())
@@ -64,7 +67,8 @@ FETCH = TopicMap(
     topics={
         "rgb": ("/head_camera/rgb/image_raw", "/head_camera/rgb/image_raw/compressed"),
         "depth": ("/head_camera/depth_registered/image_raw",
-                  "/head_camera/depth_registered/image_raw/compressedDepth"),
+                  "/head_camera/depth_registered/image_raw/compressedDepth",
+                  contract.DEPTH),     # the unregistered stream, and what owmm logs write
         "camera_info": ("/head_camera/rgb/camera_info",),
         "joint_states": ("/joint_states",),
         "tf": ("/tf",),
@@ -131,6 +135,7 @@ def load_topic_map(profile_name: str = "fetch", path: str | Path | None = None) 
     robot = doc.get("robot", base.robot)
     if not isinstance(robot, str) or not robot:
         raise TopicMapError(f"{p}: robot must be a non-empty string")
-    return replace(base, name=f"{base.name}+{p.name}", robot=robot, topics=topics,
+    return replace(base, name=f"{base.name}+{p.name}", robot=robot, topics=topics, file=str(p),
+                   file_roles=tuple(sorted(table)),
                    map_frame=frames.get("map", base.map_frame),
                    camera_frame=frames.get("camera", base.camera_frame))
