@@ -84,6 +84,21 @@ def test_a_bag_without_a_camera_has_nothing_to_convert(spec: BagSpec, tmp_path: 
     assert "--map" in line and not out.exists()
 
 
+@pytest.mark.parametrize("map_text,lack", [
+    ('[topics]\nrgb = "/camera/color/image_raw"\n', "an rgb topic the bag has: its topics.rgb is /camera/color/image_raw"),
+    ('[frames]\nmap = "odom"\n', "a topics.rgb entry, and the fetch profile's camera topics are not in the bag"),
+])
+def test_the_map_hint_names_what_the_given_map_lacked(map_text: str, lack: str, tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    bag = make(tmp_path, "cam", rgb_topic="/realsense/color")
+    mp = tmp_path / "mine.toml"
+    mp.write_text(map_text)
+    code, _, err = cli(capsys, "convert", str(bag), "-o", str(tmp_path / "o.mcap"), "--map", str(mp))
+    line = _one_line_error(code, err, "nothing to convert: no camera topic", "/realsense/color",
+                           f"--map {mp} lacks {lack}")
+    assert "map the camera with --map MAP.toml" not in line
+
+
 def test_a_camera_topic_of_the_wrong_type_says_so(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     bag = make(tmp_path, "wrong", rgb=None, depth=None, custom=True)
     mp = tmp_path / "map.toml"
