@@ -50,6 +50,7 @@ def log_info(path: Path) -> dict[str, Any]:
             "size_bytes": path.stat().st_size,
             "channels": [{"topic": c.topic, "type": c.type, "count": c.count} for c in r.channels()],
             "result": r.result,
+            "records_from": dict(sorted(r.record_sources.items())),
         }
 
 
@@ -61,6 +62,9 @@ def print_info(d: dict[str, Any]) -> None:
             ("source", f"{d['source']} · robot {d['robot']} · owmm-logs {d['tool_version']} · contract {d['contract_version']}"),
             ("steps", f"{d['steps']} · {d['scene_frames']} scene frames"),
             ("duration", f"{d['duration_s']:.3f} s (sim time)"), ("size", _human_bytes(d["size_bytes"]))]
+    from_topics = sorted(n for n, src in d["records_from"].items() if src == "topic")
+    if from_topics:      # a copy made by a ROS tool: the records come from their latched topics
+        rows.append(("records", f"{', '.join(from_topics)} from their latched topics (no MCAP metadata)"))
     for k, v in rows:
         out.print(f"  {k:<9} {safe(v)}")
     from rich.table import Table

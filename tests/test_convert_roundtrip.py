@@ -156,3 +156,19 @@ def test_a_log_without_record_topics_converts_with_its_task_and_depth(recorded: 
         assert b.episode.task == a.episode.task != ""
         assert len(b) == len(a) and all(s.depth is not None for s in b)
     assert p.returncode == 0 and rep["check"] == [], p.stderr
+
+
+def test_a_1_0_mcap_log_is_restored_from_its_metadata(recorded: Path, tmp_path: Path) -> None:
+    from tests.test_log_record_topics import RECORDS, copy_mcap
+    old = copy_mcap(recorded, tmp_path / "old.mcap", edit=lambda t, d: None if t in RECORDS else d,
+                    edit_metadata=lambda n, md: {**md, "contract_version": "1.0"}
+                    if n == contract.EPISODE_METADATA else md)
+    assert check_log(old) == []
+    out = tmp_path / "o.mcap"
+    p = run_owmm("convert", str(old), "-o", str(out), "--json")
+    assert p.returncode == 0, p.stderr
+    assert json.loads(p.stdout)["mode"] == "restore"
+    with EpisodeReader(old) as a, EpisodeReader(out) as b:
+        assert b.episode == a.episode and b.episode.contract_version == "1.0" and b.result == a.result
+    restored = messages(out)
+    assert {t: v for t, v in restored.items() if t not in RECORDS} == messages(old)

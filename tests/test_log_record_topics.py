@@ -109,6 +109,7 @@ def test_a_log_without_metadata_is_read_checked_and_shown_from_its_topics(synthe
     assert check_log(bare) == []
     p = run_owmm("info", str(bare))
     assert p.returncode == 0 and "synth-7" in p.stdout and "contract 1.1" in p.stdout
+    assert "owmm.episode, owmm.result from their latched topics" in p.stdout
 
     # Neither records nor topics: not an episode (exit 2, one line).
     none = copy_mcap(synthetic_log, tmp_path / "none.mcap", metadata=False,

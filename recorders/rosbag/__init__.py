@@ -6,7 +6,8 @@
 Modules, one job each: `bag` (open and read bags), `topicmap` (which topic is which),
 `index` (pass 1), `plan` (steps, scene frames, pairing and tolerances), `images`
 (decoding), `poses` (tf), `schedule` (--steps / --scene-frames), `labels` (ground truth),
-`output` (pass 2: the log), `convert` (the whole job).
+`output` (pass 2: the log), `restore` (an owmm log, or a ROS tool's copy of one, back to
+the same episode), `convert` (the whole job).
 """
 
 from recorders.rosbag.convert import ConvertOptions, ConvertReport, convert

@@ -24,6 +24,7 @@ import json
 from collections import Counter
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -57,6 +58,7 @@ class RestoreStats:
     scene_frames: int = 0
     messages: Counter[str] = field(default_factory=Counter)          # topic → messages kept
     outside_steps: Counter[str] = field(default_factory=Counter)     # per-step topic → messages in no step
+    undecodable: Counter[str] = field(default_factory=Counter)       # topic → messages that do not decode
     ignored: dict[str, str] = field(default_factory=dict)            # topic → why it was left out
     warnings: list[str] = field(default_factory=list)
 
@@ -133,21 +135,19 @@ def _cdr(bag: Bag, conn: Any, raw: bytes) -> bytes:
         raise ValueError(f"{conn.msgtype} does not map onto the ROS 2 type ({type(e).__name__}: {e})") from None
 
 
-_native_cache: dict[tuple[str, str], bool] = {}
-
-
 def _native(conn: Any) -> bool:
     """Whether a ROS 2 connection's embedded definition is the contract's own (then its
     CDR bytes are the contract's bytes)."""
-    text = getattr(getattr(conn, "msgdef", None), "data", "") or ""
-    key = (conn.msgtype, text)
-    if key not in _native_cache:
-        try:
-            want = rosmsg.message_definition(conn.msgtype)
-        except KeyError:
-            want = None
-        _native_cache[key] = want is not None and text.strip() == want.strip()
-    return _native_cache[key]
+    return _is_contract_definition(conn.msgtype, getattr(getattr(conn, "msgdef", None), "data", "") or "")
+
+
+@lru_cache(maxsize=None)
+def _is_contract_definition(msgtype: str, text: str) -> bool:
+    try:
+        want = rosmsg.message_definition(msgtype)
+    except KeyError:
+        return False
+    return text.strip() == want.strip()
 
 
 def _step_ranges(bag: Bag, warnings: list[str]) -> list[tuple[int, int]]:
@@ -206,8 +206,8 @@ def _units(bag: Bag, keep: dict[str, str], ranges: list[tuple[int, int]], stats:
             step, current = [], None
         try:
             data = _cdr(bag, conn, raw)
-        except ValueError as e:
-            stats.warnings.append(f"{conn.topic} at {t} ns: {e}: left out")
+        except ValueError:
+            stats.undecodable[conn.topic] += 1
             continue
         if inside:
             if current is None:
@@ -264,6 +264,9 @@ def restore(bag: Bag, source: Source, out: Path, advance: Callable[[int], None])
                 raise ConvertError(f"{bag.label}: malformed owmm.result record ({e})") from None
             w.set_result(res.get("outcome", "unknown"), reason=res.get("reason", ""), metrics=metrics,
                          **(extra if isinstance(extra, dict) else {}))
+    if stats.undecodable:
+        stats.warnings.append("undecodable message(s) left out: " + ", ".join(
+            f"{t} ×{n}" for t, n in sorted(stats.undecodable.items())))
     if stats.outside_steps:
         detail = ", ".join(f"{t} ×{n}" for t, n in sorted(stats.outside_steps.items()))
         stats.warnings.append(f"{sum(stats.outside_steps.values())} message(s) lie in no step's time range "
