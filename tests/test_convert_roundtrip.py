@@ -172,3 +172,19 @@ def test_a_1_0_mcap_log_is_restored_from_its_metadata(recorded: Path, tmp_path: 
         assert b.episode == a.episode and b.episode.contract_version == "1.0" and b.result == a.result
     restored = messages(out)
     assert {t: v for t, v in restored.items() if t not in RECORDS} == messages(old)
+
+
+def test_a_malformed_episode_record_is_one_line_naming_the_input(recorded: Path, tmp_path: Path) -> None:
+    from tests.test_log_record_topics import copy_mcap
+
+    def gutted(topic: str, data: bytes) -> bytes:
+        if topic != contract.EPISODE_TOPIC:
+            return data
+        return bytes(cdr.encode_string(dumps({"schema": contract.EPISODE_SCHEMA, "task": "x"})))
+
+    bad = copy_mcap(recorded, tmp_path / "bad.mcap", metadata=False, edit=gutted)
+    out = tmp_path / "o.mcap"
+    p = run_owmm("convert", str(bad), "-o", str(out))
+    assert p.returncode == 2 and not out.exists()
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"{bad}: malformed owmm.episode record" in lines[0], p.stderr

@@ -87,7 +87,8 @@ class ConvertReport:
         out = [f"{self.output}: {self.steps} step(s) ({self.steps_mode}), {self.scene_frames} scene frame(s) "
                f"({self.scene_mode}) from {len(self.inputs)} {self.kind} input(s)"]
         if self.mode == "restore":
-            out.append(f"  restored the owmm episode: {c.get('messages', 0)} message(s) of "
+            records = "its metadata records" if c.get("records_from_metadata") else "/owmm/episode and /owmm/result"
+            out.append(f"  restored the owmm episode from {records}: {c.get('messages', 0)} message(s) of "
                        f"{len(self.topics)} contract topic(s), at their own times")
         else:
             out.append("  topics: " + ", ".join(f"{r}={t}" for r, t in sorted(self.topics.items())))
@@ -226,7 +227,8 @@ def _restore(bag: Bag, source: Source, out: Path, opts: ConvertOptions, bar: Bar
         if opts.strict:
             _strict(stats.warnings)
     counts = {"messages": sum(stats.messages.values()), **{f"messages:{t}": n for t, n in sorted(stats.messages.items())},
-              "outside_steps": sum(stats.outside_steps.values())}
+              "outside_steps": sum(stats.outside_steps.values()),
+              "records_from_metadata": int(source.records_from == "metadata")}
     return ConvertReport(out, inputs, bag.kind, stats.steps, stats.scene_frames, "restored", "restored",
                          {t: t for t in sorted(stats.messages)}, [], tol.to_json(), counts, stats.warnings,
                          mode="restore", ignored_topics=stats.ignored)
