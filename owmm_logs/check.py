@@ -221,11 +221,8 @@ def _check_record_topics(v: _Collector, r: EpisodeReader) -> None:
     """Contract 1.1: the latched record topics exist and repeat the metadata records."""
     need = contract.has_record_topics(r.episode.contract_version)
     for name, topic in contract.RECORD_TOPICS.items():
-        src = r.record_sources.get(name)
-        if src is None:
-            continue
-        if src == "topic":
-            continue                 # the topic is all there is (checked as a JSON topic)
+        if r.record_sources.get(name) != "metadata":
+            continue     # no record, or the topic is all there is (checked as a JSON topic)
         on_topic = r.topic_record(name)
         if on_topic is None:
             if need:

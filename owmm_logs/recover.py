@@ -300,8 +300,6 @@ _PREAMBLE_TOPICS = frozenset(t for t, spec in contract.TOPICS.items() if not spe
 _RECORD_NAMES = {topic: name for name, topic in contract.RECORD_TOPICS.items()}
 
 
-
-
 def _missing(units: list[tuple[Any, dict[str, Any] | None]], dropped: list[int],
              metadata: dict[str, dict[str, str]], damaged: bool) -> list[int]:
     """Indexes of the steps lost inside the kept range (or, when the file's own step index

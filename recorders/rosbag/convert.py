@@ -77,10 +77,6 @@ class ConvertReport:
     ignored_topics: dict[str, str] = field(default_factory=dict)   # bag topic → why it was left out
     check: list[str] | None = None       # `owmm check` violations of the output (None: not checked)
 
-    @property
-    def passed_check(self) -> bool:
-        return not self.check
-
     def lines(self) -> list[str]:
         c, tol = self.counts, self.tolerances
         n = c.get("planned_steps", self.steps)
@@ -223,7 +219,7 @@ def _restore(bag: Bag, source: Source, out: Path, opts: ConvertOptions, bar: Bar
              tol: Tolerances) -> ConvertReport:
     with atomic_output(out, overwrite=opts.overwrite) as part:
         with bar.task("restoring", sum(int(c.msgcount) for c in bag.topics.get(contract.STEP, ()))) as advance:
-            info, stats = _restore_into(bag, source, part, opts, advance)
+            _info, stats = _restore_into(bag, source, part, opts, advance)
         if opts.strict:
             _strict(stats.warnings)
     counts = {"messages": sum(stats.messages.values()), **{f"messages:{t}": n for t, n in sorted(stats.messages.items())},
