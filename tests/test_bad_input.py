@@ -87,9 +87,9 @@ def test_check_reports_truncation_and_recover_salvages_every_complete_step(
     code, out, _ = _cli(capsys, "info", str(synthetic_log), "--json")
     steps = json.loads(out)["steps"]
     # Steps are committed as their own chunks after the preamble chunk: step k is whole
-    # on disk once chunk k+1 is.
+    # on disk once chunk k+1 is; the last chunk holds /owmm/result.
     chunk_ends = [c.chunk_start_offset + c.chunk_length for c in chunks]
-    assert len(chunk_ends) == steps + 1
+    assert len(chunk_ends) == steps + 2
 
     import random
     rng = random.Random(1234)
@@ -114,7 +114,7 @@ def test_check_reports_truncation_and_recover_salvages_every_complete_step(
             continue
         assert code == 0, err
         report = json.loads(out)
-        expected = sum(1 for end in chunk_ends[1:] if end <= off)
+        expected = sum(1 for end in chunk_ends[1:-1] if end <= off)
         assert report["steps_kept"] == expected, (off, report)
         assert report["readable_bytes"] <= off
         code, out, err = _cli(capsys, "check", str(fixed))
@@ -125,8 +125,8 @@ def test_check_reports_truncation_and_recover_salvages_every_complete_step(
         code, out, _ = _cli(capsys, "info", str(fixed), "--json")
         info = json.loads(out)
         assert info["steps"] == expected
-        res_end = next(m.offset + m.length for m in summary.metadata_indexes if m.name == "owmm.result")
-        assert info["result"]["outcome"] == ("success" if off >= res_end else "truncated")
+        # The result survives once its chunk (/owmm/result) is on disk, before its metadata record.
+        assert info["result"]["outcome"] == ("success" if off >= chunk_ends[-1] else "truncated")
 
 
 def test_recover_of_a_complete_file_loses_nothing(synthetic_log: Path, tmp_path: Path,
