@@ -52,6 +52,11 @@ PATH = "/owmm/planner/path"
 ARM_TRAJECTORY = "/owmm/planner/arm_trajectory"
 TARGET = "/owmm/target"
 MAP = "/map"
+# Self-description for ROS tools (Foxglove, Rerun's MCAP importer): the robot model and
+# the agent's decisions drawn as standard visualisation messages (owmm_logs.decisions).
+ROBOT_DESCRIPTION = "/robot_description"
+ANNOTATIONS = "/owmm/agent/annotations"
+MARKERS = "/owmm/agent/markers"
 
 # Durability in rosbag2's offered_qos_profiles: 1 = transient_local, 2 = volatile.
 _TRANSIENT_LOCAL = 1
@@ -87,6 +92,11 @@ TOPICS: dict[str, TopicSpec] = {
         TopicSpec(TARGET, "geometry_msgs/msg/PointStamped", "the step's 3D target in map", True),
         TopicSpec(MAP, "nav_msgs/msg/OccupancyGrid", "2-D occupancy grid of the scene (optional)", False,
                   latched=True),
+        TopicSpec(ROBOT_DESCRIPTION, "std_msgs/msg/String", "the robot's URDF", False, latched=True),
+        TopicSpec(ANNOTATIONS, "foxglove_msgs/msg/ImageAnnotations",
+                  "model and ground-truth boxes on the head camera", True),
+        TopicSpec(MARKERS, "visualization_msgs/msg/MarkerArray",
+                  "target, object, goal and scene-frame frusta in map", True),
     ]
 }
 

@@ -21,12 +21,40 @@ from owmm_logs.errors import MessageDecodeError
 from owmm_logs.geometry import Intrinsics, Transform, matrix_to_quat
 
 
+# foxglove_msgs (Foxglove's ROS package, ros-<distro>-foxglove-msgs): the types Foxglove's
+# Image panel draws as annotations. The Humble store lacks them, so their .msg text is
+# registered here, as the package publishes it (comments left out).
+FOXGLOVE_MSGS: dict[str, str] = {
+    "foxglove_msgs/msg/Color": "float64 r\nfloat64 g\nfloat64 b\nfloat64 a\n",
+    "foxglove_msgs/msg/Point2": "float64 x\nfloat64 y\n",
+    "foxglove_msgs/msg/CircleAnnotation": (
+        "builtin_interfaces/Time timestamp\nfoxglove_msgs/Point2 position\nfloat64 diameter\n"
+        "float64 thickness\nfoxglove_msgs/Color fill_color\nfoxglove_msgs/Color outline_color\n"),
+    "foxglove_msgs/msg/PointsAnnotation": (
+        "uint8 UNKNOWN=0\nuint8 POINTS=1\nuint8 LINE_LOOP=2\nuint8 LINE_STRIP=3\nuint8 LINE_LIST=4\n"
+        "builtin_interfaces/Time timestamp\nuint8 type\nfoxglove_msgs/Point2[] points\n"
+        "foxglove_msgs/Color outline_color\nfoxglove_msgs/Color[] outline_colors\n"
+        "foxglove_msgs/Color fill_color\nfloat64 thickness\n"),
+    "foxglove_msgs/msg/TextAnnotation": (
+        "builtin_interfaces/Time timestamp\nfoxglove_msgs/Point2 position\nstring text\nfloat64 font_size\n"
+        "foxglove_msgs/Color text_color\nfoxglove_msgs/Color background_color\n"),
+    "foxglove_msgs/msg/ImageAnnotations": (
+        "foxglove_msgs/CircleAnnotation[] circles\nfoxglove_msgs/PointsAnnotation[] points\n"
+        "foxglove_msgs/TextAnnotation[] texts\n"),
+}
+
+
 @lru_cache(maxsize=1)
 def typestore() -> Any:
-    """The rosbags ROS 2 Humble type store, loaded on first use: importing it costs a tenth
-    of a second, and reading a log mostly does without it (`cdr`)."""
-    from rosbags.typesys import Stores, get_typestore
-    return get_typestore(Stores.ROS2_HUMBLE)
+    """The rosbags ROS 2 Humble type store with `FOXGLOVE_MSGS`, loaded on first use:
+    importing it costs a tenth of a second, and reading a log mostly does without it (`cdr`)."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    types: dict[str, Any] = {}
+    for name, text in FOXGLOVE_MSGS.items():
+        types.update(get_types_from_msg(text, name))
+    store.register(types)
+    return store
 
 
 @lru_cache(maxsize=None)

@@ -21,7 +21,8 @@ from typing import IO, Any
 import numpy as np
 from mcap.writer import CompressionType, Writer
 
-from owmm_logs import __version__, cdr, contract, rosmsg
+from owmm_logs import __version__, cdr, contract, decisions, rosmsg
+from owmm_logs.data import FETCH_URDF
 from owmm_logs.digest import dumps
 from owmm_logs.episode import EpisodeInfo
 from owmm_logs.errors import WriterError
@@ -56,8 +57,13 @@ class EpisodeWriter:
 
     def __init__(self, path: str | os.PathLike[str] | IO[bytes], episode: EpisodeInfo, *,
                  chunk_size: int = DEFAULT_CHUNK_SIZE, compression: str = "zstd",
-                 fsync: bool = False) -> None:
+                 fsync: bool = False, robot_description: str | bool = True, decisions: bool = True) -> None:
+        """`robot_description`: the URDF latched on /robot_description (True: the project's
+        fetch.urdf for a Fetch episode that is not a replay layer; False: none).
+        `decisions`: draw each step's action as ImageAnnotations + MarkerArray
+        (`owmm_logs.decisions`)."""
         self.episode = episode
+        self._self_description(robot_description, decisions)
         if isinstance(path, (str, os.PathLike)):
             self.path: Path | None = Path(path)
             self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -95,6 +101,36 @@ class EpisodeWriter:
         elif isinstance(exc, KeyboardInterrupt) and self._result is None:
             self.set_result("interrupted", reason="interrupted")
         self.close()
+
+    # --- self-description (/robot_description, the decision overlay) ---------
+    def _self_description(self, urdf: str | bool, overlay: bool) -> None:
+        if urdf is True:
+            urdf = (FETCH_URDF.read_text() if self.episode.robot == "fetch" and self.episode.source != "replay"
+                    else False)
+        self._urdf: str | None = urdf or None
+        self._decisions = decisions.DecisionState() if overlay else None
+
+    def add_robot_description(self, urdf: str) -> None:
+        """Latch `urdf` on /robot_description instead of the default (a bag's own model)."""
+        self._urdf = urdf
+
+    def _end_preamble(self, first_ns: int) -> None:
+        """Commit the preamble, the robot description with it (stamped at its first message)."""
+        pre = self._preamble
+        assert pre is not None
+        if self._urdf is not None:
+            stamp = min((it[0] for it in pre.items), default=first_ns)
+            self._put(pre, contract.ROBOT_DESCRIPTION, stamp, self._urdf)
+            self._urdf = None
+        if pre.items:
+            self._commit(pre)
+        self._preamble = None
+
+    def _decide(self, step: "StepWriter", ground_truth: dict[str, Any] | None) -> None:
+        if self._decisions is not None:
+            for topic, stamp, msg in decisions.step_messages(step._inputs, ground_truth, self._decisions,
+                                                             self.episode.extra):
+                self._put(step._pending, topic, stamp, msg)
 
     # --- channels -----------------------------------------------------------
     def register_topic(self, topic: str, typename: str, latched: bool = False) -> None:
@@ -191,6 +227,8 @@ class EpisodeWriter:
             raise WriterError(f"scene frame index must be 1-based, got {index}")
         p = self._pending()
         frame = contract.scene_frame_id(index)
+        if self._decisions is not None:
+            self._decisions.scene_poses[index] = np.asarray(pose, dtype=float)
         self._put(p, contract.SCENE_IMAGES, stamp_ns, rosmsg.compressed_image(stamp_ns, frame, fmt, data))
         self._put(p, contract.SCENE_POSES, stamp_ns, rosmsg.pose_stamped(stamp_ns, contract.MAP_FRAME, pose))
         self._put(p, contract.TF_STATIC, stamp_ns, rosmsg.tf_message(
@@ -218,9 +256,7 @@ class EpisodeWriter:
         if k < self._next_index:
             raise WriterError(f"step index {k} is not after the previous step's {self._next_index - 1}")
         if self._preamble is not None:
-            if self._preamble.items:
-                self._commit(self._preamble)
-            self._preamble = None
+            self._end_preamble(int(start_ns))
         self._step = StepWriter(self, k, int(start_ns))
         return self._step
 
@@ -245,11 +281,11 @@ class EpisodeWriter:
         for topic, log_time, data in messages:
             if topic not in self._types:
                 raise WriterError(f"topic {topic} is not registered")
+            if topic == contract.ROBOT_DESCRIPTION:
+                self._urdf = None          # the copied log brings its own
             self._put_raw(unit, topic, log_time, data)
         if step_range is not None and self._preamble is not None:
-            if self._preamble.items:
-                self._commit(self._preamble)
-            self._preamble = None
+            self._end_preamble(int(step_range[0]))
         self._commit(unit)
         if step_range is not None:
             self._steps.append((int(step_range[0]), int(step_range[1])))
@@ -275,8 +311,8 @@ class EpisodeWriter:
             return
         if self._step is not None:       # an unfinished step is not part of the episode
             self._abort_step(self._step)
-        if self._preamble is not None and self._preamble.items:
-            self._commit(self._preamble)
+        if self._preamble is not None and (self._preamble.items or self._steps):
+            self._end_preamble(0)
         if self._result is not None:
             self._mcap.add_metadata(contract.RESULT_METADATA,
                                     {**self._result, "steps": str(len(self._steps))})
@@ -301,6 +337,7 @@ class StepWriter:
         self.end_ns = start_ns
         self._pending = _Pending()
         self._done = False
+        self._inputs: dict[str, tuple[int, Any]] = {}    # the decision overlay's inputs
 
     def __enter__(self) -> "StepWriter":
         return self
@@ -321,6 +358,8 @@ class StepWriter:
             raise WriterError(f"step {self.index}: {topic} at {stamp_ns} ns is before the "
                               f"step's start {self.start_ns} ns")
         self.end_ns = max(self.end_ns, int(stamp_ns))
+        if topic in decisions.INPUT_TOPICS:
+            self._inputs[topic] = (int(stamp_ns), msg)
         self._w._put(self._pending, topic, int(stamp_ns), msg)
 
     def write(self, topic: str, stamp_ns: int, msg: Any) -> None:
@@ -383,6 +422,7 @@ class StepWriter:
                   "end_ns": end, "model": model, "latency_s": latency_s, "outcome": outcome,
                   "ground_truth": ground_truth, **extra}
         self._done = True
+        self._w._decide(self, ground_truth)
         self._w._end_step(self, record)
 
     def abort(self) -> None:
@@ -435,6 +475,9 @@ class NullEpisodeWriter:
         pass
 
     def add_map(self, *_: Any, **__: Any) -> None:
+        pass
+
+    def add_robot_description(self, *_: Any, **__: Any) -> None:
         pass
 
     def copy_messages(self, messages: Iterable[tuple[str, int, bytes]],

@@ -1,0 +1,245 @@
+"""Logs that describe themselves: /robot_description (latched URDF) and the per-step decision
+overlay (foxglove_msgs/ImageAnnotations, visualization_msgs/MarkerArray), read back by
+third-party readers (mcap + mcap_ros2, rosbags AnyReader) and by Rerun's MCAP importer."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
+
+from owmm_logs import contract, decisions
+from owmm_logs.data import FETCH_URDF
+from owmm_logs.episode import EpisodeInfo
+from owmm_logs.geometry import Intrinsics
+from owmm_logs.reader import EpisodeReader
+from owmm_logs.writer import EpisodeWriter
+
+NEW_TOPICS = (contract.ROBOT_DESCRIPTION, contract.ANNOTATIONS, contract.MARKERS)
+
+
+def _mcap_ros2(path: Path) -> dict[str, list[tuple[int, object]]]:
+    out: dict[str, list[tuple[int, object]]] = {}
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _schema, channel, message, decoded in reader.iter_decoded_messages(topics=list(NEW_TOPICS)):
+            out.setdefault(channel.topic, []).append((message.log_time, decoded))
+    return out
+
+
+def _steps(path: Path) -> list[dict]:
+    with EpisodeReader(path) as r:
+        return [{"record": s.record, "action": s.action} for s in r]
+
+
+def _colour(c: object) -> tuple[float, float, float, float]:
+    return (c.r, c.g, c.b, c.a)  # type: ignore[attr-defined]
+
+
+def test_new_topics_read_back_with_mcap_ros2(synthetic_log: Path) -> None:
+    got = _mcap_ros2(synthetic_log)
+    steps = _steps(synthetic_log)
+    assert len(got[contract.ROBOT_DESCRIPTION]) == 1
+    assert got[contract.ROBOT_DESCRIPTION][0][1].data == FETCH_URDF.read_text()
+    assert len(got[contract.ANNOTATIONS]) == len(got[contract.MARKERS]) == len(steps) == 8
+
+    with open(synthetic_log, "rb") as f:
+        summary = make_reader(f).get_summary()
+    by_topic = {ch.topic: ch for ch in summary.channels.values()}
+    assert "durability: 1" in by_topic[contract.ROBOT_DESCRIPTION].metadata["offered_qos_profiles"]  # latched
+    assert "durability: 2" in by_topic[contract.ANNOTATIONS].metadata["offered_qos_profiles"]
+    for topic, typename in ((contract.ANNOTATIONS, "foxglove_msgs/msg/ImageAnnotations"),
+                            (contract.MARKERS, "visualization_msgs/msg/MarkerArray")):
+        schema = summary.schemas[by_topic[topic].schema_id]
+        assert schema.name == typename and schema.encoding == "ros2msg"
+    assert b"MSG: foxglove_msgs/PointsAnnotation" in summary.schemas[by_topic[contract.ANNOTATIONS].schema_id].data
+    # The description comes before every step: a late subscriber gets it latched, a player sees it first.
+    assert got[contract.ROBOT_DESCRIPTION][0][0] <= min(s["record"]["start_ns"] for s in steps)
+
+    boxed = 0
+    for (t, ann), (tm, arr), step in zip(got[contract.ANNOTATIONS], got[contract.MARKERS], steps):
+        rec, action = step["record"], step["action"]
+        assert rec["start_ns"] <= t <= rec["end_ns"] and rec["start_ns"] <= tm <= rec["end_ns"]
+        labels = [x.text for x in ann.texts]
+        truth = rec["ground_truth"]
+        if action["box"] is not None:
+            boxed += 1
+            model, gt = ann.points[0], ann.points[1]
+            x1, y1, x2, y2 = (v * 128 / 1000 for v in action["box"])
+            assert [c for p in model.points for c in (p.x, p.y)] == pytest.approx([x1, y1, x2, y1, x2, y2, x1, y2])
+            assert model.type == 2 and _colour(model.outline_color) == pytest.approx(decisions.MODEL)
+            assert _colour(gt.outline_color) == pytest.approx(decisions.TRUTH)
+            assert f"model: {action['kind']}" in labels and f"truth: {truth['action']}" in labels
+            assert ann.points[0].timestamp.sec * 10**9 + ann.points[0].timestamp.nanosec == t
+        else:
+            assert not ann.points
+            assert f"model: search_scene_frame → Image-{action['frame']}" in labels
+        kinds = {(m.ns, m.type) for m in arr.markers}
+        assert arr.markers[0].action == 3                  # DELETEALL: each step replaces the last
+        assert ("scene_frames", 5) in kinds                # frusta as LINE_LIST
+        assert all(m.header.frame_id == "map" for m in arr.markers)
+        if action["target"] is not None and action["target"]["valid"]:
+            [sphere] = [m for m in arr.markers if m.ns == "target" and m.type == 2]
+            p = action["target"]["point"]
+            assert (sphere.pose.position.x, sphere.pose.position.y, sphere.pose.position.z) == pytest.approx(p)
+    assert boxed >= 4
+
+
+def test_the_retrieved_scene_frame_is_highlighted(synthetic_log: Path) -> None:
+    got = _mcap_ros2(synthetic_log)
+    retrieved = None
+    seen_search = False
+    for (_t, arr), step in zip(got[contract.MARKERS], _steps(synthetic_log)):
+        if step["action"]["kind"] == "search_scene_frame":
+            retrieved, seen_search = step["action"]["frame"], True
+        frusta = {m.id: m for m in arr.markers if m.ns == "scene_frames"}
+        assert sorted(frusta) == list(range(1, len(frusta) + 1)) and len(frusta) >= 8
+        for i, m in frusta.items():
+            assert len(m.points) == 16
+            if i == retrieved:
+                assert _colour(m.color) == pytest.approx(decisions.MODEL) and m.scale.x > 0.01
+            else:
+                assert _colour(m.color) != pytest.approx(decisions.MODEL)
+    assert seen_search
+
+
+def test_new_topics_read_back_with_rosbags_anyreader(synthetic_log: Path) -> None:
+    counts: dict[str, int] = {}
+    # The Humble store has no foxglove_msgs: the definitions embedded in the log describe them.
+    with AnyReader([synthetic_log], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+        conns = [c for c in reader.connections if c.topic in NEW_TOPICS]
+        assert {c.topic for c in conns} == set(NEW_TOPICS)
+        for conn, _t, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, conn.msgtype)
+            counts[conn.topic] = counts.get(conn.topic, 0) + 1
+            if conn.topic == contract.ROBOT_DESCRIPTION:
+                assert msg.data.startswith("<?xml") and "<robot name=\"fetch\">" in msg.data
+            elif conn.topic == contract.ANNOTATIONS:
+                assert msg.texts and all(t.font_size > 0 for t in msg.texts)
+            else:
+                assert msg.markers and msg.markers[0].action == 3
+    assert counts == {contract.ROBOT_DESCRIPTION: 1, contract.ANNOTATIONS: 8, contract.MARKERS: 8}
+
+
+def _info(**kw: object) -> EpisodeInfo:
+    fields: dict[str, object] = {"episode_id": "e", "task": "t", "scene": "s", "split": "test", "seed": 0,
+                                 "source": "sim", **kw}
+    return EpisodeInfo(**fields)  # type: ignore[arg-type]
+
+
+def _topics(path: Path) -> dict[str, int]:
+    with EpisodeReader(path) as r:
+        return {c.topic: c.count for c in r.channels()}
+
+
+def test_robot_description_is_the_episode_robots_and_can_be_replaced_or_left_out(tmp_path: Path) -> None:
+    k = Intrinsics(64, 48, 40.0, 40.0, 32.0, 24.0)
+    own = '<?xml version="1.0"?><robot name="mine"><link name="base_link"/></robot>'
+    for name, kwargs, replace, want in (("default", {}, None, FETCH_URDF.read_text()),
+                                        ("own", {}, own, own),
+                                        ("none", {"robot_description": False}, None, None),
+                                        ("other_robot", {"info": _info(robot="stretch")}, None, None)):
+        path = tmp_path / f"{name}.mcap"
+        info = kwargs.pop("info", _info())  # type: ignore[arg-type]
+        with EpisodeWriter(path, info, **kwargs) as w:  # type: ignore[arg-type]
+            if replace is not None:
+                w.add_robot_description(replace)
+            with w.begin_step(10) as s:
+                s.camera(10, b"\x89PNG", "png", None, k)
+                s.end(20)
+        with EpisodeReader(path) as r:
+            msgs = r.episode_messages(contract.ROBOT_DESCRIPTION)
+            assert [json.dumps(m.topic) for m in msgs] == ([] if want is None else [json.dumps(contract.ROBOT_DESCRIPTION)])
+            if want is not None:
+                from owmm_logs import rosmsg
+                assert rosmsg.deserialize(msgs[0].data, "std_msgs/msg/String").data == want
+                assert msgs[0].log_time == 10
+            # Latched, it belongs to the episode: no step carries it.
+            assert all(m.topic != contract.ROBOT_DESCRIPTION for st in r for m in st.messages)
+        # A step without an action record (a converted keyframe) draws nothing.
+        assert contract.ANNOTATIONS not in _topics(path) and contract.MARKERS not in _topics(path)
+
+
+def test_overlay_can_be_turned_off_and_replay_layers_carry_no_robot(tmp_path: Path, synthetic_log: Path) -> None:
+    with EpisodeReader(synthetic_log) as r:
+        steps = list(r)[:2]
+    for name, info, kwargs in (("off", _info(), {"decisions": False}), ("layer", _info(source="replay"), {})):
+        path = tmp_path / f"{name}.mcap"
+        with EpisodeWriter(path, info, **kwargs) as w:  # type: ignore[arg-type]
+            for st in steps:
+                with w.begin_step(st.record["start_ns"]) as s:
+                    s.action(st.record["start_ns"], st.action)
+                    s.end(st.record["end_ns"])
+        topics = _topics(path)
+        assert contract.ANNOTATIONS not in topics        # no camera in either: nothing to annotate
+        if name == "off":
+            assert contract.MARKERS not in topics and topics[contract.ROBOT_DESCRIPTION] == 1
+        else:
+            assert topics[contract.MARKERS] == 2 and contract.ROBOT_DESCRIPTION not in topics
+
+
+def test_image_annotations_of_an_invalid_answer_say_why() -> None:
+    k = Intrinsics(100, 50, 50.0, 50.0, 50.0, 25.0)
+    ann = decisions.image_annotations(5, k, {"valid": False, "error": "no JSON object"},
+                                      {"action": "pick", "box": [0, 0, 500, 1000], "frame": None})
+    assert [t.text for t in ann.texts] == ["model: invalid (no JSON object)", "truth: pick"]
+    [gt] = ann.points
+    assert [(p.x, p.y) for p in gt.points] == [(0, 0), (50, 0), (50, 50), (0, 50)]
+
+
+def test_frustum_corners_lie_on_the_camera_rays() -> None:
+    k = Intrinsics(64, 48, 32.0, 32.0, 32.0, 24.0)
+    pose = np.eye(4)
+    pose[:3, 3] = (1.0, 2.0, 3.0)
+    arr = decisions.marker_array(1, k, None, None, decisions.DecisionState({1: pose}, None), {})
+    [fr] = [m for m in arr.markers if m.ns == "scene_frames"]
+    pts = np.array([(p.x, p.y, p.z) for p in fr.points])
+    d = decisions.FRUSTUM_DEPTH_M
+    assert pts[0] == pytest.approx([1.0, 2.0, 3.0])
+    assert pts[1] == pytest.approx([1.0 - 32 / 32 * d, 2.0 - 24 / 32 * d, 3.0 + d])
+    assert pts[5] == pytest.approx([1.0 + 32 / 32 * d, 2.0 - 24 / 32 * d, 3.0 + d])
+
+
+def _rerun_binary() -> str:
+    exe = Path(sys.executable).with_name("rerun")
+    if exe.exists():
+        return str(exe)
+    found = shutil.which("rerun")
+    if not found:
+        pytest.skip("the rerun CLI (rerun-sdk) is not installed")
+    return found
+
+
+def test_rerun_mcap_convert_builds_the_robot_from_robot_description(synthetic_log: Path, tmp_path: Path) -> None:
+    from rerun.chunk import RrdReader
+    rrd = tmp_path / "native.rrd"
+    subprocess.run([_rerun_binary(), "mcap", "convert", str(synthetic_log), "-o", str(rrd)], check=True,
+                   capture_output=True, timeout=120)
+    import warnings
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="RRD file has no footer")
+        reader = RrdReader(rrd)
+    [rec] = reader.recordings()
+    geometry: dict[str, set[str]] = {}
+    for chunk in reader.stream(store=rec):
+        if "_geometries/" in chunk.entity_path:
+            kinds = geometry.setdefault(chunk.entity_path, set())
+            for f in chunk.to_record_batch().schema:
+                arch = (f.metadata or {}).get(b"rerun:archetype")
+                if arch:
+                    kinds.add(arch.decode().rsplit(".", 1)[-1])
+    links = {p.split("/")[3] for p in geometry if p.startswith("/fetch/visual_geometries/")}
+    # Every link of our fetch.urdf with a visual, drawn as Rerun primitives.
+    import xml.etree.ElementTree as ET
+    urdf_links = {ln.get("name") for ln in ET.parse(FETCH_URDF).getroot().iter("link") if ln.find("visual") is not None}
+    assert links == urdf_links
+    assert {"Boxes3D", "Cylinders3D"} <= set().union(*geometry.values())
