@@ -20,7 +20,7 @@ $(BASE): $(BIN)/python pyproject.toml
 # extra resolves to it instead of pulling a multi-GB CUDA build.
 $(TESTENV): $(BASE)
 	$(BIN)/pip install -q "torch==2.13.0" || echo "torch==2.13.0 unavailable: the hf tests will skip"
-	$(BIN)/pip install -q -e ".[dev,hf,ray]"
+	$(BIN)/pip install -q -e ".[dev,hf,ray,foxglove]"
 	touch $(TESTENV)
 
 demo: $(BASE)

@@ -11,7 +11,7 @@ from typing import Any
 
 import typer
 
-from owmm_cli import convert, demo, export_sft, logs, record, replay, view
+from owmm_cli import convert, demo, export_sft, layout, logs, record, replay, serve, view
 from owmm_logs.errors import OwmmError
 from owmm_logs.printable import printable
 
@@ -42,6 +42,8 @@ def _register(app: typer.Typer) -> None:
     app.command("record")(record.record_cmd)
     app.command("replay")(replay.replay_cmd)
     app.command("view", help=view.HELP)(view.view_cmd)
+    app.command("serve", help=serve.HELP)(serve.serve_cmd)
+    app.command("layout", help=layout.HELP)(layout.layout_cmd)
 
 
 _register(app)
