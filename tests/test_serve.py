@@ -159,3 +159,21 @@ def test_the_shipped_foxglove_layout_is_current(tmp_path: Path) -> None:
         assert topic in text
     again = run_owmm("layout", "--foxglove", "-o", str(out))
     assert again.returncode == 2 and "--overwrite" in again.stderr
+
+
+def test_a_replay_runs_answers_are_served_beside_the_log(synthetic_log: Path, tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    p = run_owmm("replay", str(synthetic_log), "-m", "baseline:center", "-o", str(run), "--no-progress")
+    assert p.returncode in (0, 1), p.stderr
+    [layer] = sorted((run / "replay").glob("*.mcap"))
+    log_msgs = _log_messages(synthetic_log)
+    # The layer's answers (not its own step records: the log's are the episode's).
+    layer_msgs = [m for m in _log_messages(layer) if m[0].startswith(contract.REPLAY_PREFIX)]
+    assert {tp for tp, _, _ in layer_msgs} >= {contract.REPLAY_ACTION, contract.REPLAY_RESPONSE, contract.REPLAY_STEP}
+    want = log_msgs + layer_msgs
+    topics = set(_schemas(synthetic_log)) | {tp for tp, _, _ in layer_msgs}
+    with serving(str(synthetic_log), "--replay", str(run)) as port:
+        c, first = asyncio.run(_session(port, want, topics))
+    assert sorted(first) == sorted(want)
+    assert [t for _, t, _ in first] == sorted(t for _, t, _ in first)      # the layer merged in by time
+    assert {ch["topic"] for ch in c.got.channels.values()} == topics

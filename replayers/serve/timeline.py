@@ -4,7 +4,7 @@ Logs play one after another: the first keeps its own times, each next one is shi
 start `GAP_NS` after the previous one ended, so a multi-episode timeline never goes
 back. A replay layer (RUN_DIR/replay/<episode>.mcap from `owmm replay`) shares its
 source log's shift and is merged into it by time: its `/owmm/replay/*` topics are extra
-channels. Message bytes are never touched — a client receives exactly what the log holds.
+channels (its own step records and metadata stay out: the log's are the episode's). Message bytes are never touched — a client receives exactly what the log holds.
 
 Reading streams through the MCAP chunk index (`iter_messages(start_time=…)`): a seek
 decodes nothing before the seek point, and memory holds a chunk at a time.
@@ -20,6 +20,7 @@ from typing import Any, BinaryIO, NamedTuple
 
 from mcap.reader import SeekingReader
 
+from owmm_logs import contract
 from owmm_logs.errors import OwmmError
 from owmm_logs.reader import EpisodeReader, open_mcap_checked
 from replayers.serve.errors import ServeError
@@ -70,15 +71,15 @@ class Episode:
     _latched: list[Message] | None = field(default=None, repr=False)
 
 
-def _open(path: Path) -> _File:
+def _open(path: Path, prefix: str = "") -> _File:
     p, stream, reader = open_mcap_checked(path)
     summary = reader.get_summary()
     st = summary.statistics if summary is not None else None
     if summary is None or st is None:
         stream.close()
         raise ServeError(f"{p}: no summary statistics (run `owmm recover` on it first)")
-    return _File(p, stream, reader, {cid: ch.topic for cid, ch in summary.channels.items()},
-                 int(st.message_start_time), int(st.message_end_time))
+    topics = {cid: ch.topic for cid, ch in summary.channels.items() if ch.topic.startswith(prefix)}
+    return _File(p, stream, reader, topics, int(st.message_start_time), int(st.message_end_time))
 
 
 def _layer_for(run: Path, log: Path) -> Path | None:
@@ -121,7 +122,7 @@ class Timeline:
                 if replay is not None and layer_path is None:
                     self.warnings.append(f"{path}: no replay layer in {replay}")
                 log = _open(path)
-                layer = _open(layer_path) if layer_path is not None else None
+                layer = _open(layer_path, contract.REPLAY_PREFIX) if layer_path is not None else None
                 prev = self.episodes[-1].end if self.episodes else None
                 offset = 0 if prev is None else prev + GAP_NS - log.start
                 ep = Episode(log, layer, offset)
@@ -138,7 +139,9 @@ class Timeline:
     def _add_channels(self, f: _File) -> None:
         summary = f.reader.get_summary()
         assert summary is not None
-        for ch in summary.channels.values():
+        for cid, ch in summary.channels.items():
+            if cid not in f.topics:
+                continue
             schema = summary.schemas.get(ch.schema_id)
             spec = ChannelSpec(ch.topic, ch.message_encoding, schema.name if schema else "",
                                schema.encoding if schema else "", bytes(schema.data) if schema else b"",
@@ -168,8 +171,9 @@ class Timeline:
 
     def _file_messages(self, f: _File, offset: int, start: int) -> Iterator[Message]:
         topics = f.topics
-        for _schema, channel, m in f.reader.iter_messages(start_time=max(0, start - offset), log_time_order=True):
-            yield Message(m.log_time + offset, topics.get(channel.id, channel.topic), m.data)
+        for _schema, channel, m in f.reader.iter_messages(topics=sorted(set(topics.values())),
+                                                          start_time=max(0, start - offset), log_time_order=True):
+            yield Message(m.log_time + offset, topics[channel.id], m.data)
 
     def messages(self, start: int | None = None) -> Iterator[Message]:
         """Every message from served time `start` (default: the beginning) to the end."""
