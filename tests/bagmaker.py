@@ -63,6 +63,7 @@ class BagSpec:
     window: tuple[float, float] | None = None   # only the messages in [a, b) s (a split file)
     broken_frames: tuple[int, ...] = ()  # raw RGB frames whose pixel data is cut short
     task: str = "Move the red mug from the oak dining table to the white sofa."
+    robot_description: str | None = None  # a latched /robot_description (std_msgs/String) with this URDF
 
     @property
     def frames(self) -> int:
@@ -278,6 +279,8 @@ def write_bag(path: Path, spec: BagSpec = BagSpec()) -> Path:
                                               height=10, origin=o.pose(make_transform((-0.5, -0.25, 0))))
         put(T0, "/map", grid, o.T[grid](header=o.header(T0, "map"), info=meta,
                                         data=(np.arange(200) % 101).astype(np.int8)))
+    if spec.robot_description is not None:
+        put(T0, "/robot_description", "std_msgs/msg/String", o.T["std_msgs/msg/String"](data=spec.robot_description))
     if spec.custom:
         for t in range(T0, end, NS):
             put(t, "/battery", CUSTOM_TYPE, o.T[CUSTOM_TYPE](voltage=24.5, charge_percent=80, note="ok"))

@@ -243,3 +243,28 @@ def test_rerun_mcap_convert_builds_the_robot_from_robot_description(synthetic_lo
     urdf_links = {ln.get("name") for ln in ET.parse(FETCH_URDF).getroot().iter("link") if ln.find("visual") is not None}
     assert links == urdf_links
     assert {"Boxes3D", "Cylinders3D"} <= set().union(*geometry.values())
+
+
+def test_converted_bags_carry_their_own_robot_description_else_ours(tmp_path: Path) -> None:
+    from owmm_logs import rosmsg
+    from recorders.rosbag import ConvertOptions, convert
+    from tests.bagmaker import BagSpec, write_bag
+    own = '<?xml version="1.0"?>\n<robot name="fetch"><link name="base_link"/></robot>\n'
+    for name, spec, want in (("plain", BagSpec(), FETCH_URDF.read_text()),
+                             ("own", BagSpec(robot_description=own), own),
+                             ("agent", BagSpec(rgb="jpeg", agent=True), FETCH_URDF.read_text())):
+        out = tmp_path / f"{name}.mcap"
+        convert([write_bag(tmp_path / name, spec)], out, ConvertOptions(progress=False))
+        with EpisodeReader(out) as r:
+            [msg] = r.episode_messages(contract.ROBOT_DESCRIPTION)
+            assert rosmsg.deserialize(msg.data, "std_msgs/msg/String").data == want
+            steps = list(r)
+        topics = _topics(out)
+        if name == "agent":     # the robot's own answers are drawn like recorded ones
+            assert topics[contract.ANNOTATIONS] == topics[contract.MARKERS] == len(steps) == 3
+            got = _mcap_ros2(out)
+            for (_t, ann), step in zip(got[contract.ANNOTATIONS], steps):
+                labels = [x.text for x in ann.texts]
+                assert any(lb.startswith(f"model: {step.action['kind']}") for lb in labels)
+        else:                   # keyframes: no answer to draw
+            assert contract.ANNOTATIONS not in topics and contract.MARKERS not in topics

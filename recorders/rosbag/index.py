@@ -37,6 +37,7 @@ ROLE_TYPES: dict[str, tuple[str, ...]] = {
     "map": ("nav_msgs/msg/OccupancyGrid",),
     "request": (STRING,), "response": (STRING,), "action": (STRING,), "step": (STRING,),
     "scene_images": (images.COMPRESSED,), "scene_poses": ("geometry_msgs/msg/PoseStamped",),
+    "robot_description": (STRING,),
 }
 
 
@@ -86,6 +87,7 @@ class BagIndex:
     tf: TfStore = field(default_factory=TfStore)
     odom_edges: int = 0
     grid: tuple[int, Any] | None = None                   # (stamp, message) of the latest map
+    robot_description: str | None = None                  # the bag's own URDF (the latest)
     agent: dict[str, list[tuple[int, str]]] = field(default_factory=dict)
     scene_frames: list[RobotSceneFrame] = field(default_factory=list)
     bad: Counter[str] = field(default_factory=Counter)     # topic → undecodable messages
@@ -131,7 +133,7 @@ class _Indexer:
         for role, fn in (("rgb", self._rgb), ("depth", self._depth), ("camera_info", self._info),
                          ("joint_states", self._joints), ("tf", self._tf), ("tf_static", self._tf_static),
                          ("odom", self._odometry), ("map", self._map), ("scene_images", self._scene_image),
-                         ("scene_poses", self._scene_pose)):
+                         ("scene_poses", self._scene_pose), ("robot_description", self._robot_description)):
             if role in t:
                 self.handlers[t[role]] = fn
         for role in ("request", "response", "action", "step"):
@@ -206,6 +208,10 @@ class _Indexer:
     def _map(self, conn: Connection, t: int, raw: bytes) -> None:
         if (msg := self._decode(conn, raw)) is not None:
             self.ix.grid = (_stamp(msg, t), msg)
+
+    def _robot_description(self, conn: Connection, t: int, raw: bytes) -> None:
+        if (msg := self._decode(conn, raw)) is not None:
+            self.ix.robot_description = str(msg.data)
 
     def _agent(self, role: str) -> Callable[[Connection, int, bytes], None]:
         def handle(conn: Connection, t: int, raw: bytes) -> None:

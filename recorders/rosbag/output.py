@@ -109,6 +109,8 @@ class _LogWriter:
     # --- preamble -----------------------------------------------------------------
     def preamble(self, advance: Callable[[int], None]) -> None:
         w, plan = self.w, self.plan
+        if self.ix.robot_description is not None:      # the bag's own model, not the default one
+            w.add_robot_description(self.ix.robot_description)
         if plan.static:
             w.add_static_transforms(self.bag.start_ns, plan.static)
         if self.ix.grid is not None:

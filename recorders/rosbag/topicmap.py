@@ -32,7 +32,7 @@ from recorders.rosbag.errors import TopicMapError, read_user_text
 # Roles whose topic is a contract topic of the log (warned about when missing).
 SENSOR_ROLES = ("rgb", "depth", "camera_info", "tf", "joint_states")
 ROLES = ("rgb", "depth", "camera_info", "joint_states", "tf", "tf_static", "odom", "map",
-         "request", "response", "action", "step", "scene_images", "scene_poses")
+         "request", "response", "action", "step", "scene_images", "scene_poses", "robot_description")
 AGENT_ROLES = ("request", "response", "action", "step")
 
 
@@ -77,6 +77,7 @@ FETCH = TopicMap(
         "step": (contract.STEP,),
         "scene_images": (contract.SCENE_IMAGES,),
         "scene_poses": (contract.SCENE_POSES,),
+        "robot_description": (contract.ROBOT_DESCRIPTION,),
     },
 )
 
