@@ -56,6 +56,14 @@ class DecisionState:
     frame the model retrieved last (highlighted until it retrieves another)."""
     scene_poses: dict[int, np.ndarray] = field(default_factory=dict)
     retrieved: int | None = None
+    _frusta: dict[tuple[int, Intrinsics], list[Any]] = field(default_factory=dict, repr=False)
+
+    def frustum(self, index: int, k: Intrinsics) -> list[Any]:
+        """Scene frame `index`'s frustum points, built once (only its colour changes)."""
+        key = (index, k)
+        if key not in self._frusta:
+            self._frusta[key] = _frustum(self.scene_poses[index], k)
+        return self._frusta[key]
 
 
 def _new(typename: str, **fields: Any) -> Any:
@@ -196,7 +204,7 @@ def marker_array(stamp_ns: int, k: Intrinsics | None, action: Mapping[str, Any] 
         for i, pose in sorted(state.scene_poses.items()):
             colour = MODEL if i == state.retrieved else TRUTH if i == truth_frame else NEUTRAL
             markers.append(_marker(header, "scene_frames", i, _LINE_LIST, colour,
-                                   scale=0.02 if i == state.retrieved else 0.01, points=_frustum(pose, k)))
+                                   scale=0.02 if i == state.retrieved else 0.01, points=state.frustum(i, k)))
             markers.append(_marker(header, "scene_frame_labels", i, _TEXT, colour, at=pose[:3, 3] + [0, 0, 0.1],
                                    scale=0.1, text=f"Image-{i}"))
     return _new(MARKERS_TYPE, markers=markers)

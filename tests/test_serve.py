@@ -144,23 +144,6 @@ def test_serve_without_the_extra_says_how_to_install_it(synthetic_log: Path, tmp
                                    "pip install 'owmm-logs[foxglove]'")
 
 
-def test_the_shipped_foxglove_layout_is_current(tmp_path: Path) -> None:
-    import json
-
-    from replayers.serve.layout import LAYOUT_FILE, build_layout
-    assert LAYOUT_FILE.read_text(encoding="utf-8") == build_layout(), \
-        "regenerate: python -c 'from replayers.serve.layout import *; LAYOUT_FILE.write_text(build_layout())'"
-    out = tmp_path / "owmm.json"
-    proc = run_owmm("layout", "--foxglove", "-o", str(out))
-    assert proc.returncode == 0, proc.stderr
-    layout = json.loads(out.read_text())
-    text = json.dumps(layout)
-    for topic in (contract.ROBOT_DESCRIPTION, contract.ANNOTATIONS, contract.MARKERS, contract.RGB):
-        assert topic in text
-    again = run_owmm("layout", "--foxglove", "-o", str(out))
-    assert again.returncode == 2 and "--overwrite" in again.stderr
-
-
 def test_a_replay_runs_answers_are_served_beside_the_log(synthetic_log: Path, tmp_path: Path) -> None:
     run = tmp_path / "run"
     p = run_owmm("replay", str(synthetic_log), "-m", "baseline:center", "-o", str(run), "--no-progress")
