@@ -14,19 +14,22 @@ camera's intrinsics and the scene-frame poses:
   replaces the last one.
 
 Colours are fixed (the same as `owmm view`): model = amber, ground truth = green,
-everything else grey. Building these costs well under a millisecond a step: a dozen
-small type-store messages, no image work.
+everything else grey. Both are encoded straight to CDR (see below): a fraction of a
+millisecond a step, no image work.
 """
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from owmm_logs import contract, rosmsg
+from owmm_logs.cdr import CdrWriter
+from owmm_logs.cdr.wire import I32U32
 from owmm_logs.geometry import Intrinsics
 
 RGBA = tuple[float, float, float, float]
@@ -49,6 +52,20 @@ _LINE_LOOP = 2
 _SPHERE, _LINE_LIST, _TEXT = 2, 5, 9
 _ADD, _DELETEALL = 0, 3
 
+XYZ = tuple[float, float, float]
+
+
+class _Marker(NamedTuple):
+    ns: str
+    id: int
+    type: int
+    colour: RGBA
+    at: XYZ = (0.0, 0.0, 0.0)
+    scale: float = 0.1
+    points: tuple[XYZ, ...] = ()
+    text: str = ""
+    action: int = _ADD
+
 
 @dataclass
 class DecisionState:
@@ -56,9 +73,9 @@ class DecisionState:
     frame the model retrieved last (highlighted until it retrieves another)."""
     scene_poses: dict[int, np.ndarray] = field(default_factory=dict)
     retrieved: int | None = None
-    _frusta: dict[tuple[int, Intrinsics], list[Any]] = field(default_factory=dict, repr=False)
+    _frusta: dict[tuple[int, Intrinsics], tuple[XYZ, ...]] = field(default_factory=dict, repr=False)
 
-    def frustum(self, index: int, k: Intrinsics) -> list[Any]:
+    def frustum(self, index: int, k: Intrinsics) -> tuple[XYZ, ...]:
         """Scene frame `index`'s frustum points, built once (only its colour changes)."""
         key = (index, k)
         if key not in self._frusta:
@@ -66,31 +83,100 @@ class DecisionState:
         return self._frusta[key]
 
 
-def _new(typename: str, **fields: Any) -> Any:
-    return rosmsg.store_class(typename)(**fields)
+# --- CDR of the two types (the layout `owmm_logs.cdr` describes) -----------------
+# Built here rather than through the type store: its first MarkerArray costs a process
+# 0.3 s of generated code, and each step ~2 ms; this takes a tenth of that. The test
+# suite checks every message byte for byte against the type store's own serialisation.
+def _f64(out: CdrWriter, *values: float) -> None:
+    out.align(8)
+    out.b += struct.pack(f"<{len(values)}d", *values)
 
 
-def _time(stamp_ns: int) -> Any:
-    return rosmsg.to_time(stamp_ns)
+def _f32(out: CdrWriter, *values: float) -> None:
+    out.align(4)
+    out.b += struct.pack(f"<{len(values)}f", *values)
 
 
-def _fcolor(c: RGBA) -> Any:
-    return _new("foxglove_msgs/msg/Color", r=c[0], g=c[1], b=c[2], a=c[3])
+def _i32(out: CdrWriter, *values: int) -> None:
+    out.align(4)
+    out.b += struct.pack(f"<{len(values)}i", *values)
 
 
-def _rcolor(c: RGBA) -> Any:
-    return _new("std_msgs/msg/ColorRGBA", r=c[0], g=c[1], b=c[2], a=c[3])
+def _stamp(out: CdrWriter, stamp_ns: int) -> None:
+    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    out.align(4)
+    out.b += I32U32.pack(sec, nsec)
 
 
-def _p2(x: float, y: float) -> Any:
-    return _new("foxglove_msgs/msg/Point2", x=float(x), y=float(y))
+def _encode_annotations(stamp_ns: int, circles: list[tuple[float, float, RGBA]],
+                        boxes: list[tuple[tuple[tuple[float, float], ...], RGBA]],
+                        texts: list[tuple[float, float, str, RGBA]]) -> bytes:
+    out = CdrWriter()
+    out.u32(len(circles))
+    for x, y, colour in circles:                       # CircleAnnotation
+        _stamp(out, stamp_ns)
+        _f64(out, x, y, 8.0, 2.0, *colour, *colour)    # position, diameter, thickness, fill, outline
+    out.u32(len(boxes))
+    for corners, colour in boxes:                      # PointsAnnotation, LINE_LOOP
+        _stamp(out, stamp_ns)
+        out.b.append(_LINE_LOOP)
+        out.u32(len(corners))
+        for x, y in corners:
+            _f64(out, x, y)
+        _f64(out, *colour)                             # outline_color
+        out.u32(0)                                     # outline_colors
+        _f64(out, *_CLEAR, 2.0)                        # fill_color, thickness
+    out.u32(len(texts))
+    for x, y, text, colour in texts:                   # TextAnnotation
+        _stamp(out, stamp_ns)
+        _f64(out, x, y)
+        out.string(text)
+        _f64(out, 14.0, *colour, *_LABEL_BG)           # font_size, text_color, background_color
+    return out.bytes()
 
 
-def _text(stamp: Any, x: float, y: float, text: str, colour: RGBA) -> Any:
-    return _new("foxglove_msgs/msg/TextAnnotation", timestamp=stamp, position=_p2(x, y), text=text,
-                font_size=14.0, text_color=_fcolor(colour), background_color=_fcolor(_LABEL_BG))
+def _tail() -> bytes:
+    """The fields of a Marker between its points and its text, the same in every marker:
+    no colours, no texture (an empty CompressedImage), no UV coordinates. Only 4-byte
+    alignment inside, and it starts 4-aligned (after the points), so its bytes are fixed."""
+    out = CdrWriter()
+    out.u32(0)                                         # colors
+    out.string("")                                     # texture_resource
+    out.header(0, "")                                  # texture: header, format, data
+    out.string("")
+    out.u32(0)
+    out.u32(0)                                         # uv_coordinates
+    return out.bytes()[4:]
 
 
+_MARKER_TAIL = _tail()
+
+
+def _encode_markers(stamp_ns: int, frame_id: str, markers: list[_Marker]) -> bytes:
+    out = CdrWriter()
+    out.u32(len(markers))
+    for m in markers:
+        out.header(stamp_ns, frame_id)
+        out.string(m.ns)
+        _i32(out, m.id, m.type, m.action)
+        _f64(out, *m.at, 0.0, 0.0, 0.0, 1.0)           # pose
+        _f64(out, m.scale, m.scale, m.scale)           # scale
+        _f32(out, *m.colour)                           # color (ColorRGBA: float32)
+        _i32(out, 0, 0)                                # lifetime 0: forever
+        out.b.append(0)                                # frame_locked
+        out.u32(len(m.points))
+        if m.points:
+            _f64(out, *(c for p in m.points for c in p))
+        out.b += _MARKER_TAIL
+        out.string(m.text)
+        out.string("")                                 # mesh_resource
+        out.string("")                                 # mesh_file: empty
+        out.u32(0)
+        out.b.append(0)                                # mesh_use_embedded_materials
+    return out.bytes()
+
+
+# --- what is drawn ------------------------------------------------------------------
 def _box_px(box: Sequence[float], k: Intrinsics) -> tuple[float, float, float, float]:
     """An xyxy box in 0–1000 units as pixels of the k.width × k.height image."""
     sx, sy = k.width / 1000.0, k.height / 1000.0
@@ -104,114 +190,93 @@ def _describe(who: str, kind: str | None, frame: Any) -> str:
 
 
 def image_annotations(stamp_ns: int, k: Intrinsics, action: Mapping[str, Any] | None,
-                      truth: Mapping[str, Any] | None) -> Any:
-    """The step's ImageAnnotations (see the module's docstring), stamped `stamp_ns`."""
-    t = _time(stamp_ns)
-    points, circles, texts = [], [], []
-    line = 0                                   # text lines for answers without a box
+                      truth: Mapping[str, Any] | None) -> bytes:
+    """CDR of the step's ImageAnnotations (see the module's docstring), stamped `stamp_ns`."""
+    boxes: list[tuple[tuple[tuple[float, float], ...], RGBA]] = []
+    circles: list[tuple[float, float, RGBA]] = []
+    texts: list[tuple[float, float, str, RGBA]] = []
+
+    lines = [0]                                        # text lines so far, for answers without a box
+
+    def line(label: str, colour: RGBA) -> None:
+        texts.append((8.0, 8.0 + 22.0 * lines[0], label, colour))
+        lines[0] += 1
 
     def draw(who: str, colour: RGBA, kind: str | None, box: Any, frame: Any, pixel: Any) -> None:
-        nonlocal line
         label = _describe(who, kind, frame)
-        if box is None or len(box) != 4:
-            texts.append(_text(t, 8.0, 8.0 + 22.0 * line, label, colour))
-            line += 1
+        if not isinstance(box, (list, tuple)) or len(box) != 4:
+            line(label, colour)
             return
         x1, y1, x2, y2 = _box_px(box, k)
-        points.append(_new("foxglove_msgs/msg/PointsAnnotation", timestamp=t, type=_LINE_LOOP,
-                           points=[_p2(x1, y1), _p2(x2, y1), _p2(x2, y2), _p2(x1, y2)],
-                           outline_color=_fcolor(colour), outline_colors=[], fill_color=_fcolor(_CLEAR),
-                           thickness=2.0))
-        if pixel is None:
+        boxes.append((((x1, y1), (x2, y1), (x2, y2), (x1, y2)), colour))
+        if not isinstance(pixel, (list, tuple)) or len(pixel) < 2:
             pixel = ((x1 + x2) / 2, (y1 + y2) / 2)
-        circles.append(_new("foxglove_msgs/msg/CircleAnnotation", timestamp=t, position=_p2(*pixel[:2]),
-                            diameter=8.0, thickness=2.0, fill_color=_fcolor(colour),
-                            outline_color=_fcolor(colour)))
-        texts.append(_text(t, x1, max(0.0, y1 - 20.0), label, colour))
+        circles.append((float(pixel[0]), float(pixel[1]), colour))
+        texts.append((x1, max(0.0, y1 - 20.0), label, colour))
 
     if action is not None:
         if action.get("valid"):
             target = action.get("target") or {}
             draw("model", MODEL, action.get("kind"), action.get("box"), action.get("frame"), target.get("pixel"))
         else:
-            reason = str(action.get("error") or "unparseable")[:80]
-            texts.append(_text(t, 8.0, 8.0, f"model: invalid ({reason})", MODEL))
-            line += 1
+            line(f"model: invalid ({str(action.get('error') or 'unparseable')[:80]})", MODEL)
     if truth:
         draw("truth", TRUTH, truth.get("action"), truth.get("box"), truth.get("frame"), None)
-    return _new(ANNOTATIONS_TYPE, circles=circles, points=points, texts=texts)
+    return _encode_annotations(stamp_ns, circles, boxes, texts)
 
 
-def _point(xyz: Sequence[float]) -> Any:
-    return _new("geometry_msgs/msg/Point", x=float(xyz[0]), y=float(xyz[1]), z=float(xyz[2]))
+def _xyz(v: Any) -> XYZ | None:
+    if isinstance(v, (list, tuple, np.ndarray)) and len(v) == 3:
+        return (float(v[0]), float(v[1]), float(v[2]))
+    return None
 
 
-_IDENTITY = np.eye(4)
-
-
-def _marker(header: Any, ns: str, mid: int, mtype: int, colour: RGBA, *, at: Sequence[float] | None = None,
-            scale: float = 0.1, points: Sequence[Any] = (), text: str = "") -> Any:
-    pose = rosmsg.pose_msg(_IDENTITY)
-    if at is not None:
-        pose.position.x, pose.position.y, pose.position.z = (float(v) for v in at[:3])
-    return _new("visualization_msgs/msg/Marker", header=header, ns=ns, id=mid, type=mtype, action=_ADD, pose=pose,
-                scale=_new("geometry_msgs/msg/Vector3", x=scale, y=scale, z=scale), color=_rcolor(colour),
-                lifetime=_new("builtin_interfaces/msg/Duration", sec=0, nanosec=0), frame_locked=False,
-                points=list(points), colors=[], texture_resource="",
-                texture=rosmsg.compressed_image(0, "", "", b""), uv_coordinates=[], text=text,
-                mesh_resource="", mesh_file=_new("visualization_msgs/msg/MeshFile", filename="",
-                                                 data=np.zeros(0, dtype=np.uint8)),
-                mesh_use_embedded_materials=False)
-
-
-def _frustum(pose: np.ndarray, k: Intrinsics, depth: float = FRUSTUM_DEPTH_M) -> list[Any]:
+def _frustum(pose: np.ndarray, k: Intrinsics, depth: float = FRUSTUM_DEPTH_M) -> tuple[XYZ, ...]:
     """LINE_LIST points of a camera's frustum: apex to the four far corners, then the far
     rectangle; optical frame (x right, y down, z forward) posed by `pose` (T_map_camera)."""
     corners = np.array([[(u - k.cx) / k.fx * depth, (v - k.cy) / k.fy * depth, depth]
                         for u, v in ((0, 0), (k.width, 0), (k.width, k.height), (0, k.height))])
-    world = corners @ pose[:3, :3].T + pose[:3, 3]
-    apex = pose[:3, 3]
+    world = [tuple(float(c) for c in p) for p in corners @ pose[:3, :3].T + pose[:3, 3]]
+    apex = tuple(float(c) for c in pose[:3, 3])
     segs: list[Any] = []
     for i in range(4):
-        segs += [_point(apex), _point(world[i]), _point(world[i]), _point(world[(i + 1) % 4])]
-    return segs
+        segs += [apex, world[i], world[i], world[(i + 1) % 4]]
+    return tuple(segs)
 
 
 def marker_array(stamp_ns: int, k: Intrinsics | None, action: Mapping[str, Any] | None,
                  truth: Mapping[str, Any] | None, state: DecisionState,
-                 episode_extra: Mapping[str, Any]) -> Any:
-    """The step's MarkerArray in `map` (see the module's docstring), stamped `stamp_ns`."""
-    header = rosmsg.header(stamp_ns, contract.MAP_FRAME)
-    markers = [_marker(header, "", 0, _SPHERE, _CLEAR)]
-    markers[0].action = _DELETEALL
+                 episode_extra: Mapping[str, Any]) -> bytes:
+    """CDR of the step's MarkerArray in `map` (see the module's docstring), stamped `stamp_ns`."""
+    markers = [_Marker("", 0, _SPHERE, _CLEAR, action=_DELETEALL)]
     if action is not None and action.get("valid"):
         target = action.get("target") or {}
-        if target.get("valid") and target.get("point") is not None:
-            markers.append(_marker(header, "target", 0, _SPHERE, MODEL, at=target["point"], scale=0.12))
-            markers.append(_marker(header, "target", 1, _TEXT, MODEL, at=_above(target["point"]), scale=0.1,
-                                   text=f"model: {action.get('kind')}"))
-    if truth and truth.get("point") is not None:
-        markers.append(_marker(header, "truth", 0, _SPHERE, TRUTH, at=truth["point"], scale=0.08))
+        point = _xyz(target.get("point"))
+        if target.get("valid") and point is not None:
+            markers.append(_Marker("target", 0, _SPHERE, MODEL, point, 0.12))
+            markers.append(_Marker("target", 1, _TEXT, MODEL, _above(point), text=f"model: {action.get('kind')}"))
+    gt_point = _xyz(truth.get("point")) if truth else None
+    if gt_point is not None:
+        markers.append(_Marker("truth", 0, _SPHERE, TRUTH, gt_point, 0.08))
     for ns, key, name_key, colour in (("object", "object_position", "object", OBJECT),
                                       ("goal", "goal_position", "goal_receptacle", GOAL)):
-        where = episode_extra.get(key)
-        if isinstance(where, (list, tuple)) and len(where) == 3:
-            markers.append(_marker(header, ns, 0, _SPHERE, colour, at=where, scale=0.1))
-            markers.append(_marker(header, ns, 1, _TEXT, colour, at=_above(where), scale=0.1,
-                                   text=str(episode_extra.get(name_key) or ns)))
+        where = _xyz(episode_extra.get(key))
+        if where is not None:
+            markers.append(_Marker(ns, 0, _SPHERE, colour, where))
+            markers.append(_Marker(ns, 1, _TEXT, colour, _above(where), text=str(episode_extra.get(name_key) or ns)))
     if k is not None and state.scene_poses:
         truth_frame = truth.get("frame") if truth and truth.get("action") == "search_scene_frame" else None
         for i, pose in sorted(state.scene_poses.items()):
             colour = MODEL if i == state.retrieved else TRUTH if i == truth_frame else NEUTRAL
-            markers.append(_marker(header, "scene_frames", i, _LINE_LIST, colour,
-                                   scale=0.02 if i == state.retrieved else 0.01, points=state.frustum(i, k)))
-            markers.append(_marker(header, "scene_frame_labels", i, _TEXT, colour, at=pose[:3, 3] + [0, 0, 0.1],
-                                   scale=0.1, text=f"Image-{i}"))
-    return _new(MARKERS_TYPE, markers=markers)
+            markers.append(_Marker("scene_frames", i, _LINE_LIST, colour, scale=0.02 if i == state.retrieved else 0.01,
+                                   points=state.frustum(i, k)))
+            markers.append(_Marker("scene_frame_labels", i, _TEXT, colour, _above(pose[:3, 3], 0.1),
+                                   text=f"Image-{i}"))
+    return _encode_markers(stamp_ns, contract.MAP_FRAME, markers)
 
 
-def _above(xyz: Sequence[float], dz: float = 0.15) -> list[float]:
-    return [float(xyz[0]), float(xyz[1]), float(xyz[2]) + dz]
+def _above(xyz: Sequence[float], dz: float = 0.15) -> XYZ:
+    return (float(xyz[0]), float(xyz[1]), float(xyz[2]) + dz)
 
 
 # --- the writer's side: what a step wrote, in whatever form it wrote it --------------

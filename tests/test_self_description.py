@@ -187,26 +187,62 @@ def test_overlay_can_be_turned_off_and_replay_layers_carry_no_robot(tmp_path: Pa
             assert topics[contract.MARKERS] == 2 and contract.ROBOT_DESCRIPTION not in topics
 
 
+def _store(data: bytes, typename: str) -> object:
+    """`data` decoded by the rosbags type store — and, re-serialised by it, the same bytes."""
+    from owmm_logs import rosmsg
+    store = rosmsg.typestore()
+    msg = store.deserialize_cdr(data, typename)
+    assert bytes(store.serialize_cdr(msg, typename)) == data
+    return msg
+
+
 def test_image_annotations_of_an_invalid_answer_say_why() -> None:
     k = Intrinsics(100, 50, 50.0, 50.0, 50.0, 25.0)
-    ann = decisions.image_annotations(5, k, {"valid": False, "error": "no JSON object"},
-                                      {"action": "pick", "box": [0, 0, 500, 1000], "frame": None})
+    ann = _store(decisions.image_annotations(5, k, {"valid": False, "error": "no JSON object"},
+                                             {"action": "pick", "box": [0, 0, 500, 1000], "frame": None}),
+                 decisions.ANNOTATIONS_TYPE)
     assert [t.text for t in ann.texts] == ["model: invalid (no JSON object)", "truth: pick"]
     [gt] = ann.points
     assert [(p.x, p.y) for p in gt.points] == [(0, 0), (50, 0), (50, 50), (0, 50)]
+    assert ann.texts[0].timestamp.nanosec == 5 and ann.texts[0].position.y == 8.0
 
 
 def test_frustum_corners_lie_on_the_camera_rays() -> None:
     k = Intrinsics(64, 48, 32.0, 32.0, 32.0, 24.0)
     pose = np.eye(4)
     pose[:3, 3] = (1.0, 2.0, 3.0)
-    arr = decisions.marker_array(1, k, None, None, decisions.DecisionState({1: pose}, None), {})
+    arr = _store(decisions.marker_array(1, k, None, None, decisions.DecisionState({1: pose}, None), {}),
+                 decisions.MARKERS_TYPE)
     [fr] = [m for m in arr.markers if m.ns == "scene_frames"]
     pts = np.array([(p.x, p.y, p.z) for p in fr.points])
     d = decisions.FRUSTUM_DEPTH_M
     assert pts[0] == pytest.approx([1.0, 2.0, 3.0])
     assert pts[1] == pytest.approx([1.0 - 32 / 32 * d, 2.0 - 24 / 32 * d, 3.0 + d])
     assert pts[5] == pytest.approx([1.0 + 32 / 32 * d, 2.0 - 24 / 32 * d, 3.0 + d])
+
+
+def test_every_overlay_message_is_the_type_stores_bytes(synthetic_log: Path) -> None:
+    """Encoded by hand (`owmm_logs.decisions`): each message of a log, decoded and
+    re-serialised by the rosbags type store, gives back its bytes exactly."""
+    n = 0
+    with EpisodeReader(synthetic_log) as r:
+        for st in r:
+            for topic, typename in ((contract.ANNOTATIONS, decisions.ANNOTATIONS_TYPE),
+                                    (contract.MARKERS, decisions.MARKERS_TYPE)):
+                for m in st.topic_messages(topic):
+                    _store(bytes(m.data), typename)
+                    n += 1
+    assert n == 16
+    # Odd inputs too: unicode labels, several boxes and circles, markers with text and points.
+    k = Intrinsics(33, 17, 20.0, 20.0, 16.5, 8.5)
+    _store(decisions.image_annotations(3_000_000_001, k, {"valid": True, "kind": "pläce", "box": [1, 2, 999, 998],
+                                                          "target": {"pixel": [3.5, 4.5]}},
+                                       {"action": "search_scene_frame", "frame": 3}), decisions.ANNOTATIONS_TYPE)
+    state = decisions.DecisionState({i: np.eye(4) for i in (1, 2, 3)}, 2)
+    _store(decisions.marker_array(7, k, {"valid": True, "kind": "pick", "target": {"valid": True, "point": [1, 2, 3]}},
+                                  {"action": "search_scene_frame", "frame": 3, "point": [0.5, 0.5, 0.5]}, state,
+                                  {"object_position": [1, 1, 1], "object": "bäll", "goal_position": [2, 2, 0]}),
+           decisions.MARKERS_TYPE)
 
 
 def _rerun_binary() -> str:
