@@ -2,7 +2,8 @@
 
 Layout of a file, in order: header (profile ros2) · `owmm.episode` metadata · the
 preamble chunk (scene frames, their poses, /tf_static, /robot_description) · one or more
-chunks per step, the step's decision overlay (`owmm_logs.decisions`) and record last · `owmm.result` and `owmm.index` metadata · summary.
+chunks per step (with its decision overlay, `owmm_logs.decisions`), the step's record
+last · `owmm.result` and `owmm.index` metadata · summary.
 
 Crash safety: a step's messages are buffered in memory and written, record last, when
 the step ends; then the chunk is closed and flushed to the OS. A process killed at any
