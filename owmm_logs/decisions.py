@@ -177,6 +177,18 @@ def _encode_markers(stamp_ns: int, frame_id: str, markers: list[_Marker]) -> byt
 
 
 # --- what is drawn ------------------------------------------------------------------
+def _numbers(v: Any, n: int) -> tuple[float, ...] | None:
+    """`v` as `n` finite floats, or None: a converted robot's records may hold anything,
+    and drawing them never stops a step from being written."""
+    if not isinstance(v, (list, tuple, np.ndarray)) or len(v) != n:
+        return None
+    try:
+        out = tuple(float(x) for x in v)
+    except (TypeError, ValueError):
+        return None
+    return out if all(np.isfinite(out)) else None
+
+
 def _box_px(box: Sequence[float], k: Intrinsics) -> tuple[float, float, float, float]:
     """An xyxy box in 0–1000 units as pixels of the k.width × k.height image."""
     sx, sy = k.width / 1000.0, k.height / 1000.0
@@ -204,19 +216,19 @@ def image_annotations(stamp_ns: int, k: Intrinsics, action: Mapping[str, Any] | 
 
     def draw(who: str, colour: RGBA, kind: str | None, box: Any, frame: Any, pixel: Any) -> None:
         label = _describe(who, kind, frame)
-        if not isinstance(box, (list, tuple)) or len(box) != 4:
+        xyxy = _numbers(box, 4)
+        if xyxy is None:
             line(label, colour)
             return
-        x1, y1, x2, y2 = _box_px(box, k)
+        x1, y1, x2, y2 = _box_px(xyxy, k)
         boxes.append((((x1, y1), (x2, y1), (x2, y2), (x1, y2)), colour))
-        if not isinstance(pixel, (list, tuple)) or len(pixel) < 2:
-            pixel = ((x1 + x2) / 2, (y1 + y2) / 2)
-        circles.append((float(pixel[0]), float(pixel[1]), colour))
+        px = _numbers(pixel[:2] if isinstance(pixel, (list, tuple)) else None, 2) or ((x1 + x2) / 2, (y1 + y2) / 2)
+        circles.append((px[0], px[1], colour))
         texts.append((x1, max(0.0, y1 - 20.0), label, colour))
 
     if action is not None:
         if action.get("valid"):
-            target = action.get("target") or {}
+            target = action.get("target") if isinstance(action.get("target"), Mapping) else {}
             draw("model", MODEL, action.get("kind"), action.get("box"), action.get("frame"), target.get("pixel"))
         else:
             line(f"model: invalid ({str(action.get('error') or 'unparseable')[:80]})", MODEL)
@@ -226,9 +238,7 @@ def image_annotations(stamp_ns: int, k: Intrinsics, action: Mapping[str, Any] | 
 
 
 def _xyz(v: Any) -> XYZ | None:
-    if isinstance(v, (list, tuple, np.ndarray)) and len(v) == 3:
-        return (float(v[0]), float(v[1]), float(v[2]))
-    return None
+    return _numbers(v, 3)  # type: ignore[return-value]
 
 
 def _frustum(pose: np.ndarray, k: Intrinsics, depth: float = FRUSTUM_DEPTH_M) -> tuple[XYZ, ...]:
@@ -250,7 +260,7 @@ def marker_array(stamp_ns: int, k: Intrinsics | None, action: Mapping[str, Any] 
     """CDR of the step's MarkerArray in `map` (see the module's docstring), stamped `stamp_ns`."""
     markers = [_Marker("", 0, _SPHERE, _CLEAR, action=_DELETEALL)]
     if action is not None and action.get("valid"):
-        target = action.get("target") or {}
+        target = action.get("target") if isinstance(action.get("target"), Mapping) else {}
         point = _xyz(target.get("point"))
         if target.get("valid") and point is not None:
             markers.append(_Marker("target", 0, _SPHERE, MODEL, point, 0.12))

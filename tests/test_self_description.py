@@ -304,3 +304,19 @@ def test_converted_bags_carry_their_own_robot_description_else_ours(tmp_path: Pa
                 assert any(lb.startswith(f"model: {step.action['kind']}") for lb in labels)
         else:                   # keyframes: no answer to draw
             assert contract.ANNOTATIONS not in topics and contract.MARKERS not in topics
+
+
+@pytest.mark.parametrize("action, truth", [
+    ({"valid": True, "kind": "pick", "box": ["a", 1, 2, 3], "target": {"valid": True, "point": [1, "x", 2]}},
+     {"action": "pick", "box": [1, 2, float("nan"), 4], "point": "here"}),
+    ({"valid": True, "kind": None, "box": [1, 2, 3], "target": "nowhere"}, {"action": 7, "frame": [1]}),
+    ({"valid": False}, None),
+])
+def test_odd_records_are_drawn_as_far_as_they_go_and_never_raise(action: dict, truth: dict | None) -> None:
+    k = Intrinsics(64, 48, 32.0, 32.0, 32.0, 24.0)
+    state = decisions.DecisionState({1: np.eye(4)}, None)
+    ann = _store(decisions.image_annotations(1, k, action, truth), decisions.ANNOTATIONS_TYPE)
+    arr = _store(decisions.marker_array(1, k, action, truth, state, {"object_position": [1, 2]}),
+                 decisions.MARKERS_TYPE)
+    assert not ann.points and not ann.circles and ann.texts          # no usable box: text lines only
+    assert {m.ns for m in arr.markers} == {"", "scene_frames", "scene_frame_labels"}
