@@ -58,6 +58,11 @@ MAP = "/map"
 # metadata (rosbags-convert, ros2 bag) keep messages, so the log stays an episode.
 EPISODE_TOPIC = "/owmm/episode"
 RESULT_TOPIC = "/owmm/result"
+# Self-description for ROS tools (Foxglove, Rerun's MCAP importer): the robot model and
+# the agent's decisions drawn as standard visualisation messages (owmm_logs.decisions).
+ROBOT_DESCRIPTION = "/robot_description"
+ANNOTATIONS = "/owmm/agent/annotations"
+MARKERS = "/owmm/agent/markers"
 
 # Durability in rosbag2's offered_qos_profiles: 1 = transient_local, 2 = volatile.
 _TRANSIENT_LOCAL = 1
@@ -95,6 +100,11 @@ TOPICS: dict[str, TopicSpec] = {
                   latched=True),
         TopicSpec(EPISODE_TOPIC, "std_msgs/msg/String", "the owmm.episode record (JSON)", False, latched=True),
         TopicSpec(RESULT_TOPIC, "std_msgs/msg/String", "the owmm.result record (JSON)", False, latched=True),
+        TopicSpec(ROBOT_DESCRIPTION, "std_msgs/msg/String", "the robot's URDF", False, latched=True),
+        TopicSpec(ANNOTATIONS, "foxglove_msgs/msg/ImageAnnotations",
+                  "model and ground-truth boxes on the head camera", True),
+        TopicSpec(MARKERS, "visualization_msgs/msg/MarkerArray",
+                  "target, object, goal and scene-frame frusta in map", True),
     ]
 }
 

@@ -151,7 +151,9 @@ def test_a_log_without_record_topics_converts_with_its_task_and_depth(recorded: 
     rep = json.loads(p.stdout)
     assert rep["mode"] == "convert" and rep["steps_mode"] == "agent"
     assert rep["topics"]["depth"] == contract.DEPTH
-    assert set(rep["ignored_topics"]) == {contract.PATH, contract.ARM_TRAJECTORY, contract.TARGET}
+    assert set(rep["ignored_topics"]) == {contract.PATH, contract.ARM_TRAJECTORY, contract.TARGET,
+                                          contract.ANNOTATIONS, contract.MARKERS}
+    assert "draws it again" in rep["ignored_topics"][contract.MARKERS]
     with EpisodeReader(recorded) as a, EpisodeReader(out) as b:
         assert b.episode.task == a.episode.task != ""
         assert len(b) == len(a) and all(s.depth is not None for s in b)

@@ -150,8 +150,14 @@ def _ignored_topics(bag: Bag, ix: BagIndex) -> dict[str, str]:
     for role, text in ix.ignored.items():       # "TOPIC is TYPE, not …": a candidate of the wrong type
         topic, _, rest = text.partition(" ")
         why.setdefault(topic, f"{rest} (role {role})")
+    for t in _REDRAWN:
+        why.setdefault(t, "the writer draws it again from the converted steps")
     return {t: why.get(t, f"{bag.msgtype(t)}: no role in the topic map")
             for t in sorted(bag.topics) if t not in used}
+
+
+# The decision overlay is derived from each step's action; the writer redraws it.
+_REDRAWN = (contract.ANNOTATIONS, contract.MARKERS)
 
 
 def _bad_messages(ix: BagIndex) -> list[str]:
