@@ -41,14 +41,17 @@ def test_missing_contract_topics_convert_what_there_is_and_warn(
     bag = make(tmp_path, "partial", **lack)
     out = tmp_path / "o.mcap"
     code, stdout, err = cli(capsys, "convert", str(bag), "-o", str(out))
-    assert code == 0, err
+    # Only a log without joint states still conforms (the keyframe subset needs the rest);
+    # one that fails `owmm check` is kept, named with its violations, and exits 1.
+    assert code == (0 if check_ok else 1), err
     warnings = _warnings(err)
     assert any("the bag lacks" in w and role in w for w in warnings), err
     with EpisodeReader(out) as r:
         assert len(r) == 3 and all(s.rgb is not None for s in r)
         assert r.episode.extra["conversion"]["missing"] == [role]
-    # Only a log without joint states still conforms (the keyframe subset needs the rest).
     assert (check_log(out) == []) == check_ok
+    violations = [ln for ln in err.splitlines() if ln.startswith(f"owmm: {out}: check: ")]
+    assert bool(violations) != check_ok and ("owmm check: ok" in stdout) == check_ok
 
     strict = tmp_path / "strict.mcap"
     code, _, err = cli(capsys, "convert", str(bag), "-o", str(strict), "--strict")
@@ -60,7 +63,9 @@ def test_no_tf_means_no_poses_and_no_scene_frames(tmp_path: Path, capsys: pytest
     bag = make(tmp_path, "notf", tf=False, tf_static=False, odom=False)
     out = tmp_path / "o.mcap"
     code, _, err = cli(capsys, "convert", str(bag), "-o", str(out))
-    assert code == 0 and any("no scene frames" in w for w in _warnings(err)), err
+    # A keyframe log needs /tf: it is written, and fails `owmm check` (exit 1).
+    assert code == 1 and any("no scene frames" in w for w in _warnings(err)), err
+    assert "check: [topic] required topic /tf is missing" in err
     with EpisodeReader(out) as r:
         assert r.scene_frames == [] and r.step(0).camera_pose is None
 
@@ -77,6 +82,21 @@ def test_a_bag_without_a_camera_has_nothing_to_convert(spec: BagSpec, tmp_path: 
     line = _one_line_error(code, err, "nothing to convert: no camera topic", "/head_camera/rgb/image_raw",
                            "/joint_states")    # it lists what the bag does have
     assert "--map" in line and not out.exists()
+
+
+@pytest.mark.parametrize("map_text,lack", [
+    ('[topics]\nrgb = "/camera/color/image_raw"\n', "an rgb topic the bag has: its topics.rgb is /camera/color/image_raw"),
+    ('[frames]\nmap = "odom"\n', "a topics.rgb entry, and the fetch profile's camera topics are not in the bag"),
+])
+def test_the_map_hint_names_what_the_given_map_lacked(map_text: str, lack: str, tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    bag = make(tmp_path, "cam", rgb_topic="/realsense/color")
+    mp = tmp_path / "mine.toml"
+    mp.write_text(map_text)
+    code, _, err = cli(capsys, "convert", str(bag), "-o", str(tmp_path / "o.mcap"), "--map", str(mp))
+    line = _one_line_error(code, err, "nothing to convert: no camera topic", "/realsense/color",
+                           f"--map {mp} lacks {lack}")
+    assert "map the camera with --map MAP.toml" not in line
 
 
 def test_a_camera_topic_of_the_wrong_type_says_so(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
