@@ -23,8 +23,8 @@ HELP = "\n\n".join([
     "tf, its trajectory so far, the planned base path and arm trajectory, the targets), the prompt, raw answer, "
     "reasoning, summarization and step record, and the model latency and per-step scores.",
     "Default: save LOG.rrd next to the log, with a default layout, a recording id derived from the episode id, and "
-    "the same bytes every time for the same log. Parts a log lacks (e.g. a converted rosbag without agent topics) "
-    "are skipped with one warning line.",
+    "rerun's footer (`rerun rrd verify` passes; two exports of one log compare equal with `rerun rrd compare`). "
+    "Parts a log lacks (e.g. a converted rosbag without agent topics) are skipped with one warning line.",
 ])
 
 
@@ -48,9 +48,8 @@ def view_cmd(
     urdf: Path | None = typer.Option(
         None, "--urdf", help="Robot model to draw (default: the project's fetch.urdf)."),
     footer: bool = typer.Option(
-        False, "--footer",
-        help="Also write rerun's chunk index (for `rerun rrd verify` and random access). Rerun writes it in a "
-             "random order, so saved files are then identical in content but not byte for byte."),
+        True, "--footer", hidden=True,
+        help="Kept for older scripts: every saved recording carries rerun's footer."),
 ) -> int:
     """`owmm view` (its help is `HELP`): pick the sink, export, report."""
     from replayers.view import FileSink, SpawnSink, ViewOptions, WebSink, default_output
@@ -64,16 +63,13 @@ def view_cmd(
     elif spawn:
         sink = SpawnSink()
     else:
-        sink = FileSink(save if save is not None else default_output(log), footer=footer, inputs=(log,))
+        sink = FileSink(save if save is not None else default_output(log), inputs=(log,))
 
     report = _run(log, sink, ViewOptions(replay=replay, urdf=urdf))
     warning = report.warning()
     if warning is not None:
         typer.echo(f"owmm: warning: {printable(warning)}", err=True)
     if isinstance(sink, FileSink):
-        if not sink.deterministic:
-            typer.echo(f"owmm: warning: {sink.path}: unrecognised rerun file layout; "
-                       "the file is valid but not byte-reproducible", err=True)
         typer.echo(f"{sink.path}: {report.steps} steps, recording {report.recording_id!r}")
         return 0
     if isinstance(sink, WebSink):

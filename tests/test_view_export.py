@@ -1,5 +1,5 @@
-"""`owmm view --save`: what the .rrd holds, read back with rerun-sdk's own reader, and that
-the same log gives the same bytes."""
+"""`owmm view --save`: what the .rrd holds, read back with rerun-sdk's own reader (after
+`rerun rrd verify`), and that the same log gives the same content."""
 
 from __future__ import annotations
 
@@ -16,7 +16,9 @@ from replayers.view import entities as E
 from replayers.view.context import LOGGED, NEUTRAL
 from replayers.view.robot import FRAME_PREFIX
 from tests.conftest import run_owmm
-from tests.view_support import Recording, lengths, read_rrd, rrd_compare
+from tests.view_support import Recording, content, lengths, read_rrd, rrd_compare
+
+SAMPLE = Path(__file__).resolve().parent.parent / "sample_logs" / "demo_episode.mcap"
 
 PER_STEP = {  # entity → archetype with exactly one row per step on the `step` timeline
     E.EGO_RGB: "EncodedImage", E.EGO_DEPTH: "DepthImage", E.EGO_ACTION: "Boxes2D", E.EGO_TARGET: "Points2D",
@@ -69,14 +71,23 @@ def test_default_output_and_one_warning_line(exported: tuple[Path, Path, str]) -
         assert shown not in lines[0]
 
 
-def test_same_log_same_bytes(exported: tuple[Path, Path, str], tmp_path: Path) -> None:
+def test_same_log_same_content(exported: tuple[Path, Path, str], rec: Recording, tmp_path: Path) -> None:
     log, first, _ = exported
     again = tmp_path / "again.rrd"
     proc = run_owmm("view", str(log), "--save", str(again))
     assert proc.returncode == 0, proc.stderr
-    assert again.read_bytes() == first.read_bytes()
     cmp = rrd_compare(first, again)
     assert cmp.returncode == 0, cmp.stdout + cmp.stderr
+    assert content(read_rrd(again)) == content(rec)
+    assert read_rrd(again).recording_id == rec.recording_id
+
+
+def test_another_log_compares_different(exported: tuple[Path, Path, str], tmp_path: Path) -> None:
+    """`rerun rrd compare` can fail: a recording of other content is told apart."""
+    other = tmp_path / "sample.rrd"
+    proc = run_owmm("view", str(SAMPLE), "--save", str(other))
+    assert proc.returncode == 0, proc.stderr
+    assert rrd_compare(exported[1], other).returncode != 0
 
 
 def test_recording_identity_and_timelines(rec: Recording) -> None:

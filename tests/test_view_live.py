@@ -90,7 +90,7 @@ def test_serve_web_streams_the_recording_and_the_layout(synthetic_log: Path, tmp
             assert page.status == 200 and b"<html" in page.read(4096).lower()
         out = tmp_path / "live.rrd"
         _receive(grpc, out)
-        rec = read_rrd(out)
+        rec = read_rrd(out, ours=False)     # the viewer's own save of what it received
         with EpisodeReader(synthetic_log) as r:
             assert rec.recording_id == r.episode.episode_id
             steps = len(r)
@@ -130,8 +130,8 @@ def test_spawned_viewer_receives_the_recording(synthetic_log: Path, tmp_path: Pa
         _wait_written(out)
     finally:
         if sink.pid is not None:
-            os.killpg(sink.pid, signal.SIGTERM)    # the viewer and the native binary it runs
-    rec = read_rrd(out)
+            os.killpg(sink.pid, signal.SIGTERM)    # the viewer's process group
+    rec = read_rrd(out, ours=False)     # the viewer's own save of what it received
     assert rec.recording_id == report.recording_id
     assert len(rec[E.EGO_RGB].rows_on("step", "EncodedImage:blob")) == report.steps
     assert "/viewport" in rec.blueprint_entities

@@ -100,5 +100,5 @@ def test_bad_input_one_line_exit_2(case: str, synthetic_log: Path, tmp_path: Pat
 def test_help_answers(capsys: pytest.CaptureFixture[str]) -> None:
     code, out, _err = owmm_in_process(capsys, "view", "--help")
     assert code == 0
-    for option in ("--replay", "--save", "--serve-web", "--spawn", "--urdf", "--footer", "LOG.rrd"):
+    for option in ("--replay", "--save", "--serve-web", "--spawn", "--urdf", "LOG.rrd", "rrd verify"):
         assert option in out

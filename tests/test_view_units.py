@@ -1,31 +1,28 @@
 """The pieces of `owmm view`: kinematics against Rerun's own URDF maths, the CDR image
-views against a full decode, deterministic ids, the store-id canonicalisation, helpers."""
+views against a full decode, rows sent through rr.send_columns and read back, the
+recording and blueprint ids, helpers."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
-from typing import Any
 
 import numpy as np
+import pyarrow as pa
 import pytest
 import rerun as rr
-from rerun.chunk import Chunk
 from rerun.urdf import UrdfTree
 
 from owmm_logs import contract, rosmsg
 from owmm_logs.cdr import compressed_image_view, image_view
 from owmm_logs.geometry import make_transform
-from replayers.view import FileSink, export, find_urdf
+from replayers.view import default_blueprint, find_urdf
+from replayers.view.blueprint import nodes
 from replayers.view.camera import media_type
-from replayers.view.components import blob_array
-from replayers.view.ids import IdSource, recording_id_for
+from replayers.view.columns import Series, Timelines
+from replayers.view.ids import recording_id_for
 from replayers.view.kinematics import Chain, JointModel, joint_transforms
-from replayers.view.errors import RrdLayoutError
-from replayers.view.rrdfile import canonicalise_store_ids
 from replayers.view.text import prompt_text
-from tests.view_support import RERUN
+from tests.view_support import lengths, read_rrd
 
 URDF = find_urdf()
 needs_urdf = pytest.mark.skipif(URDF is None, reason="no fetch.urdf in this checkout")
@@ -81,39 +78,49 @@ def test_cdr_views_match_a_full_decode() -> None:
     assert image_view(b"\x00\x01\x00\x00\x01") is None                       # truncated
 
 
-def test_blob_array_is_rerun_blob() -> None:
-    arr = blob_array([b"abc", np.arange(4, dtype=np.uint8), b""])
-    assert arr.type == rr.components.BlobBatch._ARROW_DATATYPE
-    assert arr.to_pylist() == [[97, 98, 99], [0, 1, 2, 3], []]
+def test_recording_ids() -> None:
+    assert recording_id_for("ep-1") == "ep-1"
+    assert recording_id_for("ep-1", "m") == "ep-1+replay:m" != recording_id_for("ep-1", "n")
 
 
-def test_ids_are_deterministic_and_increasing() -> None:
-    def make() -> list[Any]:
-        ids = IdSource("ep-1")
-        return [ids.stamp(Chunk.from_columns("/a", indexes=[rr.TimeColumn("step", sequence=[0, 1, 2])],
-                                             columns=rr.Scalars.columns(scalars=[1.0, 2.0, 3.0]))._internal)
-                for _ in range(2)]
-    a, b = make(), make()
-    assert [c.id for c in a] == [c.id for c in b]
-    rows = [r for c in a for r in c.to_record_batch().column(0).to_pylist()]
-    assert rows == sorted(rows) and len(set(rows)) == len(rows)
-    assert a[0].to_record_batch().column("Scalars:scalars").to_pylist() == [[1.0], [2.0], [3.0]]
-    assert IdSource("ep-2").time != IdSource("ep-1").time
-    assert recording_id_for("ep-1") == "ep-1" and recording_id_for("ep-1", "m") != "ep-1"
+@pytest.mark.parametrize("first_ns", [0, 1_700_000_000 * 1_000_000_000])
+def test_series_rows_clears_and_timelines_read_back(first_ns: int, tmp_path: Path) -> None:
+    """A `Series` through rr.send_columns: one row per add, empty rows clear, the step and
+    sim_time columns as given (a duration timeline, or a timestamp one for epoch stamps)."""
+    timelines = Timelines(first_ns)
+    s = Series("/boxes", rr.Boxes2D, fields=("centers", "half_sizes"))
+    s.add(0, first_ns + 10, 2, centers=[[1, 2], [3, 4]], half_sizes=[[1, 1], [2, 2]])
+    s.clear(1, first_ns + 20)
+    s.add(2, first_ns + 30, 1, centers=[[5, 6]], half_sizes=[[3, 3]])
+    with pytest.raises(ValueError, match="3 values for 2 instances"):
+        s.add(3, first_ns + 40, 2, centers=[[0, 0]] * 3, half_sizes=[[0, 0]] * 2)
+    chunk = s.drain(timelines)
+    assert chunk is not None and s.drain(timelines) is None      # drained: starts over
+    out = tmp_path / "series.rrd"
+    rec = rr.RecordingStream("owmm-test", recording_id="series", send_properties=False)
+    rec.save(out)
+    chunk.send(rec)
+    Timelines.static("/static", rr.TextDocument("hello")).send(rec)
+    rec.flush()
+    rec.disconnect()
+    got = read_rrd(out)
+    rows = got["/boxes"]
+    assert lengths(rows.column("Boxes2D:centers")) == [2, 0, 1]
+    assert rows.column("Boxes2D:centers")[2] == [[5.0, 6.0]]
+    assert rows.column("step") == [0, 1, 2]
+    sim = [b.column("sim_time") for b in rows.batches]
+    assert all(pa.types.is_timestamp(c.type) == (first_ns > 0) for c in sim)
+    times = [v for c in sim for v in c.cast(pa.int64()).to_pylist()]
+    assert [t - first_ns for t in times] == [10, 20, 30]
+    assert got["/static"].column("TextDocument:text", static=True) == [["hello"]]
 
 
-def test_canonicalise_refuses_an_unknown_layout(tmp_path: Path) -> None:
-    junk = tmp_path / "junk.rrd"
-    junk.write_bytes(b"NOPE" + bytes(64))
-    with pytest.raises(RrdLayoutError):
-        canonicalise_store_ids(junk, "x")
-
-
-def test_footer_option_gives_a_verifiable_file(synthetic_log: Path, tmp_path: Path) -> None:
-    out = tmp_path / "with_footer.rrd"
-    export(synthetic_log, FileSink(out, footer=True))
-    proc = subprocess.run([str(RERUN), "rrd", "verify", str(out)], capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
+def test_blueprint_ids_follow_the_seed() -> None:
+    def ids(seed: str) -> list[str]:
+        bp = default_blueprint([1, 2], "m", seed=seed)
+        return [str(n.id) for n in nodes(bp.root_container)]
+    assert ids("ep-1") == ids("ep-1") != ids("ep-2")
+    assert len(set(ids("ep-1"))) == len(ids("ep-1"))
 
 
 def test_helpers() -> None:
@@ -126,18 +133,3 @@ def test_helpers() -> None:
     assert prompt_text(record) == "Look at <Image-9> now."
     assert prompt_text(None) is None and prompt_text({"parts": "x"}) is None
     assert contract.REPLAY_ACTION.startswith(contract.REPLAY_PREFIX)
-
-
-def test_saving_does_not_load_the_sdks_python_layer(synthetic_log: Path, tmp_path: Path) -> None:
-    """`owmm view --save` builds its chunks with pyarrow and talks to rerun-sdk's native
-    layer only: the SDK's Python classes (half a second to import) stay unloaded."""
-    out = tmp_path / "v.rrd"
-    code = ("import runpy, sys\n"
-            f"sys.argv = ['owmm', 'view', {str(synthetic_log)!r}, '--save', {str(out)!r}]\n"
-            "try:\n    runpy.run_module('owmm_cli', run_name='__main__')\n"
-            "except SystemExit as e:\n    assert not e.code, e.code\n"
-            "print(sorted(m for m in sys.modules if m == 'rerun' or m.startswith('rerun.')))\n")
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False)
-    assert proc.returncode == 0, proc.stderr
-    assert out.is_file()
-    assert proc.stdout.strip().splitlines()[-1] == "[]"

@@ -1,5 +1,6 @@
-"""Helpers for the `owmm view` tests: read an .rrd back with rerun-sdk's own reader, and
-write the logs the viewer must cope with (a replay layer, a sensor-only rosbag-like log).
+"""Helpers for the `owmm view` tests: verify an .rrd with `rerun rrd verify` and read it back
+with rerun-sdk's own reader, and write the logs the viewer must cope with (a replay layer, a
+sensor-only rosbag-like log).
 
 No tests here; the test_view_* modules import from this one.
 """
@@ -66,15 +67,30 @@ class Recording:
         return self.entities[path]
 
 
-def read_rrd(path: Path) -> Recording:
-    """The recording (and blueprint) of an .rrd, as rerun-sdk reads it."""
-    with warnings.catch_warnings():      # saved views have no footer on purpose (replayers.view.rrdfile)
-        warnings.filterwarnings("ignore", message="RRD file has no footer")
+def rrd_verify(path: Path) -> None:
+    """`rerun rrd verify` passes on `path` (a footer, and every chunk readable)."""
+    proc = subprocess.run([str(RERUN), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, f"{path}: rerun rrd verify failed: {proc.stdout}{proc.stderr}"
+
+
+def read_rrd(path: Path, ours: bool = True) -> Recording:
+    """The recording (and blueprint) of an .rrd, as rerun-sdk reads it.
+
+    A file `owmm view` wrote (`ours`) must pass `rerun rrd verify` and is read through its
+    footer (`RrdReader.store()` refuses a file without one). A file rerun's viewer saved
+    from a live stream (`ours` False) has no footer (the viewer writes none) and is read
+    as a stream."""
+    if ours:
+        rrd_verify(path)
         reader = RrdReader(path)
+    else:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="RRD file has no footer")
+            reader = RrdReader(path)
     [rec] = reader.recordings()
     entities: dict[str, Rows] = defaultdict(Rows)
     timelines: set[str] = set()
-    for chunk in reader.stream(store=rec):
+    for chunk in (reader.store(store=rec).stream() if ours else reader.stream(store=rec)):
         rb = chunk.to_record_batch()
         rows = entities[chunk.entity_path]
         for f in rb.schema:

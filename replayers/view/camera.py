@@ -14,13 +14,13 @@ from collections.abc import Mapping, Sequence
 from typing import Any, Literal
 
 import numpy as np
+import rerun as rr
 
 from owmm_logs import cdr, contract, rosmsg
 from owmm_logs.agent.backproject import norm_to_pixel
 from owmm_logs.episode import Step
 from owmm_logs.geometry import matrix_to_quat
 from replayers.view import entities as E
-from replayers.view.components import ImageFormat
 from replayers.view.context import LOGGED, REPLAYED, TRUTH, Layer, StepView, ViewContext
 
 BOX_FIELDS = ("centers", "half_sizes", "labels", "colors")
@@ -65,7 +65,7 @@ _RAW_DEPTH: dict[str, tuple[Literal["U16", "F32"], int, float]] = {
 """Depth encodings passed through as they are: channel type, bytes per pixel, units per metre."""
 
 
-def _depth(step: Step) -> tuple[memoryview | bytes, ImageFormat, float] | None:
+def _depth(step: Step) -> tuple[memoryview | bytes, rr.components.ImageFormat, float] | None:
     """The step's depth image as (buffer, format, meter), the pixels untouched when they are
     little-endian 16UC1 or 32FC1 rows without padding (else converted to float metres)."""
     msgs = step.topic_messages(contract.DEPTH)
@@ -75,10 +75,22 @@ def _depth(step: Step) -> tuple[memoryview | bytes, ImageFormat, float] | None:
     raw = _RAW_DEPTH.get(view.encoding) if view is not None else None
     if view is not None and raw is not None and not view.bigendian and view.step == view.width * raw[1] \
             and len(view.data) == view.step * view.height:
-        return view.data, ImageFormat(width=view.width, height=view.height, channel_datatype=raw[0]), raw[2]
+        return view.data, _format(view.width, view.height, raw[0]), raw[2]
     msg = rosmsg.deserialize(msgs[0].data, contract.TOPICS[contract.DEPTH].type)
     metres = rosmsg.depth_to_metres(msg)
-    return metres.tobytes(), ImageFormat(width=int(msg.width), height=int(msg.height), channel_datatype="F32"), 1.0
+    return metres.tobytes(), _format(int(msg.width), int(msg.height), "F32"), 1.0
+
+
+_FORMATS: dict[tuple[int, int, str], rr.components.ImageFormat] = {}
+
+
+def _format(width: int, height: int, channel: str) -> rr.components.ImageFormat:
+    """A depth image's format (one object per size and type: every step shares it)."""
+    key = (width, height, channel)
+    f = _FORMATS.get(key)
+    if f is None:
+        f = _FORMATS[key] = rr.components.ImageFormat(width=width, height=height, channel_datatype=channel)
+    return f
 
 
 class CameraLayer(Layer):
@@ -88,7 +100,7 @@ class CameraLayer(Layer):
 
     def _box(self, path: str, step: int, t: int, box: Sequence[float] | None, size: tuple[int, int] | None,
              label: str, colour: tuple[int, int, int]) -> None:
-        s = self.serie(path, "Boxes2D", fields=BOX_FIELDS)
+        s = self.serie(path, rr.Boxes2D, fields=BOX_FIELDS)
         # A logged record is data: a box that is not four numbers is shown as no box.
         if (box is None or size is None or not isinstance(box, (list, tuple)) or len(box) != 4
                 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in box)):
@@ -98,7 +110,7 @@ class CameraLayer(Layer):
         s.add(step, t, 1, centers=[centre], half_sizes=[half], labels=[label], colors=[colour])
 
     def _point(self, path: str, step: int, t: int, pixel: list[float] | None, colour: tuple[int, int, int]) -> None:
-        s = self.serie(path, "Points2D", fields=("positions", "colors", "radii"))
+        s = self.serie(path, rr.Points2D, fields=("positions", "colors", "radii"))
         if pixel is None:
             s.clear(step, t)
         else:
@@ -112,24 +124,24 @@ class CameraLayer(Layer):
         if pose is not None:
             self.seen.add("pose")
             translation, quaternion = pose_fields(pose)
-            self.serie(E.EGO, "Transform3D").add(i, t, 1, translation=[translation], quaternion=[quaternion])
+            self.serie(E.EGO, rr.Transform3D).add(i, t, 1, translation=[translation], quaternion=[quaternion])
         if k is not None:
             self.seen.add("intrinsics")
-            self.serie(E.EGO, "Pinhole").add(
+            self.serie(E.EGO, rr.Pinhole).add(
                 i, t, 1, image_from_camera=[k.matrix()], resolution=[[k.width, k.height]],
                 image_plane_distance=[IMAGE_PLANE_M])
         size = (k.width, k.height) if k is not None else (
             (ctx.camera.width, ctx.camera.height) if ctx.camera is not None else None)
 
         image = view.rgb
-        rgb = self.serie(E.EGO_RGB, "EncodedImage", fields=("blob", "media_type"))
+        rgb = self.serie(E.EGO_RGB, rr.EncodedImage, fields=("blob", "media_type"))
         if image is None:
             rgb.clear(i, t)
         else:
             self.seen.add("rgb")
             rgb.add(i, t, 1, blob=[image.data], media_type=[media_type(image.format, bytes(image.data[:4]))])
         depth = _depth(step)
-        ds = self.serie(E.EGO_DEPTH, "DepthImage", fields=("buffer", "format", "meter"))
+        ds = self.serie(E.EGO_DEPTH, rr.DepthImage, fields=("buffer", "format", "meter"))
         if depth is None:
             ds.clear(i, t)
         else:

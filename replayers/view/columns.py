@@ -1,121 +1,90 @@
-"""Columnar chunk building: rows collected per entity, sent as one chunk per batch of steps.
+"""Rows of one entity, collected step by step and sent as columns through rerun-sdk.
 
-A `Series` gathers the rows of one entity — an index on the `step` and `sim_time`
-timelines and, per row, any number of instances of an archetype's fields — and turns
-them into one chunk. A chunk is an Arrow record batch in Rerun's chunk layout (a row-id
-column, the index columns, one list column per component, described by ``rerun:*``
-metadata); `ChunkFactory` builds it with pyarrow (`components`) and gives it deterministic
-row and chunk ids (`ids.IdSource`) where the SDK would stamp wall-clock ones, then hands
-it to the SDK's native layer as a `Chunk` (``rerun_bindings.ChunkInternal``).
+A `Series` gathers the rows of one archetype on one entity — an index on the `step` and
+`sim_time` timelines and, per row, any number of instances of the archetype's fields —
+and turns them into one `Chunk`: the SDK's own ``Archetype.columns(...).partition(...)``
+sent with ``rr.send_columns``. Static rows are ``rr.log(..., static=True)``. The exporter
+holds at most a batch of steps per entity, so memory does not grow with the log.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
+import dataclasses
+from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import pyarrow as pa
-import rerun_bindings as bindings
-
-from replayers.view.components import Column, Instances, component, offsets
-from replayers.view.ids import IdSource
-
-Chunk = bindings.ChunkInternal
-"""One Rerun chunk, as the SDK's native layer holds it."""
+import rerun as rr
 
 STEP = "step"
 SIM_TIME = "sim_time"
 _TIMESTAMP_FROM_NS = 10 * 365 * 24 * 3600 * 1_000_000_000   # stamps past ~1980: wall-clock epoch time
 
 CHUNK_BYTES = 4 * 1024 * 1024
-"""An entity holding this many image bytes is sent without waiting for the batch: Rerun
-encodes a few-megabyte chunk markedly faster per byte than a hundred-megabyte one."""
+"""An entity holding this many image bytes is sent without waiting for the batch (bounded
+memory, and Rerun encodes a few-megabyte chunk faster per byte than a huge one)."""
 BLOB_FIELDS = ("blob", "buffer")
-"""Fields holding encoded bytes (EncodedImage.blob, DepthImage.buffer), counted against
-`CHUNK_BYTES`."""
+"""Fields holding encoded bytes (EncodedImage.blob, DepthImage.buffer), counted against `CHUNK_BYTES`."""
 
-_ROW_ID = pa.field("rerun.controls.RowId", pa.binary(16), nullable=False, metadata={
-    "rerun:kind": "control", "ARROW:extension:name": "rerun.datatypes.TUID",
-    "ARROW:extension:metadata": '{"namespace":"row"}'})
-
-Values = Sequence[tuple[Column, Sequence[Any]]]
-"""A row's components: (column, its instance values) pairs."""
+Archetype = type[rr.AsComponents]
 
 
-def _index(name: str, values: pa.Array) -> tuple[pa.Field, pa.Array]:
-    return pa.field(name, values.type, metadata={"rerun:kind": "index", "rerun:index_name": name}), values
+@dataclass(frozen=True)
+class Chunk:
+    """One batch for the recording: `columns` on `indexes` (static rows when `indexes` is
+    empty), or (indexes None) one static row of `archetypes`, or chunks the SDK made
+    (`rerun.chunk.Chunk`, e.g. a URDF's geometry)."""
+    path: str
+    indexes: Sequence[rr.TimeColumn] | None = None
+    columns: Any = None
+    archetypes: tuple[rr.AsComponents, ...] = ()
+    chunks: tuple[Any, ...] = ()
+    nbytes: int = 0                   # image bytes it holds
+
+    def send(self, rec: rr.RecordingStream) -> None:
+        # strict: bad data raises here (a damaged log is one error line), not a logged warning
+        if self.chunks:
+            rec.send_chunks(list(self.chunks))
+        elif self.indexes is None:
+            rec.log(self.path, *self.archetypes, static=True, strict=True)   # type: ignore[call-arg]
+        else:
+            rr.send_columns(self.path, self.indexes, self.columns, recording=rec, strict=True)
 
 
-def _lists(flat: pa.Array, lengths: Sequence[int]) -> pa.Array:
-    """`flat` cut into consecutive per-row lists of `lengths`."""
-    return pa.ListArray.from_arrays(offsets(lengths), flat)
-
-
-class ChunkFactory:
-    """Makes every chunk of one recording, with deterministic ids and the time columns.
+class Timelines:
+    """The time columns of one recording.
 
     `sim_time` is a duration timeline for simulator time (nanoseconds from the sim's
     zero) and a timestamp timeline for logs stamped in epoch time (converted rosbags), so
     the viewer shows "12.3 s" for one and a date for the other.
     """
 
-    def __init__(self, ids: IdSource, first_stamp_ns: int) -> None:
-        self.ids = ids
+    def __init__(self, first_stamp_ns: int) -> None:
         self.epoch_time = first_stamp_ns >= _TIMESTAMP_FROM_NS
 
-    def sim_time(self, times_ns: Sequence[int]) -> tuple[pa.Field, pa.Array]:
-        arr = np.asarray(times_ns, dtype=np.int64).astype("datetime64[ns]" if self.epoch_time else "timedelta64[ns]")
-        return _index(SIM_TIME, pa.array(arr))
+    def sim_time(self, times_ns: Sequence[int]) -> rr.TimeColumn:
+        t = np.asarray(times_ns, dtype=np.int64)
+        if self.epoch_time:
+            return rr.TimeColumn(SIM_TIME, timestamp=t.astype("datetime64[ns]"))
+        return rr.TimeColumn(SIM_TIME, duration=t.astype("timedelta64[ns]"))
 
-    def chunk(self, path: str, indexes: Sequence[tuple[pa.Field, pa.Array]],
-              columns: Iterable[tuple[Column, pa.Array]], rows: int) -> Chunk:
-        """A chunk of `rows` rows from its index columns and its component list columns."""
-        first = self.ids.take(rows + 1)
-        fields, arrays = [_ROW_ID], [self.ids.row_ids(first + 1, rows)]
-        for f, a in sorted(indexes, key=lambda fa: fa[0].name):
-            fields.append(f)
-            arrays.append(a)
-        for col, a in sorted(columns, key=lambda ca: ca[0].name):
-            fields.append(pa.field(col.name, a.type, metadata=col.metadata()))
-            arrays.append(a)
-        schema = pa.schema(fields, metadata={"rerun:entity_path": path, "rerun:id": self.ids.chunk_id(first)})
-        [out] = Chunk.from_record_batch(pa.RecordBatch.from_arrays(arrays, schema=schema), "auto", [], None)
-        return out
-
-    def temporal(self, path: str, steps: Sequence[int] | None, times_ns: Sequence[int],
-                 columns: Iterable[tuple[Column, pa.Array]]) -> Chunk:
+    def temporal(self, path: str, steps: Sequence[int] | None, times_ns: Sequence[int], columns: Any) -> Chunk:
+        """Rows at `times_ns` on `sim_time` (and at `steps` on `step`, unless None)."""
         indexes = [self.sim_time(times_ns)]
         if steps is not None:
-            indexes.append(_index(STEP, pa.array(np.asarray(steps, dtype=np.int64))))
-        return self.chunk(path, indexes, columns, len(times_ns))
+            indexes.append(rr.TimeColumn(STEP, sequence=np.asarray(steps, dtype=np.int64)))
+        return Chunk(path, indexes, columns)
 
-    def static(self, path: str, *rows: Instances | Values) -> Chunk:
-        """One static row of archetypes (or of (column, values) pairs)."""
-        return self.chunk(path, [], _one_row(rows), 1)
+    @staticmethod
+    def static(path: str, *archetypes: rr.AsComponents) -> Chunk:
+        """One static row of `archetypes`."""
+        return Chunk(path, None, None, archetypes)
 
-    def at(self, path: str, timeline: str, sequence: int, *rows: Instances | Values) -> Chunk:
-        """One row of archetypes at `sequence` on a single sequence timeline."""
-        return self.chunk(path, [_index(timeline, pa.array([sequence], pa.int64()))], _one_row(rows), 1)
-
-
-def _one_row(rows: Iterable[Instances | Values]) -> list[tuple[Column, pa.Array]]:
-    out = []
-    for row in rows:
-        for col, values in (row.columns() if isinstance(row, Instances) else row):
-            out.append((col, _lists(col.encode(values), [len(values)])))
-    return out
-
-
-def archetype_columns(archetype: str, fields: Mapping[str, Sequence[Any]],
-                      lengths: Sequence[int]) -> list[tuple[Column, pa.Array]]:
-    """The list columns of `archetype` rows holding `lengths` instances each, from every
-    field's instance values (what the SDK's ``Archetype.columns(...).partition(lengths)`` gives)."""
-    out = []
-    for name, values in fields.items():
-        col = component(archetype, name)
-        out.append((col, _lists(col.encode(values), lengths)))
-    return out
+    @staticmethod
+    def static_rows(path: str, columns: Any) -> Chunk:
+        """Static rows (several: e.g. one transform per fixed joint, as a URDF loader writes them)."""
+        return Chunk(path, [], columns)
 
 
 class Series:
@@ -127,7 +96,7 @@ class Series:
     ever holds an instance, so every step has its row.
     """
 
-    def __init__(self, path: str, archetype: str, with_step: bool = True, fields: Sequence[str] = ()) -> None:
+    def __init__(self, path: str, archetype: Archetype, with_step: bool = True, fields: Sequence[str] = ()) -> None:
         self.path = path
         self.archetype = archetype
         self.with_step = with_step
@@ -159,15 +128,16 @@ class Series:
         """A row with no instances."""
         self.add(step, t_ns, 0, **{name: [] for name in self.fields})
 
-    def drain(self, factory: ChunkFactory) -> Chunk | None:
+    def drain(self, timelines: Timelines) -> Chunk | None:
         """The collected rows as one chunk (None when there are none); starts over."""
         if not self.times or not self.fields:     # nothing ever shown: nothing to clear either
             self.steps, self.times, self.lengths = [], [], []
             return None
         if any(len(v) != sum(self.lengths) for v in self.fields.values()):
             raise ValueError(f"{self.path}: a field was not given in every non-empty row")
-        chunk = factory.temporal(self.path, self.steps if self.with_step else None, self.times,
-                                 archetype_columns(self.archetype, self.fields, self.lengths))
+        columns = self.archetype.columns(**self.fields).partition(self.lengths)   # type: ignore[attr-defined]
+        chunk = timelines.temporal(self.path, self.steps if self.with_step else None, self.times, columns)
+        chunk = dataclasses.replace(chunk, nbytes=self.nbytes)
         self.steps, self.times, self.lengths = [], [], []
         self.fields = {name: [] for name in self.fields}
         self.nbytes = 0

@@ -19,7 +19,7 @@ import numpy as np
 from owmm_logs import cdr, contract
 from owmm_logs.episode import EpisodeInfo, SceneFrame, Step
 from owmm_logs.geometry import Intrinsics
-from replayers.view.columns import CHUNK_BYTES, Chunk, ChunkFactory, Series
+from replayers.view.columns import CHUNK_BYTES, Archetype, Chunk, Series, Timelines
 from replayers.view.overlay import ReplayLog, ReplayStep
 
 # Colours, so that a reader learns them once: the logged answer, a replayed model's, the truth.
@@ -31,7 +31,7 @@ NEUTRAL = (150, 150, 150)
 
 @dataclass
 class ViewContext:
-    factory: ChunkFactory
+    timelines: Timelines
     episode: EpisodeInfo
     scene_frames: list[SceneFrame]
     camera: Intrinsics | None               # the head camera's intrinsics (scene frames share them)
@@ -113,10 +113,10 @@ class Layer:
     def __init__(self) -> None:
         self.series: dict[tuple[str, str, bool], Series] = {}
 
-    def serie(self, path: str, archetype: str, with_step: bool = True, fields: tuple[str, ...] = ()) -> Series:
-        """The rows of `archetype` (its short name, e.g. "Boxes2D") on entity `path` (an entity may hold several archetypes);
+    def serie(self, path: str, archetype: Archetype, with_step: bool = True, fields: tuple[str, ...] = ()) -> Series:
+        """The rows of `archetype` (e.g. ``rr.Boxes2D``) on entity `path` (an entity may hold several archetypes);
         `fields` are the ones every row has (see `Series`)."""
-        key = (path, archetype, with_step)
+        key = (path, archetype.__name__, with_step)
         s = self.series.get(key)
         if s is None:
             s = self.series[key] = Series(path, archetype, with_step, fields)
@@ -130,7 +130,7 @@ class Layer:
 
     def drain(self, ctx: ViewContext) -> Iterable[Chunk]:
         for s in self.series.values():
-            chunk = s.drain(ctx.factory)
+            chunk = s.drain(ctx.timelines)
             if chunk is not None:
                 yield chunk
 
@@ -138,7 +138,7 @@ class Layer:
         """The entities already holding `CHUNK_BYTES` of images (between batches)."""
         for s in self.series.values():
             if s.nbytes >= CHUNK_BYTES:
-                chunk = s.drain(ctx.factory)
+                chunk = s.drain(ctx.timelines)
                 if chunk is not None:
                     yield chunk
 

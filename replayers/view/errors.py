@@ -24,11 +24,3 @@ class OutputError(ViewError):
 class ViewerError(ViewError):
     """A live viewer could not be started or served."""
 
-
-class RrdLayoutError(ViewError):
-    """A saved .rrd does not have the rerun layout `rrdfile` knows how to canonicalise:
-    `problem` says what was unexpected."""
-
-    def __init__(self, problem: str) -> None:
-        self.problem = problem
-        super().__init__(problem)

@@ -1,10 +1,12 @@
 """Turn an episode log (and optionally its replay) into a Rerun recording, step by step.
 
 One pass over the log in file order: every layer adds its rows for a step, and after every
-`ViewOptions.batch_steps` steps each entity's rows go out as one columnar chunk — bulk
-data without holding the log in memory (image entities go out as soon as they hold a few
-megabytes, `columns.CHUNK_BYTES`). The chunk order, ids and contents depend only on
-the log, the replay and the robot model, so the same inputs give the same recording.
+`ViewOptions.batch_steps` steps each entity's rows go out as columns (``rr.send_columns``)
+— bulk data without holding the log in memory (image entities go out as soon as they hold
+a few megabytes, `columns.CHUNK_BYTES`, and the sink is flushed after every few dozen
+megabytes so that the recording stream's queue stays short). The recording's content
+depends only on the log, the replay and the robot model, so two exports of one log
+compare equal (`rerun rrd compare`).
 """
 
 from __future__ import annotations
@@ -14,27 +16,29 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import rerun_bindings as bindings
+import rerun as rr
 
 from owmm_logs import contract
 from owmm_logs.errors import CorruptLogError
 from owmm_logs.geometry import Intrinsics
 from owmm_logs.reader import EpisodeReader
-from replayers.view.blueprint import blueprint_chunks, default_blueprint, fix_ids
+from replayers.view.blueprint import default_blueprint
 from replayers.view.camera import CameraLayer
-from replayers.view.columns import Chunk, ChunkFactory
-from replayers.view.components import any_values, archetype
+from replayers.view.columns import Chunk, Timelines
 from replayers.view.context import Layer, StepView, ViewContext
-from replayers.view.ids import IdSource, recording_id_for
+from replayers.view.ids import recording_id_for
 from replayers.view.overlay import load_replay
 from replayers.view.robot import RobotLayer, find_urdf
 from replayers.view.scalars import ScalarsLayer
 from replayers.view.scene import SceneLayer
-from replayers.view.sinks import Recording, Sink
+from replayers.view.sinks import Sink
 from replayers.view.text import TextLayer
 from replayers.view.world import WorldLayer
 
-PROPERTIES = "/__properties"
+FLUSH_BYTES = 64 * 1024 * 1024
+"""Image bytes sent between two flushes of the sink: the recording stream encodes and
+writes on its own thread, and a producer faster than the disk would otherwise queue the
+log in memory."""
 
 
 @dataclass(frozen=True)
@@ -75,11 +79,12 @@ def _camera(reader: EpisodeReader) -> Intrinsics | None:
     return None
 
 
-def _properties(ctx: ViewContext) -> list[Chunk]:
+def _properties(rec: rr.RecordingStream, ctx: ViewContext) -> None:
+    """The recording's name and the episode's facts, as recording properties."""
     ep = ctx.episode
-    return [ctx.factory.static(PROPERTIES, archetype("RecordingInfo", name=[ep.episode_id])),
-            ctx.factory.static(f"{PROPERTIES}/episode", any_values(
-                task=ep.task, scene=ep.scene, split=ep.split, seed=ep.seed, source=ep.source, robot=ep.robot))]
+    rec.send_recording_name(ep.episode_id)
+    rec.send_property("episode", rr.AnyValues(task=ep.task, scene=ep.scene, split=ep.split, seed=ep.seed,
+                                              source=ep.source, robot=ep.robot))
 
 
 def export(log: Path, sink: Sink, options: ViewOptions = ViewOptions(),
@@ -108,17 +113,16 @@ def _export(log: Path, sink: Sink, options: ViewOptions, on_step: Callable[[int,
             rid = f"{ep.extra.get('source_episode', ep.episode_id)}+layer:{ep.extra.get('model', '?')}"
         else:
             rid = recording_id_for(ep.episode_id, model)
-        ctx = ViewContext(ChunkFactory(IdSource(rid), reader.time_range_ns[0]), reader.episode, reader.scene_frames,
+        ctx = ViewContext(Timelines(reader.time_range_ns[0]), reader.episode, reader.scene_frames,
                           _camera(reader), topics={c.topic: c.type for c in reader.channels()}, replay=replay,
                           episode_messages={contract.MAP: reader.episode_messages(contract.MAP)})
-        blueprint = fix_ids(default_blueprint([f.index for f in ctx.scene_frames], model), rid)
-        bp_chunks = blueprint_chunks(blueprint, ChunkFactory(IdSource(f"{rid}/blueprint"), 0))
+        blueprint = default_blueprint([f.index for f in ctx.scene_frames], model, seed=rid)
         total = len(reader)
-        rec = sink.open(rid, bp_chunks)
+        rec = sink.open(rid, blueprint)
         ok, done = False, 0
         try:
-            send = _sender(rec)
-            send(_properties(ctx))
+            send = _Sender(rec)
+            _properties(rec, ctx)
             for layer in layers:
                 send(layer.statics(ctx))
             done = 0
@@ -138,6 +142,7 @@ def _export(log: Path, sink: Sink, options: ViewOptions, on_step: Callable[[int,
             for layer in layers:
                 layer.finish(ctx)
                 send(layer.drain(ctx))
+            send.flush()
             ok = True
         except _DATA_ERRORS as e:    # a damaged message (a flipped bit): one line, nothing saved
             raise CorruptLogError(log, f"step {done}: damaged message ({type(e).__name__}: {e})"[:300]) from None
@@ -149,12 +154,23 @@ def _export(log: Path, sink: Sink, options: ViewOptions, on_step: Callable[[int,
 _DATA_ERRORS = (ValueError, KeyError, TypeError, IndexError)
 
 
-def _sender(rec: Recording) -> Callable[[Iterable[Chunk]], None]:
-    def send(chunks: Iterable[Chunk]) -> None:
-        batch = list(chunks)
-        if batch:
-            bindings.send_chunks(batch, recording=rec)
-    return send
+class _Sender:
+    """Sends chunks to the recording, flushing it after every `FLUSH_BYTES` of images."""
+
+    def __init__(self, rec: rr.RecordingStream) -> None:
+        self.rec = rec
+        self.pending = 0
+
+    def __call__(self, chunks: Iterable[Chunk]) -> None:
+        for chunk in chunks:
+            chunk.send(self.rec)
+            self.pending += chunk.nbytes
+        if self.pending >= FLUSH_BYTES:
+            self.flush()
+
+    def flush(self) -> None:
+        self.rec.flush()
+        self.pending = 0
 
 
 def default_output(log: Path) -> Path:

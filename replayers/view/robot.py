@@ -21,14 +21,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from rerun_bindings import _UrdfTreeInternal as UrdfTree
+import rerun as rr
+from rerun.urdf import UrdfTree
 
 from owmm_logs import contract
 from owmm_logs.data import FETCH_URDF
 from replayers.view import entities as E
 from replayers.view.camera import pose_fields
-from replayers.view.columns import Chunk, archetype_columns
-from replayers.view.components import Column, archetype
+from replayers.view.columns import Chunk, Timelines
 from replayers.view.context import Layer, StepView, ViewContext
 from replayers.view.errors import ViewError
 from replayers.view.kinematics import Chain, JointModel, joint_transforms
@@ -49,7 +49,7 @@ def load_urdf(path: Path) -> UrdfTree:
     if not path.is_file():
         raise ViewError(f"{path}: no such robot model file")
     try:
-        return UrdfTree.from_file_path(path, None, frame_prefix=FRAME_PREFIX)
+        return UrdfTree.from_file_path(path, frame_prefix=FRAME_PREFIX)
     except Exception as e:  # noqa: BLE001 - the parser's errors are not typed
         raise ViewError(f"{path}: not a readable URDF ({' '.join(str(e).split())[:200]})") from None
 
@@ -63,11 +63,10 @@ class TransformRows:
     child_frame: list[str]
     sample: list[int]                # the sample (row of the value matrix) of each row
 
-    def columns(self) -> list[tuple[Column, Any]]:
-        """Transform3D list columns, one instance per row."""
-        return archetype_columns("Transform3D", {"translation": self.translation, "quaternion": self.quaternion,
-                                                 "parent_frame": self.parent_frame, "child_frame": self.child_frame},
-                                 [1] * len(self.sample))
+    def columns(self) -> Any:
+        """Transform3D columns, one instance per row."""
+        return rr.Transform3D.columns(translation=self.translation, quaternion=self.quaternion,
+                                      parent_frame=self.parent_frame, child_frame=self.child_frame)
 
 
 def transform_rows(joints: Sequence[JointModel], values: np.ndarray) -> TransformRows:
@@ -102,32 +101,35 @@ class RobotLayer(Layer):
         if self.tree is None:
             return
         root = f"/{self.tree.name}"
-        for chunk in self.tree.stream(include_joint_transforms=False).to_chunks():   # the SDK's, native
+        model = []
+        for chunk in self.tree.stream(include_joint_transforms=False).to_chunks():   # the SDK's URDF loader
             path = chunk.entity_path
             if "/collision_geometries" in path or not (path == root or path.startswith(root + "/")):
-                continue
-            yield ctx.factory.ids.stamp(chunk.with_entity_path(E.ROBOT_MODEL + path[len(root):]))
+                continue          # the view draws the visual geometry only
+            model.append(chunk.with_entity_path(E.ROBOT_MODEL + path[len(root):]))
+        if model:
+            yield Chunk(E.ROBOT_MODEL, chunks=tuple(model))
         fixed = [j for j in self.joints if not j.movable]
         if fixed:
             yield self._static_joints(ctx, E.ROBOT_STATIC_JOINTS, fixed)
-        yield ctx.factory.static(E.ROBOT_MOUNT, archetype(
-            "Transform3D", parent_frame=[f"tf#{E.ROBOT}"], child_frame=[FRAME_PREFIX + self.tree.root_link().name]))
+        yield Timelines.static(E.ROBOT_MOUNT, rr.Transform3D(
+            parent_frame=f"tf#{E.ROBOT}", child_frame=FRAME_PREFIX + self.tree.root_link().name))
 
     def _static_joints(self, ctx: ViewContext, path: str, joints: Sequence[JointModel]) -> Chunk:
         """The joints at 0 (their URDF origins), one static row each, as rerun's URDF loader
         writes them."""
         rows = transform_rows(joints, np.zeros((1, len(joints))))
-        return ctx.factory.chunk(path, [], rows.columns(), len(joints))
+        return Timelines.static_rows(path, rows.columns())
 
     # --- per step -----------------------------------------------------------
     def add(self, ctx: ViewContext, view: StepView) -> None:
         step = view.step
         for t, pose in view.base_samples:
             translation, quaternion = pose_fields(pose)
-            self.serie(E.ROBOT, "Transform3D", with_step=False).add(
+            self.serie(E.ROBOT, rr.Transform3D, with_step=False).add(
                 view.index, t, 1, translation=[translation], quaternion=[quaternion])
             if t == view.view_ns:
-                self.serie(E.ROBOT, "Transform3D").add(view.index, t, 1, translation=[translation],
+                self.serie(E.ROBOT, rr.Transform3D).add(view.index, t, 1, translation=[translation],
                                                         quaternion=[quaternion])
         states = step.joint_states
         if states:
@@ -143,7 +145,7 @@ class RobotLayer(Layer):
 
     def _arm_path(self, view: StepView) -> None:
         step = view.step
-        s = self.serie(E.ARM_PATH, "LineStrips3D", fields=("strips", "colors", "radii"))
+        s = self.serie(E.ARM_PATH, rr.LineStrips3D, fields=("strips", "colors", "radii"))
         t = view.stamp_of(contract.ARM_TRAJECTORY)
         traj = step.arm_trajectory
         base = step.tf.lookup(contract.MAP_FRAME, contract.BASE_FRAME, t) if traj else None
@@ -180,7 +182,7 @@ class RobotLayer(Layer):
             if not rows.sample:
                 continue
             steps = [int(sel[r][1] or 0) for r in rows.sample] if with_step else None
-            yield ctx.factory.temporal(E.ROBOT_JOINTS, steps, [sel[r][0] for r in rows.sample], rows.columns())
+            yield ctx.timelines.temporal(E.ROBOT_JOINTS, steps, [sel[r][0] for r in rows.sample], rows.columns())
         self.samples = []
         yield from self.pending
         self.pending = []

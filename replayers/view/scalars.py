@@ -14,12 +14,13 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping
 from typing import Any
 
+import rerun as rr
+
 from owmm_logs import contract
 from owmm_logs.agent.parse import Action
 from owmm_logs.metrics import score_step
 from replayers.view import entities as E
-from replayers.view.columns import Chunk
-from replayers.view.components import archetype
+from replayers.view.columns import Chunk, Timelines
 from replayers.view.context import LOGGED, REPLAYED, Layer, StepView, ViewContext
 
 LATENCY_COLOUR = (120, 120, 255)
@@ -54,7 +55,7 @@ class ScalarsLayer(Layer):
     def _value(self, path: str, view: StepView, t: int, value: float, name: str,
                colour: tuple[int, int, int]) -> None:
         self.styles.setdefault(path, (name, colour))
-        self.serie(path, "Scalars").add(view.index, t, 1, scalars=[value])
+        self.serie(path, rr.Scalars).add(view.index, t, 1, scalars=[value])
 
     def add(self, ctx: ViewContext, view: StepView) -> None:
         t = view.stamp_of(contract.ACTION)
@@ -74,7 +75,7 @@ class ScalarsLayer(Layer):
         for path, (name, colour) in self.styles.items():
             if path not in self.styled:
                 self.styled.add(path)
-                yield ctx.factory.static(path, archetype("SeriesLines", names=[name], colors=[colour]))
+                yield Timelines.static(path, rr.SeriesLines(names=[name], colors=[colour]))
         yield from super().drain(ctx)
 
     def finish(self, ctx: ViewContext) -> None:

@@ -11,12 +11,13 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping
 from typing import Any
 
+import rerun as rr
+
 from owmm_logs import contract
 from owmm_logs.geometry import Intrinsics
 from replayers.view import entities as E
 from replayers.view.camera import BOX_FIELDS, media_type, pose_fields
-from replayers.view.columns import Chunk
-from replayers.view.components import archetype
+from replayers.view.columns import Chunk, Timelines
 from replayers.view.context import LOGGED, NEUTRAL, REPLAYED, Layer, StepView, ViewContext
 
 IMAGE_PLANE_M = 0.4       # frustum depth in the 3D view
@@ -51,13 +52,13 @@ class SceneLayer(Layer):
             k = self._intrinsics(ctx, f.index)
             self.sizes[f.index] = (k.width, k.height)
             translation, quaternion = pose_fields(f.pose)
-            yield ctx.factory.static(
+            yield Timelines.static(
                 E.scene_frame(f.index),
-                archetype("Transform3D", translation=[translation], quaternion=[quaternion]),
-                archetype("Pinhole", image_from_camera=[k.matrix()], resolution=[[k.width, k.height]],
-                          image_plane_distance=[IMAGE_PLANE_M]))
-            yield ctx.factory.static(E.scene_image(f.index),
-                                     archetype("EncodedImage", blob=[f.data], media_type=[media_type(f.format, f.data)]))
+                rr.Transform3D(translation=translation, quaternion=rr.Quaternion(xyzw=quaternion)),
+                rr.Pinhole(image_from_camera=k.matrix(), resolution=[k.width, k.height],
+                           image_plane_distance=IMAGE_PLANE_M))
+            yield Timelines.static(E.scene_image(f.index),
+                                   rr.EncodedImage(contents=f.data, media_type=media_type(f.format, f.data)))
 
     def add(self, ctx: ViewContext, view: StepView) -> None:
         step, replay = view.step, view.replay
@@ -71,7 +72,7 @@ class SceneLayer(Layer):
             k = self.sizes[f.index]
             on = f.index in (logged, replayed)
             colour = LOGGED if f.index == logged else (REPLAYED if f.index == replayed else NEUTRAL)
-            self.serie(E.scene_frame(f.index), "Pinhole").add(i, t, 1, color=[colour], line_width=[_WIDTH[on]])
+            self.serie(E.scene_frame(f.index), rr.Pinhole).add(i, t, 1, color=[colour], line_width=[_WIDTH[on]])
             self._frame(E.scene_retrieved(f.index), i, t, k, f.index == logged, "retrieved", LOGGED, 0)
             if ctx.replay is not None:
                 self._frame(E.scene_replay_retrieved(f.index), i, t, k, f.index == replayed,
@@ -79,7 +80,7 @@ class SceneLayer(Layer):
 
     def _frame(self, path: str, step: int, t: int, size: tuple[int, int], on: bool, label: str,
                colour: tuple[int, int, int], inset: float) -> None:
-        s = self.serie(path, "Boxes2D", fields=BOX_FIELDS)
+        s = self.serie(path, rr.Boxes2D, fields=BOX_FIELDS)
         if not on:
             s.clear(step, t)
             return

@@ -1,13 +1,12 @@
-"""Where a view goes: an .rrd file (deterministic), a spawned native viewer, or a web viewer.
+"""Where a view goes: an .rrd file, a spawned native viewer, or a web viewer.
 
-Every sink opens a recording stream (rerun-sdk's native ``PyRecordingStream``) for the
-recording id, with the blueprint as its default; the exporter sends the same chunks to
-each.
+Every sink opens a recording stream (``rr.RecordingStream``) for the recording id, with the
+blueprint as its default; the exporter sends the same data to each. The viewers are
+rerun-sdk's own `rerun` binary, started through its command line.
 """
 
 from __future__ import annotations
 
-import logging
 import os
 import socket
 import subprocess
@@ -21,54 +20,45 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Protocol
 
-import rerun_bindings as bindings
+import rerun as rr
+import rerun.blueprint as rrb
 
 from owmm_logs.files import refuse_output
 from owmm_logs.procs import die_with_parent
-from replayers.view.blueprint import blueprint_storage
-from replayers.view.columns import Chunk
-from replayers.view.errors import OutputError, RrdLayoutError, ViewerError
+from replayers.view.errors import OutputError, ViewerError
 from replayers.view.ids import APPLICATION_ID
 from replayers.view.ports import process_tree_port
-from replayers.view.rrdfile import canonicalise_store_ids
 
-logger = logging.getLogger(__name__)
-
-Recording = bindings.PyRecordingStream
+Recording = rr.RecordingStream
 
 
-def new_recording(recording_id: str, send_properties: bool = True) -> Recording:
-    """A recording stream of its own (not the process's default one)."""
-    return bindings.new_recording(application_id=APPLICATION_ID, recording_id=recording_id, make_default=False,
-                                  make_thread_default=False, default_enabled=True, send_properties=send_properties)
+def new_recording(recording_id: str) -> Recording:
+    """A recording stream of its own (not the process's default one). Its properties (the
+    name, the episode) are sent by the exporter: the SDK's own would add a wall-clock start time."""
+    return rr.RecordingStream(APPLICATION_ID, recording_id=recording_id, send_properties=False)
 
 
 class Sink(Protocol):
-    """A destination: `open` gives the stream the exporter sends chunks to, `close` ends it
+    """A destination: `open` gives the stream the exporter sends to, `close` ends it
     (`ok` False after a failure: a file sink then leaves nothing behind)."""
 
-    def open(self, recording_id: str, blueprint_chunks: Sequence[Chunk]) -> Recording: ...
+    def open(self, recording_id: str, blueprint: rrb.Blueprint) -> Recording: ...
 
     def close(self, rec: Recording, recording_id: str, ok: bool) -> None: ...
 
 
 @dataclass
 class FileSink:
-    """Save to `path`, written beside it first and renamed into place when complete.
-
-    `footer` adds rerun's chunk manifest (random access, `rerun rrd verify`); rerun 0.41
-    writes it in a random order, so such files are only semantically identical run to run.
-    """
+    """Save to `path`, written beside it first and renamed into place when complete. The
+    file carries rerun's footer (its chunk index: `rerun rrd verify`, random access)."""
     path: Path
-    footer: bool = False
-    deterministic: bool = True       # False when the layout was not recognised (see close)
     inputs: Sequence[Path] = ()      # files the view reads: never replaced
 
     @property
     def partial(self) -> Path:
         return self.path.with_name(f".{self.path.name}.partial")
 
-    def open(self, recording_id: str, blueprint_chunks: Sequence[Chunk]) -> Recording:
+    def open(self, recording_id: str, blueprint: rrb.Blueprint) -> Recording:
         if self.path.is_dir():
             raise OutputError(f"{self.path}: is a directory, not an .rrd file")
         refuse_view_output(self.path, self.inputs)
@@ -77,16 +67,14 @@ class FileSink:
             self.partial.touch()
         except OSError as e:
             raise OutputError(f"{self.path}: cannot write ({e.strerror or e})") from None
-        rec = new_recording(recording_id, send_properties=False)
-        bindings.save(path=str(self.partial), default_blueprint=blueprint_storage(blueprint_chunks, APPLICATION_ID),
-                      recording=rec, write_footer=self.footer)
+        rec = new_recording(recording_id)
+        rec.save(self.partial, default_blueprint=blueprint)
         return rec
 
     def close(self, rec: Recording, recording_id: str, ok: bool) -> None:
         try:
-            bindings.flush(recording=rec)
-            bindings.finalize_deferred_sinks(recording=rec)
-            bindings.disconnect(recording=rec)
+            rec.flush()
+            rec.disconnect()      # writes the footer and closes the file
         except Exception as e:  # noqa: BLE001 - the SDK reports a failed write (disk full…) as RuntimeError
             why = _write_failure(self.partial) or _first_line(e)
             self.partial.unlink(missing_ok=True)
@@ -96,12 +84,6 @@ class FileSink:
         if not ok:
             self.partial.unlink(missing_ok=True)
             return
-        if not self.footer:
-            try:
-                canonicalise_store_ids(self.partial, recording_id)
-            except RrdLayoutError as e:
-                logger.info("%s: store ids left as rerun wrote them (%s)", self.partial, e.problem)
-                self.deterministic = False
         # Renaming over an existing file makes ext4 write the new file's data out first
         # (auto_da_alloc: ~60 ms per 160 MB). A view is derived data, regenerated from its
         # log at will, so the old one goes first and nothing waits for the disk: the path
@@ -159,38 +141,41 @@ def server_executable() -> str:
 
 @dataclass
 class SpawnSink:
-    """Stream to a native viewer spawned for it (rerun-sdk's `rerun` viewer; `headless`: no
-    window, `viewer_args`: more of its command-line options). A port of 0 lets the viewer
-    pick a free one; `open` puts the one it bound in `port`."""
+    """Stream to a native viewer spawned for it (rerun-sdk's `rerun` viewer, run as its own
+    process group that outlives us; `headless`: no window, `viewer_args`: more of its
+    command-line options). A port of 0 lets the viewer pick a free one; `open` puts the one
+    it bound in `port`."""
     port: int = 9876
     headless: bool = False
     viewer_args: Sequence[str] = ()
     pid: int | None = None            # the viewer's process, once spawned
 
-    def open(self, recording_id: str, blueprint_chunks: Sequence[Chunk]) -> Recording:
+    def open(self, recording_id: str, blueprint: rrb.Blueprint) -> Recording:
         rec = new_recording(recording_id)
+        # rerun-sdk's own `rr.spawn` settings: the viewer may use 75% of memory, its gRPC server 1 GiB.
+        args = [server_executable(), "--port", str(self.port), "--memory-limit", "75%",
+                "--server-memory-limit", GRPC_MEMORY_LIMIT, *(["--headless"] if self.headless else []),
+                *self.viewer_args]
         try:     # start it, see that it listens, then connect: a viewer that died gets no stream
-            # rerun-sdk's own `rr.spawn` settings: the viewer may use 75% of memory, its gRPC server 1 GiB.
-            self.pid = bindings.spawn(port=self.port, memory_limit="75%", server_memory_limit="1GiB", detach_process=True,
-                           executable_path=viewer_executable(), extra_args=list(self.viewer_args),
-                           headless=self.headless)
-        except RuntimeError as e:    # no viewer binary
-            raise ViewerError(f"cannot start the Rerun viewer: {str(e).strip().splitlines()[0]}") from None
+            proc = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                    stderr=subprocess.DEVNULL, start_new_session=True)
+        except OSError as e:    # no viewer binary
+            raise ViewerError(f"cannot start the Rerun viewer ({e.strerror or e})") from None
+        self.pid = proc.pid
         if self.port == 0:
             bound = process_tree_port(self.pid)
             if bound is None:
                 raise ViewerError("the Rerun viewer started for port 0 did not show which port it bound; give a port")
             self.port = bound
-        if not _listening(self.port):
+        if not _listening(self.port, proc=proc, wait_s=START_S):
             raise ViewerError(f"the Rerun viewer did not start (nothing listens on port {self.port}; "
                               "is there a display?)")
-        bindings.connect_grpc(f"rerun+http://127.0.0.1:{self.port}/proxy",
-                              default_blueprint=blueprint_storage(blueprint_chunks, APPLICATION_ID), recording=rec)
+        rec.connect_grpc(f"rerun+http://127.0.0.1:{self.port}/proxy", default_blueprint=blueprint)
         return rec
 
     def close(self, rec: Recording, recording_id: str, ok: bool) -> None:
         _flush_live(rec)
-        bindings.disconnect(recording=rec)     # the viewer has it all; nothing left to send
+        rec.disconnect()     # the viewer has it all; nothing left to send
 
 
 @dataclass
@@ -213,7 +198,7 @@ class WebSink:
         """Where this machine reaches the server (a wildcard bind is reached on loopback)."""
         return "127.0.0.1" if self.bind in ("0.0.0.0", "", "::") else self.bind
 
-    def open(self, recording_id: str, blueprint_chunks: Sequence[Chunk]) -> Recording:
+    def open(self, recording_id: str, blueprint: rrb.Blueprint) -> Recording:
         for what, port in (("web", self.web_port), ("gRPC", self.grpc_port)):
             if port != 0 and not _free(port, self.bind):
                 raise ViewerError(f"cannot serve the viewer: the {what} port {port} is in use")
@@ -244,8 +229,7 @@ class WebSink:
             raise ViewerError(f"cannot serve the viewer on {self.bind} ports {self.web_port} (web) and "
                               f"{self.grpc_port} (gRPC): the server did not start")
         uri = f"rerun+http://{self.host}:{self.grpc_port}/proxy"
-        bindings.connect_grpc(uri, default_blueprint=blueprint_storage(blueprint_chunks, APPLICATION_ID),
-                              recording=rec)
+        rec.connect_grpc(uri, default_blueprint=blueprint)
         self.url = f"http://{self.host}:{self.web_port}/?url={urllib.parse.quote(uri, safe='')}"
         return rec
 
@@ -320,6 +304,6 @@ def _listening(port: int, host: str = "127.0.0.1", proc: subprocess.Popen[bytes]
 
 def _flush_live(rec: Recording) -> None:
     try:
-        bindings.flush(timeout_sec=LIVE_FLUSH_S, recording=rec)
+        rec.flush(timeout_sec=LIVE_FLUSH_S)
     except Exception as e:  # noqa: BLE001 - the SDK raises a bare RuntimeError-like on timeout
         raise ViewerError(f"the viewer did not take the data within {LIVE_FLUSH_S:.0f} s ({e})") from None

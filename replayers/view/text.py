@@ -13,10 +13,11 @@ import json
 from collections.abc import Iterable, Mapping
 from typing import Any
 
+import rerun as rr
+
 from owmm_logs import contract
 from replayers.view import entities as E
-from replayers.view.columns import Chunk
-from replayers.view.components import archetype
+from replayers.view.columns import Chunk, Timelines
 from replayers.view.context import Layer, StepView, ViewContext
 
 PLAIN = "text/plain"
@@ -112,10 +113,10 @@ class TextLayer(Layer):
         ep = ctx.episode
         text = (f"### {ep.task}\n\nepisode **{ep.episode_id}** · scene {ep.scene} ({ep.split} split, seed {ep.seed})"
                 f" · source {ep.source} · robot {ep.robot}\n")
-        yield ctx.factory.static(E.TEXT_TASK, archetype("TextDocument", text=[text], media_type=[MARKDOWN]))
+        yield Timelines.static(E.TEXT_TASK, rr.TextDocument(text, media_type=MARKDOWN))
 
     def _doc(self, path: str, view: StepView, t: int, text: str | None, media: str = PLAIN) -> None:
-        s = self.serie(path, "TextDocument", fields=("text", "media_type"))
+        s = self.serie(path, rr.TextDocument, fields=("text", "media_type"))
         if text is None:
             s.clear(view.index, t)
         else:

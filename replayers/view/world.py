@@ -20,11 +20,11 @@ from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
+import rerun as rr
 
 from owmm_logs import contract, rosmsg
 from replayers.view import entities as E
-from replayers.view.columns import Chunk
-from replayers.view.components import COLORMAP_RVIZ_MAP, RIGHT_HAND_Z_UP, ImageFormat, Instances, archetype
+from replayers.view.columns import Chunk, Timelines
 from replayers.view.context import LOGGED, REPLAYED, TRUTH, Layer, StepView, ViewContext
 
 OCCUPANCY_TOPIC = contract.MAP
@@ -49,16 +49,16 @@ def _vec3(value: Any) -> list[float] | None:
     return None
 
 
-def occupancy_grid(msg: Any) -> Instances:
+def occupancy_grid(msg: Any) -> rr.GridMap:
     """A nav_msgs/OccupancyGrid as a Rerun GridMap (cell (0, 0) at the origin pose)."""
     info = msg.info
     data = np.asarray(msg.data, dtype=np.int8).view(np.uint8)
     o, q = info.origin, info.origin.orientation
-    return archetype("GridMap", data=[data.tobytes()],
-                     format=[ImageFormat(width=int(info.width), height=int(info.height), color_model="L",
-                                         channel_datatype="U8")],
-                     cell_size=[float(info.resolution)], translation=[[o.position.x, o.position.y, o.position.z]],
-                     quaternion=[[q.x, q.y, q.z, q.w]], colormap=[COLORMAP_RVIZ_MAP])
+    return rr.GridMap(data=data.tobytes(),
+                      format=rr.components.ImageFormat(width=int(info.width), height=int(info.height),
+                                                       color_model="L", channel_datatype="U8"),
+                      cell_size=float(info.resolution), translation=[o.position.x, o.position.y, o.position.z],
+                      quaternion=rr.Quaternion(xyzw=[q.x, q.y, q.z, q.w]), colormap="RvizMap")
 
 
 class WorldLayer(Layer):
@@ -69,19 +69,19 @@ class WorldLayer(Layer):
         self.seen: set[str] = set()
 
     def statics(self, ctx: ViewContext) -> Iterable[Chunk]:
-        yield ctx.factory.static(E.WORLD, archetype("ViewCoordinates", xyz=[RIGHT_HAND_Z_UP]))
+        yield Timelines.static(E.WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP)
         extra = ctx.episode.extra
         for name, (pos_key, label_key) in TASK_POSITION_KEYS.items():
             p = _vec3(extra.get(pos_key))
             if p is not None:
                 self.seen.add("task")
                 label = str(extra.get(label_key) or name)
-                yield ctx.factory.static(E.task_point(name), archetype(
-                    "Points3D", positions=[p], radii=[0.08], colors=[_TASK_COLOURS[name]], labels=[f"{name}: {label}"]))
+                yield Timelines.static(E.task_point(name), rr.Points3D(
+                    positions=[p], radii=[0.08], colors=[_TASK_COLOURS[name]], labels=[f"{name}: {label}"]))
 
     def _point(self, path: str, view: StepView, t: int, p: Sequence[float] | None,
                colour: tuple[int, int, int]) -> None:
-        s = self.serie(path, "Points3D", fields=("positions", "colors", "radii"))
+        s = self.serie(path, rr.Points3D, fields=("positions", "colors", "radii"))
         if p is None:
             s.clear(view.index, t)
         else:
@@ -89,7 +89,7 @@ class WorldLayer(Layer):
 
     def _strip(self, path: str, view: StepView, t: int, points: list[list[float]],
                colour: tuple[int, int, int], radius: float) -> None:
-        s = self.serie(path, "LineStrips3D", fields=("strips", "colors", "radii"))
+        s = self.serie(path, rr.LineStrips3D, fields=("strips", "colors", "radii"))
         if len(points) < 2:
             s.clear(view.index, t)
         else:
@@ -99,7 +99,7 @@ class WorldLayer(Layer):
         step = view.step
         if "occupancy" not in self.seen and ctx.topics.get(OCCUPANCY_TOPIC) == OCCUPANCY_TYPE:
             for m in (ctx.episode_messages.get(OCCUPANCY_TOPIC) or step.topic_messages(OCCUPANCY_TOPIC))[:1]:
-                self.occupancy = ctx.factory.static(E.OCCUPANCY, occupancy_grid(
+                self.occupancy = Timelines.static(E.OCCUPANCY, occupancy_grid(
                     rosmsg.deserialize(m.data, OCCUPANCY_TYPE)))
                 self.seen.add("occupancy")
 
