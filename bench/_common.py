@@ -2,19 +2,23 @@
 
 from __future__ import annotations
 
+import os
+import re
 import time
 from collections.abc import Callable
 from pathlib import Path
 
 OUT = Path(__file__).resolve().parent / "out"
+DATA = Path(os.environ.get("OWMM_BENCH_DATA") or OUT)
+"""Where the generated logs are kept (``OWMM_BENCH_DATA``: e.g. a scratch disk for the 1 GB one)."""
 
 
 def synthetic_log(name: str, steps: int, noise: bool = False, width: int = 512, height: int = 512) -> Path:
-    """A seeded synthetic log, generated once and kept in bench/out/."""
+    """A seeded synthetic log, generated once and kept in `DATA`."""
     from recorders.synthetic import SyntheticSpec, write_synthetic_episode
-    path = OUT / f"{name}.mcap"
+    path = DATA / f"{name}.mcap"
     if not path.exists():
-        OUT.mkdir(parents=True, exist_ok=True)
+        DATA.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(".tmp")
         write_synthetic_episode(tmp, SyntheticSpec(episode_id=name, seed=42, steps=steps, noise=noise,
                                                    width=width, height=height))
@@ -32,6 +36,23 @@ def best_of(fn: Callable[[], object], repeat: int = 3) -> float:
     return best
 
 
+_TARGET = re.compile(r"^\s*(≤|<=|<|≥|>=|>)\s*([0-9.]+)")
+
+
+def meets(value: float, target: str) -> bool | None:
+    """Whether `value` meets a target written as "≤ 2×", "< 300 MB", "≥ 200 steps/s" …
+    (None when the target is not one comparison: nothing to check)."""
+    m = _TARGET.match(target or "")
+    if m is None:
+        return None
+    op, bound = m.group(1), float(m.group(2))
+    return {"≤": value <= bound, "<=": value <= bound, "<": value < bound,
+            "≥": value >= bound, ">=": value >= bound, ">": value > bound}[op]
+
+
 def report(name: str, ours: float, base: float, target: str, ratio: float) -> dict[str, object]:
-    print(f"{name}: ours {ours * 1e3:.1f} ms · baseline {base * 1e3:.1f} ms · ratio {ratio:.2f}× (target {target})")
-    return {"bench": name, "ours_s": ours, "baseline_s": base, "ratio": ratio, "target": target}
+    """Print one ratio with its target (empty: shown for information only) and return it."""
+    shown = f" (target {target})" if target else " (no target)"
+    print(f"{name}: ours {ours * 1e3:.1f} ms · baseline {base * 1e3:.1f} ms · ratio {ratio:.2f}×{shown}")
+    return {"bench": name, "ours_s": ours, "baseline_s": base, "ratio": ratio, "target": target,
+            "ok": meets(ratio, target)}

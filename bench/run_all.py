@@ -1,4 +1,10 @@
-"""Run every bench/bench_*.py and collect what each `main()` returns in bench/out/results.json."""
+"""Run every bench/bench_*.py (or those named), collect what each `main()` returns in
+bench/out/results.json, print every figure with its target, and exit 1 when one misses.
+
+A result's verdict is its own ``ok`` when it gives one, else its ``ratio`` (or ``value``,
+``ours``, ``worst_s``) against its ``target`` when that is one comparison ("≤ 2×",
+"< 300 MB", "≥ 200 steps/s"); a figure without a checkable target is printed as such.
+"""
 
 from __future__ import annotations
 
@@ -9,10 +15,33 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
+from bench._common import meets  # noqa: E402
+
+_VALUE_KEYS = ("ratio", "value", "ours", "worst_s")
 
 
-def main(names: list[str]) -> None:
-    results = []
+def verdict(result: dict[str, object]) -> bool | None:
+    """True (met), False (missed) or None (no checkable target)."""
+    ok = result.get("ok")
+    if isinstance(ok, bool):
+        return ok
+    target = result.get("target")
+    for key in _VALUE_KEYS:
+        value = result.get(key)
+        if isinstance(value, (int, float)) and isinstance(target, str):
+            return meets(float(value), target)
+    return None
+
+
+def summary_line(result: dict[str, object]) -> str:
+    value = next((result[k] for k in _VALUE_KEYS if isinstance(result.get(k), (int, float))), None)
+    shown = "" if value is None else (f"{value:.3g}" + ("×" if "ratio" in result else f" {result.get('unit', '')}"))
+    mark = {True: "ok  ", False: "MISS", None: "--  "}[verdict(result)]
+    return f"{mark} {result.get('bench', '?')}: {shown.strip()} (target {result.get('target') or 'none'})"
+
+
+def main(names: list[str]) -> int:
+    results: list[dict[str, object]] = []
     for path in sorted(HERE.glob("bench_*.py")):
         if names and path.stem not in names and path.stem.removeprefix("bench_") not in names:
             continue
@@ -22,7 +51,15 @@ def main(names: list[str]) -> None:
         results.extend(out if isinstance(out, list) else [out])
     (HERE / "out").mkdir(exist_ok=True)
     (HERE / "out" / "results.json").write_text(json.dumps(results, indent=2, default=str) + "\n")
+    print("== summary")
+    for r in results:
+        print(summary_line(r))
+    missed = [r for r in results if verdict(r) is False]
+    if missed:
+        print(f"{len(missed)} of {len(results)} figures missed their target", file=sys.stderr)
+        return 1
+    return 0
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    sys.exit(main(sys.argv[1:]))

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import pyarrow as pa
 import rerun as rr
 
 STEP = "step"
@@ -28,6 +29,26 @@ BLOB_FIELDS = ("blob", "buffer")
 """Fields holding encoded bytes (EncodedImage.blob, DepthImage.buffer), counted against `CHUNK_BYTES`."""
 
 Archetype = type[rr.AsComponents]
+
+
+def _blob_type() -> pa.DataType:
+    """The Arrow type of rerun's Blob and ImageBuffer components, as the SDK builds them."""
+    return rr.components.BlobBatch([b"\0"]).as_arrow_array().type
+
+
+BLOB_TYPE = _blob_type()
+
+
+def blob_array(items: Sequence[Any]) -> pa.Array:
+    """Byte strings (or buffers) as one Arrow array of `BLOB_TYPE`, with one copy: the SDK
+    takes an array of its component's type as it is, where its own conversion of a list of
+    buffers copies each one twice (a third of an image-heavy export)."""
+    views = [x if isinstance(x, bytes) else memoryview(x).cast("B") for x in items]
+    sizes = np.zeros(len(views) + 1, dtype=np.int32)
+    np.cumsum([len(v) for v in views], out=sizes[1:])
+    joined = b"".join(views)
+    inner = pa.Array.from_buffers(pa.uint8(), len(joined), [None, pa.py_buffer(joined)])
+    return pa.ListArray.from_arrays(pa.array(sizes), inner, type=BLOB_TYPE)
 
 
 @dataclass(frozen=True)
@@ -135,7 +156,8 @@ class Series:
             return None
         if any(len(v) != sum(self.lengths) for v in self.fields.values()):
             raise ValueError(f"{self.path}: a field was not given in every non-empty row")
-        columns = self.archetype.columns(**self.fields).partition(self.lengths)   # type: ignore[attr-defined]
+        fields: dict[str, Any] = {k: blob_array(v) if k in BLOB_FIELDS else v for k, v in self.fields.items()}
+        columns = self.archetype.columns(**fields).partition(self.lengths)   # type: ignore[attr-defined]
         chunk = timelines.temporal(self.path, self.steps if self.with_step else None, self.times, columns)
         chunk = dataclasses.replace(chunk, nbytes=self.nbytes)
         self.steps, self.times, self.lengths = [], [], []

@@ -119,7 +119,7 @@ def _export(log: Path, sink: Sink, options: ViewOptions, on_step: Callable[[int,
         blueprint = default_blueprint([f.index for f in ctx.scene_frames], model, seed=rid)
         total = len(reader)
         rec = sink.open(rid, blueprint)
-        ok, done = False, 0
+        ok, done, failure = False, 0, None
         try:
             send = _Sender(rec)
             _properties(rec, ctx)
@@ -144,14 +144,24 @@ def _export(log: Path, sink: Sink, options: ViewOptions, on_step: Callable[[int,
                 send(layer.drain(ctx))
             send.flush()
             ok = True
+        except _SinkFailed as e:     # the destination failed (a full disk): the sink says so
+            failure = e.error
         except _DATA_ERRORS as e:    # a damaged message (a flipped bit): one line, nothing saved
             raise CorruptLogError(log, f"step {done}: damaged message ({type(e).__name__}: {e})"[:300]) from None
         finally:
-            sink.close(rec, rid, ok)
+            sink.close(rec, rid, ok, failure)
     return ViewReport(log, rid, done, replay.path if replay is not None else None, ctx.missing)
 
 
 _DATA_ERRORS = (ValueError, KeyError, TypeError, IndexError)
+
+
+class _SinkFailed(Exception):
+    """The recording stream's destination failed (the SDK raises a RuntimeError on flush)."""
+
+    def __init__(self, error: BaseException) -> None:
+        super().__init__(str(error))
+        self.error = error
 
 
 class _Sender:
@@ -169,7 +179,10 @@ class _Sender:
             self.flush()
 
     def flush(self) -> None:
-        self.rec.flush()
+        try:
+            self.rec.flush()
+        except RuntimeError as e:
+            raise _SinkFailed(e) from None
         self.pending = 0
 
 

@@ -40,11 +40,12 @@ def new_recording(recording_id: str) -> Recording:
 
 class Sink(Protocol):
     """A destination: `open` gives the stream the exporter sends to, `close` ends it
-    (`ok` False after a failure: a file sink then leaves nothing behind)."""
+    (`ok` False after a failure: a file sink then leaves nothing behind; `failure`: the
+    SDK's error when the destination itself failed mid-way, which `close` reports as ours)."""
 
     def open(self, recording_id: str, blueprint: rrb.Blueprint) -> Recording: ...
 
-    def close(self, rec: Recording, recording_id: str, ok: bool) -> None: ...
+    def close(self, rec: Recording, recording_id: str, ok: bool, failure: BaseException | None = None) -> None: ...
 
 
 @dataclass
@@ -71,14 +72,17 @@ class FileSink:
         rec.save(self.partial, default_blueprint=blueprint)
         return rec
 
-    def close(self, rec: Recording, recording_id: str, ok: bool) -> None:
+    def close(self, rec: Recording, recording_id: str, ok: bool, failure: BaseException | None = None) -> None:
         try:
+            if failure is not None:
+                raise failure
             rec.flush()
             rec.disconnect()      # writes the footer and closes the file
         except Exception as e:  # noqa: BLE001 - the SDK reports a failed write (disk full…) as RuntimeError
             why = _write_failure(self.partial) or _first_line(e)
+            _quietly_disconnect(rec)
             self.partial.unlink(missing_ok=True)
-            if not ok:
+            if not ok and failure is None:
                 return          # the export's own error is the one to report
             raise OutputError(f"{self.path}: cannot write ({why})") from None
         if not ok:
@@ -91,6 +95,18 @@ class FileSink:
         # may leave it short, as it may any file not yet written out.
         self.path.unlink(missing_ok=True)
         os.rename(self.partial, self.path)
+
+
+def _quietly_disconnect(rec: Recording) -> None:
+    try:
+        rec.disconnect()
+    except Exception:  # noqa: BLE001 - already failed; the first error is the one reported
+        pass
+
+
+def _live_failure(failure: BaseException | None) -> None:
+    if failure is not None:
+        raise ViewerError(f"the viewer stopped taking the data ({_first_line(failure)})") from None
 
 
 def refuse_view_output(path: Path, inputs: Sequence[Path]) -> None:
@@ -173,7 +189,8 @@ class SpawnSink:
         rec.connect_grpc(f"rerun+http://127.0.0.1:{self.port}/proxy", default_blueprint=blueprint)
         return rec
 
-    def close(self, rec: Recording, recording_id: str, ok: bool) -> None:
+    def close(self, rec: Recording, recording_id: str, ok: bool, failure: BaseException | None = None) -> None:
+        _live_failure(failure)
         _flush_live(rec)
         rec.disconnect()     # the viewer has it all; nothing left to send
 
@@ -233,7 +250,10 @@ class WebSink:
         self.url = f"http://{self.host}:{self.web_port}/?url={urllib.parse.quote(uri, safe='')}"
         return rec
 
-    def close(self, rec: Recording, recording_id: str, ok: bool) -> None:
+    def close(self, rec: Recording, recording_id: str, ok: bool, failure: BaseException | None = None) -> None:
+        if failure is not None:
+            self.stop()
+        _live_failure(failure)
         _flush_live(rec)
         if not ok:
             self.stop()
