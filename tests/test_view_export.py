@@ -90,12 +90,17 @@ def test_another_log_compares_different(exported: tuple[Path, Path, str], tmp_pa
     assert rrd_compare(exported[1], other).returncode != 0
 
 
-def test_recording_identity_and_timelines(rec: Recording) -> None:
+def test_recording_identity_and_timelines(rec: Recording, exported: tuple[Path, Path, str]) -> None:
     assert rec.application_id == "owmm"
     assert rec.recording_id == "synth-7"              # the episode id
     assert rec.timelines == {"step", "sim_time"}     # no wall-clock log_time
     assert {"/viewport", "/time_panel"} <= rec.blueprint_entities
     assert any(p.startswith("/view/") for p in rec.blueprint_entities)
+    # the recording's properties: its name, and the episode's facts
+    assert rec["/__properties"].column("RecordingInfo:name", static=True) == [["synth-7"]]
+    with EpisodeReader(exported[0]) as r:
+        assert rec["/__properties/episode"].column("task", static=True) == [[r.episode.task]]
+        assert rec["/__properties/episode"].column("seed", static=True) == [[r.episode.seed]]
 
 
 def test_one_row_per_step_on_both_timelines(rec: Recording, steps: list) -> None:

@@ -20,7 +20,8 @@ import os
 
 # A failed write (disk full) is reported by the file sink in one line of ours, not rerun's
 # log lines, unless the user configured rerun's logging. rerun reads RUST_LOG on import.
-os.environ.setdefault("RUST_LOG", "warn,re_log_encoding::rrd::file_sink=off,re_log_encoding::rrd::encoder=off,re_sdk::recording_stream=off")
+os.environ.setdefault("RUST_LOG", ",".join(("warn", "re_log_encoding::rrd::file_sink=off",
+                                            "re_log_encoding::rrd::encoder=off", "re_sdk::recording_stream=off")))
 
 from replayers.view.blueprint import default_blueprint  # noqa: E402
 from replayers.view.recording import ViewOptions, ViewReport, default_output, export  # noqa: E402

@@ -61,8 +61,8 @@ def default_layout(scene_frames: Sequence[int], replay_model: str | None = None)
     if replay_model is not None:
         docs[1:1] = [_text(E.TEXT_REPLAY_ANSWER, f"Replay answer ({replay_model})"),
                      _text(E.TEXT_REPLAY_RECORD, "Replay record")]
-    world = rrb.Spatial3DView(origin=E.WORLD, name="World (what happened)", contents=["+ $origin/**", f"- {E.EGO_DEPTH}"],
-                              overrides={E.TRAJECTORY: _so_far()})
+    world = rrb.Spatial3DView(origin=E.WORLD, name="World (what happened)",
+                              contents=["+ $origin/**", f"- {E.EGO_DEPTH}"], overrides={E.TRAJECTORY: _so_far()})
     frames = rrb.Grid(*[rrb.Spatial2DView(origin=E.scene_frame(i), name=f"Image-{i}") for i in scene_frames],
                       name="Scene frames", grid_columns=4)
     depth = rrb.Spatial2DView(origin=E.EGO, name="Depth", contents=["+ $origin/depth"])
@@ -75,7 +75,8 @@ def default_layout(scene_frames: Sequence[int], replay_model: str | None = None)
         row_shares=[3.0, 2.0])
 
 
-def default_blueprint(scene_frames: Sequence[int], replay_model: str | None = None, seed: str = "owmm") -> rrb.Blueprint:
+def default_blueprint(scene_frames: Sequence[int], replay_model: str | None = None,
+                      seed: str = "owmm") -> rrb.Blueprint:
     """The layout with its panels: the time panel open on `step`, the others collapsed;
     view and container ids derived from `seed`."""
     return rrb.Blueprint(fix_ids(default_layout(scene_frames, replay_model), seed),

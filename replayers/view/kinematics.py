@@ -1,4 +1,4 @@
-"""Joint transforms and forward kinematics over a URDF parsed by Rerun (its native URDF tree).
+"""Joint transforms and forward kinematics over a URDF parsed by Rerun (`rerun.urdf.UrdfTree`).
 
 Two uses in the viewer, both from the joints' origins and axes as Rerun parsed them (so
 what we compute agrees with how Rerun draws the model):
@@ -25,7 +25,7 @@ SLIDING = ("prismatic",)
 
 
 class UrdfJoint(Protocol):
-    """A joint as Rerun's URDF tree gives it (``rerun.urdf.UrdfJoint`` or its native object)."""
+    """A joint as Rerun's URDF tree gives it (``rerun.urdf.UrdfJoint``)."""
     @property
     def name(self) -> str: ...
     @property

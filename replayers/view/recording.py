@@ -35,7 +35,7 @@ from replayers.view.sinks import Sink
 from replayers.view.text import TextLayer
 from replayers.view.world import WorldLayer
 
-FLUSH_BYTES = 64 * 1024 * 1024
+FLUSH_BYTES = 32 * 1024 * 1024
 """Image bytes sent between two flushes of the sink: the recording stream encodes and
 writes on its own thread, and a producer faster than the disk would otherwise queue the
 log in memory."""
