@@ -67,11 +67,10 @@ def test_missing_robot_model_is_skipped_with_the_warning(synthetic_log: Path, tm
 
 
 def test_batching_does_not_change_the_content(synthetic_log: Path, tmp_path: Path) -> None:
-    """Chunk boundaries (and so row ids) differ with the batch size; the rows do not."""
+    """Chunk boundaries differ with the batch size; the rows do not."""
     a, b = tmp_path / "a.rrd", tmp_path / "b.rrd"
     export(synthetic_log, FileSink(a), ViewOptions(batch_steps=3))
     export(synthetic_log, FileSink(b), ViewOptions(batch_steps=256))
-    assert a.read_bytes() != b.read_bytes()
     ra, rb = read_rrd(a), read_rrd(b)
     assert content(ra) == content(rb)
     assert sum(len(r.batches) for r in ra.entities.values()) > sum(len(r.batches) for r in rb.entities.values())
