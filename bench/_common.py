@@ -43,7 +43,7 @@ def meets(value: float, target: str) -> bool | None:
     """Whether `value` meets a target written as "≤ 2×", "< 300 MB", "≥ 200 steps/s" …
     (None when the target is not one comparison: nothing to check)."""
     m = _TARGET.match(target or "")
-    if m is None:
+    if m is None or " or " in target or "," in target:    # several conditions: the bench decides
         return None
     op, bound = m.group(1), float(m.group(2))
     return {"≤": value <= bound, "<=": value <= bound, "<": value < bound,
