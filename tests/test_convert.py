@@ -19,6 +19,7 @@ from recorders.rosbag import ConvertOptions, convert
 from tests.bagmaker import (AGENT_FRAMES, CAMERA_FRAME, NS, T0, BagSpec, camera_pose, depth_mm, jpeg_of,
                             rgb_pixels, write_bag)
 from tests.conftest import run_owmm
+from tests.view_support import rrd_verify
 
 FORMATS = ("ros1", "ros2-mcap", "ros2-sqlite3")
 
@@ -323,6 +324,7 @@ def test_converted_logs_open_in_the_viewer_and_replay_scores_real_frames(tmp_pat
     p = run_owmm("view", str(log), "--save", str(rrd))
     assert p.returncode == 0, p.stderr
     assert rrd.stat().st_size > 10_000 and "3 steps" in p.stdout
+    rrd_verify(rrd)
 
     run = tmp_path / "run"
     p = run_owmm("replay", str(log), "-m", "oracle", "-o", str(run), "--no-progress", "--json")

@@ -23,6 +23,7 @@ from owmm_logs.procs import child_pids, is_alive
 from owmm_logs.reader import EpisodeReader
 from recorders.synthetic import SyntheticSpec, write_synthetic_episode
 from tests.conftest import REPO, run_owmm
+from tests.view_support import rrd_verify
 
 pytestmark = pytest.mark.faults
 
@@ -75,6 +76,7 @@ def test_view_never_saves_over_its_log_or_another_file(log: Path, tmp_path: Path
     code, out, err = _cli(capsys, "view", str(log), "--save", str(rrd))
     assert code == 0, err
     assert rrd.read_bytes() != b"old recording"
+    rrd_verify(rrd)
 
 
 # --- 2. record / recover never replace a complete log without --overwrite ----------------------

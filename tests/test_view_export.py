@@ -16,7 +16,7 @@ from replayers.view import entities as E
 from replayers.view.context import LOGGED, NEUTRAL
 from replayers.view.robot import FRAME_PREFIX
 from tests.conftest import run_owmm
-from tests.view_support import Recording, content, lengths, read_rrd, rrd_compare
+from tests.view_support import Recording, content, lengths, read_rrd, rrd_compare, rrd_verify
 
 SAMPLE = Path(__file__).resolve().parent.parent / "sample_logs" / "demo_episode.mcap"
 
@@ -87,6 +87,7 @@ def test_another_log_compares_different(exported: tuple[Path, Path, str], tmp_pa
     other = tmp_path / "sample.rrd"
     proc = run_owmm("view", str(SAMPLE), "--save", str(other))
     assert proc.returncode == 0, proc.stderr
+    rrd_verify(other)
     assert rrd_compare(exported[1], other).returncode != 0
 
 
