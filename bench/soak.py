@@ -143,7 +143,7 @@ def damage_trial(t: Tally, work: Path, log: Path, rng: random.Random, n: int) ->
             "recover": ["recover", str(bad), "-o", str(out) + ".mcap"],
             "export-sft": ["export-sft", str(bad), "-o", str(out), "--no-progress"]}[cmd]
     t.run(cmd, args, [bad, log])
-    if cmd == "view" and list(work.glob(f".out{n}.rrd.partial")):
+    if cmd == "view" and list(work.glob(f"out{n}.rrd.*.partial")):
         t.half_written += 1
     if cmd == "export-sft" and out.exists() and not (out / "meta.json").exists():
         t.half_written += 1

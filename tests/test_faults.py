@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 
 from owmm_cli.main import main
+from owmm_logs.errors import OwmmError
 from owmm_logs.files import folder_lock
 from owmm_logs.procs import child_pids, is_alive
 from owmm_logs.reader import EpisodeReader
@@ -70,13 +71,36 @@ def test_view_never_saves_over_its_log_or_another_file(log: Path, tmp_path: Path
     code, _, err = _cli(capsys, "view", str(log), "--save", str(other))
     one_line_error(code, err, str(other), "not an .rrd file")
     assert digest(log) == before and digest(other) == before
-    assert not list(tmp_path.glob(".*.partial"))
+    assert not list(tmp_path.glob("*.partial"))
     rrd = tmp_path / "ep.rrd"
     rrd.write_bytes(b"old recording")                 # an existing .rrd is derived data: replaced
     code, out, err = _cli(capsys, "view", str(log), "--save", str(rrd))
     assert code == 0, err
     assert rrd.read_bytes() != b"old recording"
     rrd_verify(rrd)
+
+
+def test_view_file_sinks_write_partials_of_their_own_and_never_rename_over_an_input(log: Path,
+                                                                                     tmp_path: Path) -> None:
+    """Two exports to one path write two temporary files; a path that became the log while
+    the view was written (here: a hard link to it) is refused at the rename, the log kept."""
+    import rerun.blueprint as rrb
+
+    from replayers.view import FileSink
+    out = tmp_path / "v.rrd"
+    a, b = FileSink(out, inputs=[log]), FileSink(out, inputs=[log])
+    rec_a, rec_b = a.open("a", rrb.Blueprint()), b.open("b", rrb.Blueprint())
+    assert a.partial is not None and b.partial is not None and a.partial != b.partial
+    assert {p.parent for p in (a.partial, b.partial)} == {tmp_path}
+    a.close(rec_a, "a", ok=True)
+    rrd_verify(out)
+    before = digest(log)
+    out.unlink()
+    os.link(log, out)
+    with pytest.raises(OwmmError, match="input"):
+        b.close(rec_b, "b", ok=True)
+    assert digest(log) == before and os.path.samefile(out, log)
+    assert not list(tmp_path.glob("*.partial"))
 
 
 # --- 2. record / recover never replace a complete log without --overwrite ----------------------
@@ -267,7 +291,7 @@ def test_view_of_a_flipped_bit_in_a_json_record_is_one_line(tmp_path: Path,
     out = tmp_path / "bad.rrd"
     code, _, err = _cli(capsys, "view", str(bad), "--save", str(out))
     one_line_error(code, err, str(bad), "damaged")
-    assert not out.exists() and not list(tmp_path.glob(".*.partial"))
+    assert not out.exists() and not list(tmp_path.glob("*.partial"))
 
 
 DEEP_JSON = "[" * 100_000 + "]" * 100_000
@@ -349,7 +373,7 @@ def test_view_on_a_full_disk_is_one_line_and_leaves_nothing(log: Path, tmp_path:
     out = tmp_path / "v.rrd"
     p = _limited(["view", str(log), "--save", str(out)], 150_000)
     one_line_error(p.returncode, p.stderr, str(out))
-    assert not out.exists() and not list(tmp_path.glob(".*.partial"))
+    assert not out.exists() and not list(tmp_path.glob("*.partial"))
 
 
 # --- 8. a FIFO where a file belongs is refused at once -----------------------------------------

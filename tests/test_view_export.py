@@ -59,7 +59,7 @@ def steps(exported: tuple[Path, Path, str]) -> list:
 def test_default_output_and_one_warning_line(exported: tuple[Path, Path, str]) -> None:
     log, rrd, stderr = exported
     assert rrd.exists() and rrd.stat().st_size > 0
-    assert not list(rrd.parent.glob(".*partial"))
+    assert not list(rrd.parent.glob("*.partial"))
     lines = [ln for ln in stderr.splitlines() if ln.strip()]
     assert len(lines) == 1, stderr
     assert lines[0].startswith("owmm: warning:") and str(log) in lines[0]

@@ -93,7 +93,7 @@ def test_bad_input_one_line_exit_2(case: str, synthetic_log: Path, tmp_path: Pat
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert code == 2 and len(lines) == 1 and "Traceback" not in err, err
     assert lines[0].startswith("owmm: error:") and needle in lines[0]
-    assert not list(tmp_path.glob("*.rrd")) and not list(tmp_path.glob(".*partial"))
+    assert not list(tmp_path.glob("*.rrd")) and not list(tmp_path.glob("*.partial"))
 
 
 def test_help_answers(capsys: pytest.CaptureFixture[str]) -> None:

@@ -23,7 +23,7 @@ from typing import IO, Protocol
 import rerun as rr
 import rerun.blueprint as rrb
 
-from owmm_logs.files import refuse_output
+from owmm_logs.files import partial_path, publish, refuse_output
 from owmm_logs.procs import die_with_parent
 from replayers.view.errors import OutputError, ViewerError
 from replayers.view.ids import APPLICATION_ID
@@ -50,51 +50,67 @@ class Sink(Protocol):
 
 @dataclass
 class FileSink:
-    """Save to `path`, written beside it first and renamed into place when complete. The
-    file carries rerun's footer (its chunk index: `rerun rrd verify`, random access)."""
+    """Save to `path`, written beside it first (a unique ``NAME.XXXX.partial``: two exports
+    to one path never write one file) and renamed into place when complete. The file
+    carries rerun's footer (its chunk index: `rerun rrd verify`, random access)."""
     path: Path
     inputs: Sequence[Path] = ()      # files the view reads: never replaced
-
-    @property
-    def partial(self) -> Path:
-        return self.path.with_name(f".{self.path.name}.partial")
+    partial: Path | None = field(default=None, init=False)    # the file being written, while open
 
     def open(self, recording_id: str, blueprint: rrb.Blueprint) -> Recording:
         if self.path.is_dir():
             raise OutputError(f"{self.path}: is a directory, not an .rrd file")
         refuse_view_output(self.path, self.inputs)
         try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self.partial.touch()
+            self.partial = partial_path(self.path)
         except OSError as e:
             raise OutputError(f"{self.path}: cannot write ({e.strerror or e})") from None
         rec = new_recording(recording_id)
-        rec.save(self.partial, default_blueprint=blueprint)
+        try:
+            rec.save(self.partial, default_blueprint=blueprint)
+        except Exception as e:  # noqa: BLE001 - the SDK reports a file it cannot open as RuntimeError
+            _quietly_disconnect(rec)
+            self._drop()
+            raise OutputError(f"{self.path}: cannot write ({_first_line(e)})") from None
         return rec
 
+    def _drop(self) -> None:
+        if self.partial is not None:
+            self.partial.unlink(missing_ok=True)
+            self.partial = None
+
     def close(self, rec: Recording, recording_id: str, ok: bool, failure: BaseException | None = None) -> None:
+        partial = self.partial
+        assert partial is not None, "close() of a FileSink that is not open"
         try:
             if failure is not None:
                 raise failure
             rec.flush()
             rec.disconnect()      # writes the footer and closes the file
         except Exception as e:  # noqa: BLE001 - the SDK reports a failed write (disk full…) as RuntimeError
-            why = _write_failure(self.partial) or _first_line(e)
+            why = _write_failure(partial) or _first_line(e)
             _quietly_disconnect(rec)
-            self.partial.unlink(missing_ok=True)
+            self._drop()
             if not ok and failure is None:
                 return          # the export's own error is the one to report
             raise OutputError(f"{self.path}: cannot write ({why})") from None
         if not ok:
-            self.partial.unlink(missing_ok=True)
+            self._drop()
             return
         # Renaming over an existing file makes ext4 write the new file's data out first
         # (auto_da_alloc: ~60 ms per 160 MB). A view is derived data, regenerated from its
         # log at will, so the old one goes first and nothing waits for the disk: the path
         # never holds a partly written file while this runs, though a power loss right after
-        # may leave it short, as it may any file not yet written out.
+        # may leave it short, as it may any file not yet written out. The path is checked
+        # again: what appeared there meanwhile (the log, a non-.rrd file) is not replaced.
+        try:
+            refuse_view_output(self.path, self.inputs)
+        except BaseException:
+            self._drop()
+            raise
         self.path.unlink(missing_ok=True)
-        os.rename(self.partial, self.path)
+        publish(partial, self.path)
+        self.partial = None
 
 
 def _quietly_disconnect(rec: Recording) -> None:
