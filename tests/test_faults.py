@@ -103,6 +103,21 @@ def test_view_file_sinks_write_partials_of_their_own_and_never_rename_over_an_in
     assert not list(tmp_path.glob("*.partial"))
 
 
+def test_view_file_sink_interrupted_while_writing_the_rest_leaves_nothing(tmp_path: Path) -> None:
+    import rerun.blueprint as rrb
+
+    from replayers.view import FileSink
+    sink = FileSink(tmp_path / "v.rrd")
+    rec = sink.open("a", rrb.Blueprint())
+
+    def interrupted(**_: object) -> None:
+        raise KeyboardInterrupt
+    rec.flush = interrupted         # type: ignore[method-assign]
+    with pytest.raises(KeyboardInterrupt):
+        sink.close(rec, "a", ok=True)
+    assert list(tmp_path.iterdir()) == []
+
+
 # --- 2. record / recover never replace a complete log without --overwrite ----------------------
 def test_record_refuses_to_replace_a_log_and_overwrite_replaces_it_whole(log: Path, tmp_path: Path) -> None:
     out = tmp_path / "out"

@@ -94,6 +94,10 @@ class FileSink:
             if not ok and failure is None:
                 return          # the export's own error is the one to report
             raise OutputError(f"{self.path}: cannot write ({why})") from None
+        except BaseException:   # interrupted while the last of it is written: nothing left behind
+            _quietly_disconnect(rec)
+            self._drop()
+            raise
         if not ok:
             self._drop()
             return
