@@ -1,14 +1,19 @@
 """Recording: one oracle episode at 512×512 (wall time; target ≤ 60 s on a 2-core machine)
 and the recording overhead — the same seeded episode written through EpisodeWriter vs. run
 with a sink that skips the writer entirely (`SkippingEpisodeWriter`: every step method
-returns before building or serialising a message, so what remains is the source's own
-work). Ratio = with writer / skipping sink; target ≤ 1.05×.
+returns before building or serialising a message, the step's end builds no decision
+overlay, and the source's polling of the simulator's joint states and tf, done only to log
+them at ~100 Hz, is skipped too; what remains is the source's own work). Ratio = with
+writer / skipping sink; target ≤ 1.05×.
 
 The self-describing topics (contract 1.1: /owmm/episode, /owmm/result, /robot_description,
 and the decision overlay /owmm/agent/annotations + /owmm/agent/markers built in
 `StepWriter.end`) are measured on their own: the same writer with them off
 (`PlainEpisodeWriter`), in the same interleaved rounds. Ratio = writer / plain writer;
 target ≤ 1.03× (they cost at most 3 % of recording time).
+
+Each round runs the three in a different order (rotated), so that none always runs first
+after the previous round's; the best time of each counts.
 
 `owmm_logs.writer.NullEpisodeWriter` is not that baseline: its steps still build and
 serialise every message and only drop them at the end, which hides most of the writer's
@@ -64,15 +69,24 @@ class SkippingEpisodeWriter(NullEpisodeWriter):
         return step
 
 
+def _no_state(self: Any, s: StepWriter, t_ns: int) -> None:
+    """The agent loop's joint-state and tf logging, skipped (the polling is for the log only)."""
+
+
 @contextmanager
 def skipping_sink() -> Iterator[None]:
-    """`record_episode(..., output=None)` runs with `SkippingEpisodeWriter` meanwhile."""
-    saved = agent_loop.NullEpisodeWriter
+    """`record_episode(..., output=None)` runs with `SkippingEpisodeWriter`, and without
+    polling the simulator's state for the log, meanwhile."""
+    episode = agent_loop._Episode
+    assert callable(getattr(episode, "_log_state", None)), "the agent loop logs its state elsewhere now"
+    saved, saved_state = agent_loop.NullEpisodeWriter, episode._log_state
     agent_loop.NullEpisodeWriter = SkippingEpisodeWriter      # type: ignore[misc]
+    episode._log_state = _no_state                            # type: ignore[method-assign]
     try:
         yield
     finally:
         agent_loop.NullEpisodeWriter = saved                 # type: ignore[misc]
+        episode._log_state = saved_state                     # type: ignore[method-assign]
 
 
 class PlainEpisodeWriter(EpisodeWriter):
@@ -106,11 +120,12 @@ def _topics(path: Path) -> set[str]:
         return {c.topic for c in r.channels()}
 
 
-def run(seed: int, output: Path | None) -> float:
-    t = time.perf_counter()
+def run(seed: int, output: Path | None) -> tuple[float, float]:
+    """Wall time and this process's CPU time of one episode (the simulator renders in process)."""
+    t, c = time.perf_counter(), time.process_time()
     res = agent_loop.record_episode("test", seed, load_model("oracle"), output)
     assert res.outcome == "success", res.reason
-    return time.perf_counter() - t
+    return time.perf_counter() - t, time.process_time() - c
 
 
 def main(argv: list[str] | None = None) -> list[dict[str, object]]:
@@ -122,39 +137,53 @@ def main(argv: list[str] | None = None) -> list[dict[str, object]]:
     assert {"camera", "tf", "joint_state", "request", "response", "action"} <= set(_MESSAGE_METHODS)
     with tempfile.TemporaryDirectory() as d:
         walls, plains, nulls = [], [], []
+        cpus: list[tuple[float, float, float]] = []
         for seed in seeds:
             # Interleave the three and keep the best of each, so all see the same machine.
             real, plain = Path(d) / f"{seed}.mcap", Path(d) / f"{seed}-plain.mcap"
-            w, p, n = float("inf"), float("inf"), float("inf")
-            for _ in range(max(1, args.rounds)):
-                w = min(w, run(seed, real))
-                with plain_writer():
-                    p = min(p, run(seed, plain))
-                with skipping_sink():
-                    n = min(n, run(seed, None))
+            best = {"writer": float("inf"), "plain": float("inf"), "skip": float("inf")}
+            cpu = dict(best)
+            for r in range(max(1, args.rounds)):
+                order = list(best)[r % 3:] + list(best)[:r % 3]
+                for kind in order:
+                    if kind == "writer":
+                        t, c = run(seed, real)
+                    elif kind == "plain":
+                        with plain_writer():
+                            t, c = run(seed, plain)
+                    else:
+                        with skipping_sink():
+                            t, c = run(seed, None)
+                    best[kind], cpu[kind] = min(best[kind], t), min(cpu[kind], c)
+            w, p, n = best["writer"], best["plain"], best["skip"]
             missing = EXTRA_TOPICS - _topics(real)
             assert not missing, f"the writer wrote no {sorted(missing)}: nothing to measure"
             assert _topics(real) - _topics(plain) == EXTRA_TOPICS, "the plain writer must leave out exactly those"
             walls.append(w)
             plains.append(p)
             nulls.append(n)
+            cpus.append((cpu["writer"], cpu["plain"], cpu["skip"]))
         t_writer, t_plain, t_null = sum(walls), sum(plains), sum(nulls)
+        c_writer, c_plain, c_null = (sum(c[i] for c in cpus) for i in range(3))
     worst = max(walls)
     print(f"one oracle episode at 512×512: {worst:.2f} s worst of seeds {seeds} "
           f"(mean {t_writer / len(seeds):.2f} s; target ≤ {TARGET_EPISODE_S:.0f} s)")
     ratio = t_writer / t_null
     print(f"recording overhead: with writer {t_writer:.2f} s · skipping sink {t_null:.2f} s · "
-          f"ratio {ratio:.3f}× (target ≤ {TARGET_RATIO}×)")
+          f"ratio {ratio:.3f}× (target ≤ {TARGET_RATIO}×); CPU {c_writer:.2f} s · {c_null:.2f} s · "
+          f"{c_writer / c_null:.3f}×")
     extra = t_writer / t_plain
     print(f"self-describing topics: with them {t_writer:.2f} s · without {t_plain:.2f} s · "
-          f"ratio {extra:.3f}× (target ≤ {TARGET_EXTRA_RATIO}×)")
+          f"ratio {extra:.3f}× (target ≤ {TARGET_EXTRA_RATIO}×); CPU {c_writer:.2f} s · {c_plain:.2f} s · "
+          f"{c_writer / c_plain:.3f}×")
     return [{"bench": "record: one oracle episode 512², worst seed", "value": worst, "unit": "s",
              "target": f"≤ {TARGET_EPISODE_S:.0f} s", "ok": worst <= TARGET_EPISODE_S},
             {"bench": "record: overhead, writer vs. skipping sink", "writer_s": t_writer, "null_s": t_null,
+             "cpu_ratio": c_writer / c_null,
              "ratio": ratio, "target": f"≤ {TARGET_RATIO}×", "ok": ratio <= TARGET_RATIO},
             {"bench": "record: self-describing topics, writer vs. writer without them", "writer_s": t_writer,
-             "plain_s": t_plain, "ratio": extra, "target": f"≤ {TARGET_EXTRA_RATIO}×",
-             "ok": extra <= TARGET_EXTRA_RATIO}]
+             "plain_s": t_plain, "cpu_ratio": c_writer / c_plain, "ratio": extra,
+             "target": f"≤ {TARGET_EXTRA_RATIO}×", "ok": extra <= TARGET_EXTRA_RATIO}]
 
 
 if __name__ == "__main__":
