@@ -45,7 +45,8 @@ def main() -> dict[str, object]:
     episode = time.perf_counter() - t
     print(f"scripted oracle episode at 512×512: {episode:.2f} s (target < {EPISODE_TARGET_S:.0f} s)")
     return {"bench": "sim", "frame_s": frame, "episode_s": episode,
-            "target": f"frame < {FRAME_TARGET_S} s, episode < {EPISODE_TARGET_S} s"}
+            "target": f"frame < {FRAME_TARGET_S} s, episode < {EPISODE_TARGET_S} s",
+            "ok": frame < FRAME_TARGET_S and episode < EPISODE_TARGET_S}
 
 
 if __name__ == "__main__":

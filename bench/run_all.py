@@ -3,7 +3,8 @@ bench/out/results.json, print every figure with its target, and exit 1 when one 
 
 A result's verdict is its own ``ok`` when it gives one, else its ``ratio`` (or ``value``,
 ``ours``, ``worst_s``) against its ``target`` when that is one comparison ("≤ 2×",
-"< 300 MB", "≥ 200 steps/s"); a figure without a checkable target is printed as such.
+"< 300 MB", "≥ 200 steps/s"); a target that is neither counts as missed (the bench must
+say ``ok`` for a target of several conditions); a figure without a target is printed as such.
 """
 
 from __future__ import annotations
@@ -21,16 +22,21 @@ _VALUE_KEYS = ("ratio", "value", "ours", "worst_s")
 
 
 def verdict(result: dict[str, object]) -> bool | None:
-    """True (met), False (missed) or None (no checkable target)."""
+    """True (met), False (missed, or a target that neither the bench nor `meets` can
+    check: a figure is never let through unchecked) or None (no target)."""
     ok = result.get("ok")
     if isinstance(ok, bool):
         return ok
     target = result.get("target")
+    if not target:
+        return None
     for key in _VALUE_KEYS:
         value = result.get(key)
         if isinstance(value, (int, float)) and isinstance(target, str):
-            return meets(float(value), target)
-    return None
+            met = meets(float(value), target)
+            if met is not None:
+                return met
+    return False
 
 
 def summary_line(result: dict[str, object]) -> str:
