@@ -50,11 +50,13 @@ def wall_and_cpu(fn: Callable[[], object]) -> tuple[float, float]:
 
 
 def alternate(fns: dict[str, Callable[[], object]], rounds: int) -> dict[str, tuple[float, float]]:
-    """Best wall and best CPU time of each function, running them in turn for `rounds` rounds."""
+    """Best wall and best CPU time of each function, running them in turn for `rounds` rounds
+    (each round in another order, so that none always runs first, after the other's writes)."""
     best = {k: (float("inf"), float("inf")) for k in fns}
-    for _ in range(rounds):
-        for k, fn in fns.items():
-            w, c = wall_and_cpu(fn)
+    names = list(fns)
+    for r in range(rounds):
+        for k in names[r % len(names):] + names[:r % len(names)]:
+            w, c = wall_and_cpu(fns[k])
             best[k] = (min(best[k][0], w), min(best[k][1], c))
     return best
 
