@@ -140,3 +140,41 @@ def test_pivot_runs_its_iterative_visual_prompting(log: Path) -> None:
     box = json.loads(json.loads(ans.text)["action_information"])[0]
     assert abs((box[0] + box[2]) / 2 - 1000 * final[0]) <= 1.5 and abs((box[1] + box[3]) / 2 - 1000 * final[1]) <= 1.5
     assert again.text == ans.text                              # seeded by the step: the same candidates again
+
+
+class _Said:
+    """A model that gives one fixed answer with a fixed latency (what a cassette replays)."""
+
+    def __init__(self, text: str, latency_s: float | None, extra: dict[str, Any] | None = None) -> None:
+        self.text, self.latency_s, self.extra, self.asked = text, latency_s, extra or {}, 0
+
+    model_id = "said"
+    decoding: dict[str, Any] = {}
+
+    def answer(self, request: Any) -> Any:
+        from owmm_logs.vlm.base import ModelAnswer
+        self.asked += 1
+        return ModelAnswer(self.text, self.model_id, self.latency_s, extra=dict(self.extra))
+
+    def close(self) -> None:
+        pass
+
+
+def test_a_point_at_the_edge_stays_the_box_centre_and_the_time_is_both_models() -> None:
+    from owmm_logs.agent.parse import format_answer, parse_action
+    from owmm_logs.vlm.base import ModelRequest
+    from owmm_logs.vlm.modular import ModularModel
+    from tests.chat_server import make_prompt
+    planner = _Said(format_answer("pick", box=(100, 100, 200, 200), reasoning="r", summarization="s"), 0.5,
+                    {"finish_reason": "stop", "attempts": 2, "layout": "interleaved", "served_model": "gpt-4o"})
+    grounder = _Said("[(0.0, 0.999)]", 0.25)
+    ans = ModularModel(planner, "robopoint", grounder).answer(ModelRequest(make_prompt(), "ep:0"))
+    action = parse_action(ans.text)
+    assert action.valid and action.kind == "pick" and grounder.asked == 1
+    assert action.center == pytest.approx((0.0, 999.0), abs=0.5)      # not (2.5, 997.5): the box is not cut
+    assert ans.latency_s == pytest.approx(0.75)                         # planner and grounder together
+    assert ans.extra["finish_reason"] == "stop" and ans.extra["attempts"] == 2
+    assert ans.extra["served_model"] == "gpt-4o" and ans.extra["layout"] == "interleaved"
+    # a part that measured no time (a cassette replay) leaves the step's time unmeasured
+    ans = ModularModel(planner, "robopoint", _Said("[(0.5, 0.5)]", None)).answer(ModelRequest(make_prompt(), "ep:0"))
+    assert ans.latency_s is None

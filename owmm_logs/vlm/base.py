@@ -16,6 +16,13 @@ class ModelRequest:
     ground_truth: GroundTruth | None = None   # only the oracle may look at this
 
 
+# What a backend may say about an answer beyond its text (keys of `ModelAnswer.extra`):
+# how it ended ("length": cut at max tokens), how many attempts it took, the content
+# layout it was asked in, and which server model gave it. A replay step's record and a
+# cassette's answer keep exactly these.
+ANSWER_META: tuple[str, ...] = ("finish_reason", "attempts", "layout", "served_model", "system_fingerprint")
+
+
 @dataclass(frozen=True)
 class ModelAnswer:
     text: str                             # the raw answer, unparsed

@@ -42,16 +42,16 @@ from owmm_logs import files
 from owmm_logs.digest import is_sha256_hex, request_key
 from owmm_logs.errors import CassetteMissError, ModelError, ModelSpecError, NotARegularFileError
 from owmm_logs.input_files import read_regular
-from owmm_logs.vlm.base import Model, ModelAnswer, ModelRequest
+from owmm_logs.vlm.base import ANSWER_META, Model, ModelAnswer, ModelRequest
 
 Mode = Literal["replay", "record-new", "record-all"]
 MODES: tuple[str, ...] = ("replay", "record-new", "record-all")
 MANIFEST = "cassette.json"
 MANIFEST_SCHEMA = "owmm.cassette/1"
 ANSWER_SCHEMA = "owmm.cassette_answer/1"
-# What a backend says about an answer, kept with it so that a replayed step's record is
-# the recorded one's: how it ended, how many attempts it took, which server model gave it.
-META_KEYS = ("attempts", "finish_reason", "layout", "served_model", "system_fingerprint")
+# What a backend says about an answer is kept with it, so that a replayed step's record
+# is the recorded one's.
+META_KEYS = ANSWER_META
 
 
 def _pretty(value: Any) -> bytes:

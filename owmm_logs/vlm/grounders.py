@@ -102,11 +102,11 @@ def parse_choice(text: str, n: int) -> list[int]:
 
 
 def ask_robopoint(model: Model, instruction: str, image: PromptImage, step_id: str) -> tuple[tuple[float, float] | None, dict[str, Any]]:
-    """(the point in 0–1 image coordinates or None, what RoboPoint answered)."""
+    """(the point in 0–1 image coordinates or None, what RoboPoint answered and its latency)."""
     answer = model.answer(ModelRequest(single_image_prompt(f"{instruction} {ROBOPOINT_SUFFIX}", image),
                                        f"{step_id}:robopoint"))
     points = parse_points(answer.text)
-    info = {"text": answer.text, "points": [list(p) for p in points]}
+    info = {"text": answer.text, "points": [list(p) for p in points], "latency_s": answer.latency_s}
     if not points:
         return None, info
     return (float(np.mean([p[0] for p in points])), float(np.mean([p[1] for p in points]))), info
@@ -149,7 +149,7 @@ def _rng(step_id: str) -> np.random.Generator:
 def ask_pivot(model: Model, instruction: str, image: PromptImage, step_id: str,
               params: PivotParams = PivotParams()) -> tuple[tuple[float, float] | None, dict[str, Any]]:
     """Run PIVOT's loop: (the point in 0–1 image coordinates or None, each round's
-    candidates in pixels, choice and answer)."""
+    candidates in pixels, choice and answer, and their latency together)."""
     view = _decode(image)
     h, w = view.shape[:2]
     sx, sy = w / params.reference_size, h / params.reference_size
@@ -157,6 +157,7 @@ def ask_pivot(model: Model, instruction: str, image: PromptImage, step_id: str,
     std = np.array([params.std[0] * sx, params.std[1] * sy])
     rng = _rng(step_id)
     rounds: list[dict[str, Any]] = []
+    latencies: list[float | None] = []
     chosen_pts: np.ndarray | None = None
     for it in range(params.n_iters):
         n = params.n_samples_init if it == 0 else params.n_samples_opt
@@ -168,6 +169,7 @@ def ask_pivot(model: Model, instruction: str, image: PromptImage, step_id: str,
                                                                annotated, image_first=False),
                                            f"{step_id}:pivot{it}"))
         choice = parse_choice(answer.text, n)
+        latencies.append(answer.latency_s)
         rounds.append({"candidates": [[round(float(x), 2), round(float(y), 2)] for x, y in pts],
                        "chosen": choice, "text": answer.text})
         if not choice:
@@ -176,7 +178,8 @@ def ask_pivot(model: Model, instruction: str, image: PromptImage, step_id: str,
         mean = chosen_pts.mean(axis=0)
         # a single choice has no spread: keep a floor so that the next round still searches
         std = np.maximum(chosen_pts.std(axis=0), np.array([10.0 * sx, 10.0 * sy]))
-    info = {"rounds": rounds}
+    # the grounder's time is the rounds' together (None where a round measured none)
+    info = {"rounds": rounds, "latency_s": None if None in latencies else float(sum(latencies))}  # type: ignore[arg-type]
     if chosen_pts is None:          # no round chose anything
         return None, info
     final = chosen_pts.mean(axis=0)

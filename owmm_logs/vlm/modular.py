@@ -20,7 +20,7 @@ from typing import Any
 from owmm_logs.agent.parse import format_answer, parse_action
 from owmm_logs.agent.types import Prompt, PromptImage
 from owmm_logs.errors import ModelError
-from owmm_logs.vlm.base import Model, ModelAnswer, ModelRequest
+from owmm_logs.vlm.base import ANSWER_META, Model, ModelAnswer, ModelRequest
 from owmm_logs.vlm.grounders import PivotParams, ask_pivot, ask_robopoint
 
 GROUNDED = ("nav_to_point", "pick", "place")
@@ -84,7 +84,8 @@ class ModularModel:
     def answer(self, request: ModelRequest) -> ModelAnswer:
         plan = self.planner.answer(request)
         action = parse_action(plan.text, num_frames=sum(1 for i in request.prompt.images if i.role == "scene") or 8)
-        extra: dict[str, Any] = {"planner": plan.text}
+        # the planner's own facts (how its answer ended, its attempts, layout, server) are the step's
+        extra: dict[str, Any] = {**{k: plan.extra[k] for k in ANSWER_META if k in plan.extra}, "planner": plan.text}
         if not action.valid or action.kind not in GROUNDED:
             return ModelAnswer(plan.text, self.model_id, plan.latency_s, plan.prompt_tokens,
                                plan.completion_tokens, extra)
@@ -96,17 +97,22 @@ class ModularModel:
             point, info = ask_pivot(self.grounder, instruction, view, request.step_id, self.pivot)
         extra.update({"instruction": instruction, "grounder": info,
                       "point": list(point) if point is not None else None})
+        # a step's time is the planner's and the grounder's: the modular pipeline answers after both
+        grounder_s = info.get("latency_s")
+        latency = None if plan.latency_s is None or grounder_s is None else plan.latency_s + grounder_s
         if point is None:        # the grounder gave no usable point: the step has no box
             text = ('{"reasoning": ' + _json_str(action.reasoning) + f', "action": "{action.kind}", '
                     '"action_information": "no point from the grounder", "summarization": '
                     + _json_str(action.summarization) + "}")
         else:
             cx, cy = 1000.0 * point[0], 1000.0 * point[1]
-            h = POINT_HALF_BOX
-            box = (max(0.0, cx - h), max(0.0, cy - h), min(1000.0, cx + h), min(1000.0, cy + h))
+            # narrower at the image's edge rather than cut there: the box's centre stays the point
+            hx = min(POINT_HALF_BOX, cx, 1000.0 - cx)
+            hy = min(POINT_HALF_BOX, cy, 1000.0 - cy)
+            box = (cx - hx, cy - hy, cx + hx, cy + hy)
             text = format_answer(action.kind, box=box, reasoning=action.reasoning or "",
                                  summarization=action.summarization or "")
-        return ModelAnswer(text, self.model_id, plan.latency_s, plan.prompt_tokens, plan.completion_tokens, extra)
+        return ModelAnswer(text, self.model_id, latency, plan.prompt_tokens, plan.completion_tokens, extra)
 
     def close(self) -> None:
         try:

@@ -31,10 +31,9 @@ from owmm_logs.digest import request_key
 from owmm_logs.episode import EpisodeInfo, SceneFrame, Step
 from owmm_logs.errors import OwmmError
 from owmm_logs.metrics import center_distance, score_step
-from owmm_logs.vlm.base import Model, ModelRequest
+from owmm_logs.vlm.base import ANSWER_META, Model, ModelRequest
 
 RECORD_SCHEMA = "owmm.replay_record/1"
-ANSWER_META = ("finish_reason", "attempts", "layout", "served_model", "system_fingerprint")
 OK = "ok"
 ERROR = "error"
 
