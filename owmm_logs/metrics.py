@@ -187,6 +187,17 @@ _DISTANCE_FACTS = {"task_success": "object_to_goal_m", "close_to_object": "base_
                    "close_to_goal": "base_to_goal_m", "object_picked": "grasp_to_object_m"}
 EPISODIC_ORDER = ("task_success", "image_retrieval_object", "image_retrieval_goal",
                   "close_to_object", "close_to_goal", "object_picked")
+# How tables name the episodic metrics (the paper's wording), for every table that shows them.
+EPISODIC_LABELS = {"task_success": "full task success", "image_retrieval_object": "image retrieval (object)",
+                   "image_retrieval_goal": "image retrieval (goal)", "close_to_object": "robot close to object",
+                   "close_to_goal": "robot close to goal", "object_picked": "object picked"}
+
+
+def episodic_cell(cell: Mapping[str, Any] | None, episodes: int) -> str:
+    """One episodic rate as a table shows it: ``62.5% (5/8)``, ``—`` with no episode."""
+    if not cell or cell.get("rate") is None:
+        return "—"
+    return f"{100 * cell['rate']:.1f}% ({cell['count']}/{episodes})"
 
 
 def _fact_distance(facts: Mapping[str, Any], key: str, where: str) -> float | None:

@@ -12,7 +12,8 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from owmm_logs.check import check_log
 from owmm_logs.digest import dumps
 from owmm_logs.files import atomic_output, folder_lock, refuse_output, write_atomic
-from owmm_logs.metrics import EPISODE_FACT_KEYS, EPISODIC_ORDER, EPISODIC_TOLERANCES, episodic_rates
+from owmm_logs.metrics import (EPISODE_FACT_KEYS, EPISODIC_LABELS, EPISODIC_ORDER, EPISODIC_TOLERANCES,
+                                episodic_cell, episodic_rates)
 from owmm_logs.vlm import load_model
 from owmm_logs.vlm.base import Model
 
@@ -89,21 +90,13 @@ def _record_locked(spec: RecordSpec, out_dir: Path, model: Model | None, progres
     return table
 
 
-METRIC_LABELS = {"task_success": "full task success", "image_retrieval_object": "image retrieval (object)",
-                 "image_retrieval_goal": "image retrieval (goal)", "close_to_object": "robot close to object",
-                 "close_to_goal": "robot close to goal", "object_picked": "object picked"}
-
-
 def table_rows(table: dict[str, Any]) -> list[tuple[str, str, str]]:
     """(metric, strict, lenient) rows in the paper's order, rates as percentages."""
     rates = table["rates"]
     n = rates["episodes"]
     rows = []
     for name in EPISODIC_ORDER:
-        cells = []
-        for tol in EPISODIC_TOLERANCES:
-            c = rates[tol][name]
-            cells.append(f"{100 * c['rate']:.1f}% ({c['count']}/{n})" if n else "–")
-        rows.append((METRIC_LABELS[name], cells[0], cells[1]))
+        cells = [episodic_cell(rates[tol][name], n) for tol in EPISODIC_TOLERANCES]
+        rows.append((EPISODIC_LABELS[name], cells[0], cells[1]))
     rows.append(("dead loops", str(rates["dead_loops"]), str(rates["dead_loops"])))
     return rows

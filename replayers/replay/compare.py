@@ -23,7 +23,7 @@ from typing import Any
 
 from owmm_logs.errors import OwmmError
 from owmm_logs.input_files import read_regular
-from owmm_logs.metrics import EPISODIC_ORDER, EPISODIC_TOLERANCES, GROUNDING_ORDER
+from owmm_logs.metrics import EPISODIC_LABELS, EPISODIC_ORDER, EPISODIC_TOLERANCES, GROUNDING_ORDER, episodic_cell
 from owmm_logs.printable import printable
 from replayers.replay.summary import mean_std, pct
 
@@ -31,9 +31,6 @@ COMPARE_SCHEMA = "owmm.compare/1"
 SUMMARY, FLOOR, TIMINGS, EPISODIC = "summary.json", "floor.json", "timings.jsonl", "episodic.json"
 SINGLE_HEADERS = ["Model", "Run", "Ego-centric decision-making", "Image retrieval", "Affordance grounding: object",
                   "receptacle", "navigation", "Time per step (s)"]
-EPISODIC_LABELS = {"task_success": "full task success", "image_retrieval_object": "image retrieval (object)",
-                   "image_retrieval_goal": "image retrieval (goal)", "close_to_object": "robot close to object",
-                   "close_to_goal": "robot close to goal", "object_picked": "object picked"}
 
 
 class CompareError(OwmmError):
@@ -143,8 +140,7 @@ def episodic_rows(table: Mapping[str, Any]) -> tuple[list[str], list[list[str]]]
         cells = [EPISODIC_LABELS[m]]
         for r in runs:
             for t in EPISODIC_TOLERANCES:
-                c = r[t].get(m) or {}
-                cells.append("—" if c.get("rate") is None else f"{100 * c['rate']:.1f}% ({c['count']}/{r['episodes']})")
+                cells.append(episodic_cell(r[t].get(m), r["episodes"]))
         rows.append(cells)
     rows.append(["dead loops"] + [str(r["dead_loops"]) for r in runs for _ in EPISODIC_TOLERANCES])
     rows.append(["episodes"] + [str(r["episodes"]) for r in runs for _ in EPISODIC_TOLERANCES])
