@@ -133,3 +133,17 @@ def test_allow_errors_accepts_errored_steps_on_the_command_line(logs: Path, tmp_
                            "--no-progress", *extra, timeout=120)
         assert res.returncode == code, res.stderr
         assert ("1 of 4 step(s) errored" in res.stderr) == (code == 1)
+
+
+@pytest.mark.faults
+def test_the_deadline_does_not_count_time_queued_for_a_slot() -> None:
+    # one slot, two threads: the second waits out the first's whole answer (2 s) before it
+    # is sent; its own answer (2 s) is within the 3 s deadline, the two together are not
+    from concurrent.futures import ThreadPoolExecutor
+    with ChatServer(default=Reply(ANSWER, sleep=2.0)) as srv:
+        with load_model(f"openai:{srv.url}#owmm-vlm", retries=0, read_timeout_s=10, total_timeout_s=3.0,
+                        max_inflight=1, layout="interleaved") as model:
+            with ThreadPoolExecutor(2) as pool:
+                answers = list(pool.map(lambda i: model.answer(ModelRequest(make_prompt(), f"ep:{i}")), range(2)))
+        assert srv.max_in_flight == 1 and srv.chat_count == 2
+    assert [a.text for a in answers] == [ANSWER, ANSWER]

@@ -173,7 +173,8 @@ class OpenAIModel:
     ``interleaved`` / ``placeholder`` as forced. The layout used is in every answer.
 
     Failure bounds: `total_timeout_s` caps one logical request (every attempt and wait
-    together; a server that drips a byte at a time is cut off there), and
+    together, less any time queued behind `max_inflight` others; a server that drips a
+    byte at a time is cut off there), and
     `max_response_bytes` caps a response body (refused from its Content-Length, or when
     the stream passes it), so neither a hanging nor a flooding server holds a step.
     """
@@ -348,7 +349,7 @@ class OpenAIModel:
         last = ""
         attempts = 1 + self.policy.retries
         total = self._timeouts[2]
-        deadline = time.monotonic() + total
+        deadline = [time.monotonic() + total]    # pushed back by time queued for a slot (see _attempt)
         made = 0
         for attempt in range(attempts):
             made = attempt + 1
@@ -359,37 +360,43 @@ class OpenAIModel:
                 last = exc.message
                 if attempt + 1 < attempts:
                     wait = self.policy.wait_s(attempt, exc.retry_after)
-                    if time.monotonic() + wait >= deadline:
+                    if time.monotonic() + wait >= deadline[0]:
                         break
                     waits.append(wait)
                     logger.info("openai: %s: attempt %d of %d failed (%s); retrying in %.2f s",
                                 what, attempt + 1, attempts, last, wait)
                     time.sleep(wait)
-        within = f" within total_timeout_s={total:g}" if time.monotonic() >= deadline or made < attempts else ""
+        within = f" within total_timeout_s={total:g}" if time.monotonic() >= deadline[0] or made < attempts else ""
         raise ModelError(f"openai: {what}: no answer from {self.base_url}{within} after {made} "
                          f"attempt{'s' if made != 1 else ''}; last: {last}")
 
     def _attempt(self, method: str, url: str, body: dict[str, Any] | None,
-                 what: str, deadline: float) -> tuple[dict[str, Any], float]:
+                 what: str, deadline: list[float]) -> tuple[dict[str, Any], float]:
         """One HTTP attempt, streamed so that the deadline and the size cap hold while the
         body arrives. Raises `_Retryable` or `ModelError`, never an httpx error: those
         carry the request (and its Authorization header), so only a scrubbed message of
-        ours leaves this function, with no exception chained."""
+        ours leaves this function, with no exception chained.
+
+        Time spent waiting for one of the `max_inflight` slots is not the server's: it
+        pushes `deadline[0]` back, so a request queued behind others still gets its full
+        `total_timeout_s` at the server (and its timeouts are reckoned once it has a slot)."""
         connect_s, read_s, total_s = self._timeouts
-        left = deadline - time.monotonic()
-        if left <= 0:
-            raise _Retryable(f"total_timeout_s={total_s:g} passed")
-        timeout = httpx.Timeout(connect=min(connect_s, left), read=min(read_s, left),
-                                write=min(read_s, left), pool=left)
         failure: _Retryable | ModelError | None = None
         text, status, headers, overflow, overdue = "", 0, httpx.Headers(), None, False
+        queued = time.monotonic()
         with self._slots:
+            deadline[0] += time.monotonic() - queued
+            left = deadline[0] - time.monotonic()
+            if left <= 0:
+                raise _Retryable(f"total_timeout_s={total_s:g} passed")
+            timeout = httpx.Timeout(connect=min(connect_s, left), read=min(read_s, left),
+                                    write=min(read_s, left), pool=left)
             t0 = time.perf_counter()
             try:
                 with self._client.stream(method, url, json=body, headers=self._headers(),
                                          timeout=timeout) as response:
                     status, headers = response.status_code, response.headers
-                    text, overflow, overdue = self._read_body(response, deadline)
+                    text, overflow, overdue = self._read_body(response, deadline[0])
                 latency = time.perf_counter() - t0
             except httpx.TimeoutException as exc:
                 failure = _Retryable(f"{type(exc).__name__} ({self._scrub(str(exc)) or 'timed out'})")
