@@ -33,6 +33,34 @@ def tokenizer(specials: list[str], named: dict[str, str]) -> Any:
                                    extra_special_tokens=named)
 
 
+def build_tiny_llava(out: Path) -> None:
+    """LLaVA: a 32-pixel CLIP vision tower and a two-layer Llama; `<image>` per image."""
+    import transformers
+    from transformers import (CLIPVisionConfig, LlamaConfig, LlavaConfig, LlavaForConditionalGeneration,
+                              LlavaProcessor)
+    # transformers 5: the PIL image processor, which needs no torchvision; 4: the slow one is PIL's
+    image_processor_cls = getattr(transformers, "CLIPImageProcessorPil", None) or transformers.CLIPImageProcessor
+    tk = tokenizer(["<pad>", "<s>", "</s>", "<image>"], {"image_token": "<image>"})
+    ip = image_processor_cls(size={"shortest_edge": 32}, crop_size={"height": 32, "width": 32})
+    proc = LlavaProcessor(image_processor=ip, tokenizer=tk, patch_size=16, vision_feature_select_strategy="default",
+                          num_additional_image_tokens=1, chat_template=TEMPLATE.replace("IMG", "<image>"),
+                          image_token="<image>")
+    cfg = LlavaConfig(
+        vision_config=CLIPVisionConfig(hidden_size=16, intermediate_size=32, num_hidden_layers=1,
+                                       num_attention_heads=2, image_size=32, patch_size=16, projection_dim=16),
+        text_config=LlamaConfig(vocab_size=len(tk), hidden_size=32, intermediate_size=64, num_hidden_layers=2,
+                                num_attention_heads=4, num_key_value_heads=2, max_position_embeddings=8192,
+                                pad_token_id=0, bos_token_id=1, eos_token_id=2),
+        image_token_index=tk.convert_tokens_to_ids("<image>"), vision_feature_layer=-1,
+        vision_feature_select_strategy="default")
+    torch.manual_seed(0)
+    m = LlavaForConditionalGeneration(cfg).eval()
+    m.generation_config.pad_token_id = 0
+    m.generation_config.eos_token_id = 2
+    m.save_pretrained(out)
+    proc.save_pretrained(out)
+
+
 def build_tiny_internvl(out: Path) -> None:
     """InternVL (the paper's family) through transformers' native classes: a 28-pixel
     InternViT, one Qwen2 layer, one context token per image."""

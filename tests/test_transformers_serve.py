@@ -32,8 +32,8 @@ import httpx  # noqa: E402
 from owmm_logs.reader import EpisodeReader  # noqa: E402
 from tests.chat_server import free_port  # noqa: E402
 from tests.conftest import run_owmm  # noqa: E402
+from tests.hf_checkpoints import build_tiny_llava  # noqa: E402
 from tests.replay_support import lines, make_logs  # noqa: E402
-from tests.test_vlm_hf import build_tiny_llava  # noqa: E402
 
 # the venv's own command first (tests run with its python, perhaps without it on PATH)
 TRANSFORMERS_CLI = shutil.which("transformers", path=str(Path(sys.executable).parent)) or shutil.which("transformers")

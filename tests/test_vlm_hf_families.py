@@ -17,9 +17,8 @@ from owmm_logs.vlm import load_model  # noqa: E402
 from owmm_logs.vlm.base import ModelRequest  # noqa: E402
 from replayers.replay import ReplayOptions, replay  # noqa: E402
 from tests.chat_server import make_prompt  # noqa: E402
-from tests.hf_checkpoints import build_tiny_internvl, build_tiny_qwen25_vl  # noqa: E402
+from tests.hf_checkpoints import build_tiny_internvl, build_tiny_llava, build_tiny_qwen25_vl  # noqa: E402
 from tests.replay_support import lines, make_logs  # noqa: E402
-from tests.test_vlm_hf import build_tiny_llava  # noqa: E402
 
 FAMILIES = {"llava": (build_tiny_llava, "LlavaProcessor"),
             "internvl": (build_tiny_internvl, "InternVLProcessor"),
