@@ -33,6 +33,16 @@ def tokenizer(specials: list[str], named: dict[str, str]) -> Any:
                                    extra_special_tokens=named)
 
 
+def _save(model_cls: Any, cfg: Any, proc: Any, out: Path) -> None:
+    """A seeded random model of `cfg` (pad 0, eos 2) and its processor, saved as a checkpoint."""
+    torch.manual_seed(0)
+    m = model_cls(cfg).eval()
+    m.generation_config.pad_token_id = 0
+    m.generation_config.eos_token_id = 2
+    m.save_pretrained(out)
+    proc.save_pretrained(out)
+
+
 def build_tiny_llava(out: Path) -> None:
     """LLaVA: a 32-pixel CLIP vision tower and a two-layer Llama; `<image>` per image."""
     import transformers
@@ -53,12 +63,7 @@ def build_tiny_llava(out: Path) -> None:
                                 pad_token_id=0, bos_token_id=1, eos_token_id=2),
         image_token_index=tk.convert_tokens_to_ids("<image>"), vision_feature_layer=-1,
         vision_feature_select_strategy="default")
-    torch.manual_seed(0)
-    m = LlavaForConditionalGeneration(cfg).eval()
-    m.generation_config.pad_token_id = 0
-    m.generation_config.eos_token_id = 2
-    m.save_pretrained(out)
-    proc.save_pretrained(out)
+    _save(LlavaForConditionalGeneration, cfg, proc, out)
 
 
 def build_tiny_internvl(out: Path) -> None:
@@ -80,12 +85,7 @@ def build_tiny_internvl(out: Path) -> None:
                                                  num_hidden_layers=1, num_attention_heads=4, num_key_value_heads=2,
                                                  max_position_embeddings=4096),
                          image_token_id=tk.convert_tokens_to_ids("<IMG_CONTEXT>"), image_seq_length=1)
-    torch.manual_seed(0)
-    m = InternVLForConditionalGeneration(cfg).eval()
-    m.generation_config.pad_token_id = 0
-    m.generation_config.eos_token_id = 2
-    m.save_pretrained(out)
-    proc.save_pretrained(out)
+    _save(InternVLForConditionalGeneration, cfg, proc, out)
 
 
 def build_tiny_qwen25_vl(out: Path) -> None:
@@ -113,9 +113,4 @@ def build_tiny_qwen25_vl(out: Path) -> None:
                      "bos_token_id": 1, "eos_token_id": 2, "pad_token_id": 0},
         image_token_id=ids["<|image_pad|>"], video_token_id=ids["<|video_pad|>"],
         vision_start_token_id=ids["<|vision_start|>"], vision_end_token_id=ids["<|vision_end|>"])
-    torch.manual_seed(0)
-    m = Qwen2_5_VLForConditionalGeneration(cfg).eval()
-    m.generation_config.pad_token_id = 0
-    m.generation_config.eos_token_id = 2
-    m.save_pretrained(out)
-    proc.save_pretrained(out)
+    _save(Qwen2_5_VLForConditionalGeneration, cfg, proc, out)
