@@ -44,6 +44,7 @@ class Reply:
     no_length: bool = False         # no Content-Length: the body runs to the connection's close
     pad: int = 0                    # pad the answer's JSON with this many spaces (a huge body)
     system_fingerprint: str | None = None
+    model: str | None = None        # the model the answer says gave it (None: the one asked for)
 
 
 @dataclass
@@ -244,7 +245,7 @@ class ChatServer:
                     return
                 payload: dict[str, Any] = {
                     "id": f"chatcmpl-{server.chat_count}", "object": "chat.completion",
-                    "model": body["model"],
+                    "model": reply.model or body["model"],
                     "choices": [{"index": 0, "finish_reason": reply.finish_reason,
                                  "message": {"role": "assistant", "content": reply.text}}],
                 }

@@ -147,3 +147,17 @@ def test_the_deadline_does_not_count_time_queued_for_a_slot() -> None:
                 answers = list(pool.map(lambda i: model.answer(ModelRequest(make_prompt(), f"ep:{i}")), range(2)))
         assert srv.max_in_flight == 1 and srv.chat_count == 2
     assert [a.text for a in answers] == [ANSWER, ANSWER]
+
+
+@pytest.mark.faults
+def test_answers_of_another_server_model_fail_the_run(logs: Path, tmp_path: Path) -> None:
+    # a checkpoint swapped behind the same name and address halfway through a run
+    script = [Reply(ANSWER)] * 4 + [Reply(ANSWER, model="owmm-vlm-v2")] * 4
+    with ChatServer(script) as srv:
+        result = replay([logs / "ep0.mcap", logs / "ep1.mcap"], ReplayOptions(
+            model=f"openai:{srv.url}#owmm-vlm", run_dir=tmp_path / "run", progress=False,
+            model_options={**FAST, "layout": "interleaved"}))
+    assert result.summary["counts"]["errors"] == 0
+    assert result.summary["served_models"] == ["owmm-vlm", "owmm-vlm-v2"]
+    assert result.exit_code == 1
+    assert any("2 different server models (owmm-vlm, owmm-vlm-v2)" in p for p in result.problems)
