@@ -45,3 +45,35 @@ def test_ray_tasks_of_a_served_model_reserve_no_cpu(tmp_path: Path) -> None:
         assert srv.chat_count == 3 * wide and srv.errors == []
         # a task reserving a CPU would cap this at the core count
         assert cpus < srv.max_in_flight <= wide
+
+
+def test_a_tripped_breaker_stays_with_its_run_on_a_cluster_that_serves_several(tmp_path: Path) -> None:
+    import logging
+
+    import ray
+
+    from owmm_logs.agent.parse import format_answer
+    from replayers.replay import ReplayOptions, replay
+    from tests.chat_server import ChatServer, Reply, free_port
+
+    logs = tmp_path / "logs"
+    make_logs(logs, n=1, steps=3, size=48)
+    port = free_port()
+    spec = f"openai:http://127.0.0.1:{port}/v1#owmm-vlm"
+    options = {"layout": "interleaved", "retries": 0}
+
+    def run(name: str) -> dict:
+        return replay([logs], ReplayOptions(model=spec, run_dir=tmp_path / name, progress=False, workers=1,
+                                            ray_address="local", model_options=options,
+                                            max_consecutive_errors=2)).summary
+
+    ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR)
+    try:
+        with ChatServer(default=Reply(status=400, text="down"), port=port):
+            assert run("down")["stopped"]                       # its worker's breaker tripped …
+        with ChatServer(default=Reply(format_answer("search_scene_frame", frame=1)), port=port) as srv:
+            up = run("up")                                      # … the same worker process, another run
+            assert srv.chat_count == 3
+    finally:
+        ray.shutdown()
+    assert up["stopped"] is None and up["counts"]["errors"] == 0

@@ -196,10 +196,15 @@ def _pool(jobs: Sequence[EpisodeJob], spec: str, options: Mapping[str, Any], lim
 
 
 def _ray_task(job: EpisodeJob, spec: str, options: dict[str, Any], limit: int) -> EpisodeOutcome:
-    model = _WORKER.get(spec)
-    if model is None:
-        model = _WORKER[spec] = CircuitBreaker(load_model(spec, **options), limit)
-    return run_episode(job, model)
+    # A Ray worker process outlives a run (the cluster may serve several in one session):
+    # its model, and so its breaker, belongs to one run with one set of options.
+    key = (str(job.run_dir), spec, repr(sorted(options.items())), limit)
+    held = _WORKER.get("ray")
+    if held is None or held[0] != key:
+        if held is not None:
+            held[1].close()
+        _WORKER["ray"] = held = (key, CircuitBreaker(load_model(spec, **options), limit))
+    return run_episode(job, held[1])
 
 
 def _ray(jobs: Sequence[EpisodeJob], spec: str, options: Mapping[str, Any], limit: int, workers: int, address: str,
