@@ -261,3 +261,12 @@ def test_key_an_http_header_cannot_carry_is_refused_without_echo(monkeypatch: py
 def test_bearer_tokens_are_scrubbed_from_error_text() -> None:
     with OpenAIModel("http://127.0.0.1:9/v1", "m", **FAST) as model:
         assert "sk-x" not in model._scrub("Illegal header value b'Bearer sk-x\\n'")
+
+
+def test_a_key_given_as_api_key_env_is_not_echoed(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("sk-pasted0123456789abcdef", raising=False)
+    with pytest.raises(ModelSpecError) as err:
+        OpenAIModel("http://127.0.0.1:1/v1", "m", api_key_env="sk-pasted0123456789abcdef")
+    assert "pasted" not in str(err.value) and "names the variable that holds the key" in str(err.value)
+    with pytest.raises(ModelSpecError, match="OWMM_MISSING_KEY"):       # a variable's name is still named
+        OpenAIModel("http://127.0.0.1:1/v1", "m", api_key_env="OWMM_MISSING_KEY")

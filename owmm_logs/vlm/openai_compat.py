@@ -122,6 +122,9 @@ class _Secret:
 
 
 _BEARER = re.compile(r"Bearer\s+[^\s'\"]+")
+# An environment variable's name as people write them (upper case, short); anything else
+# given as api_key_env may be a pasted key, and is not repeated in an error.
+_ENV_NAME = re.compile(r"[A-Z_][A-Z0-9_]{0,63}")
 
 
 def _key_from_env(name: str) -> _Secret | None:
@@ -203,7 +206,10 @@ class OpenAIModel:
         env = api_key_env or DEFAULT_API_KEY_ENV
         self._api_key = _key_from_env(env)   # no plain copy in this frame's locals
         if api_key_env and self._api_key is None:
-            raise ModelSpecError(f"openai: environment variable {api_key_env} (api_key_env) is not set")
+            # the name is shown only when it looks like one: a key pasted in its place is not echoed
+            named = api_key_env if _ENV_NAME.fullmatch(api_key_env) else "named by api_key_env"
+            raise ModelSpecError(f"openai: environment variable {named} (api_key_env) is not set "
+                                 f"(api_key_env names the variable that holds the key, not the key)")
         self._api_key_env = env
         self._seed = int(seed)
         self._max_tokens = int(max_tokens)
