@@ -41,22 +41,33 @@ TRANSFORMERS_CLI = shutil.which("transformers", path=str(Path(sys.executable).pa
 
 class Served:
     def __init__(self, ckpt: Path, log: Path) -> None:
+        self.log = log
+        for _ in range(3):          # the free port may be taken before the server binds it: another
+            if self._start(ckpt):
+                return
+        raise AssertionError(log.read_text(errors="replace")[-2000:])
+
+    def _start(self, ckpt: Path) -> bool:
+        """Whether the server came up (False: it lost its port to another process)."""
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}/v1"
-        self.log = log
         env = {**os.environ, "HF_HUB_OFFLINE": "1", "TRANSFORMERS_OFFLINE": "1"}
-        self.proc = subprocess.Popen([str(TRANSFORMERS_CLI), "serve", str(ckpt), "--host", "127.0.0.1",
-                                      "--port", str(self.port), "--device", "cpu", "--format", "quiet"],
-                                     stdout=log.open("wb"), stderr=subprocess.STDOUT, env=env, cwd=log.parent)
+        with self.log.open("wb") as out:
+            self.proc = subprocess.Popen([str(TRANSFORMERS_CLI), "serve", str(ckpt), "--host", "127.0.0.1",
+                                          "--port", str(self.port), "--device", "cpu", "--format", "quiet"],
+                                         stdout=out, stderr=subprocess.STDOUT, env=env, cwd=self.log.parent)
         deadline = time.monotonic() + 180
         while time.monotonic() < deadline:
-            assert self.proc.poll() is None, log.read_text(errors="replace")[-2000:]
+            if self.proc.poll() is not None:
+                text = self.log.read_text(errors="replace")
+                assert "address already in use" in text.lower(), text[-2000:]
+                return False
             try:
                 if httpx.get(f"{self.url}/models", timeout=2, trust_env=False).status_code == 200:
-                    return
+                    return True
             except httpx.HTTPError:
                 pass
-            time.sleep(0.5)
+            time.sleep(0.5)         # polling for the server, not waiting a fixed time
         self.stop()
         raise AssertionError("transformers serve did not come up in 180 s")
 
