@@ -19,6 +19,7 @@ from mcap_ros2.decoder import DecoderFactory
 
 from owmm_logs import contract, rosmsg
 from owmm_logs.digest import is_sha256_hex, sha256_hex
+from owmm_logs.errors import CorruptLogError
 from owmm_logs.reader import EpisodeReader
 
 _MAX_PER_CODE = 20  # a broken file should not print a million lines
@@ -223,7 +224,10 @@ def _check_record_topics(v: _Collector, r: EpisodeReader) -> None:
     for name, topic in contract.RECORD_TOPICS.items():
         if r.record_sources.get(name) != "metadata":
             continue     # no record, or the topic is all there is (checked as a JSON topic)
-        on_topic = r.topic_record(name)
+        try:
+            on_topic = r.topic_record(name)
+        except CorruptLogError:
+            continue     # the metadata record stands; the JSON topic check reports the message
         if on_topic is None:
             if need:
                 v.add("topic", f"required topic {topic} is missing (contract {r.episode.contract_version} "

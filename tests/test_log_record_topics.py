@@ -130,6 +130,12 @@ def test_check_holds_1_1_logs_to_their_record_topics_and_accepts_1_0(synthetic_l
     assert [str(v) for v in check_log(differs)] == [
         f"[episode] {contract.EPISODE_TOPIC} differs from the owmm.episode metadata record (task)"]
 
+    # A record topic that is not JSON, beside intact metadata: a violation (exit 1), not an unreadable log.
+    garbled = copy_mcap(synthetic_log, tmp_path / "garbled.mcap",
+                        edit=lambda t, d: bytes(cdr.encode_string("{oops")) if t == contract.RESULT_TOPIC else d)
+    p = run_owmm("check", str(garbled))
+    assert p.returncode == 1 and f"[json] {contract.RESULT_TOPIC} at " in p.stdout, p.stdout + p.stderr
+
     lacks = copy_mcap(synthetic_log, tmp_path / "lacks.mcap", edit=lambda t, d: None if t in RECORDS else d)
     found = [str(v) for v in check_log(lacks)]
     assert len(found) == 2 and all("[topic] required topic /owmm/" in v and "contract 1.1" in v for v in found)
