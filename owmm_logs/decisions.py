@@ -184,7 +184,7 @@ def _numbers(v: Any, n: int) -> tuple[float, ...] | None:
         return None
     try:
         out = tuple(float(x) for x in v)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):     # OverflowError: an int beyond a double
         return None
     return out if all(np.isfinite(out)) else None
 
@@ -325,8 +325,9 @@ def step_messages(inputs: Mapping[str, tuple[int, Any]], ground_truth: Mapping[s
     k = None
     if contract.CAMERA_INFO in inputs:
         k = rosmsg.intrinsics_of(_decoded(inputs[contract.CAMERA_INFO][1], "sensor_msgs/msg/CameraInfo"))
-        if k.width <= 0 or k.height <= 0 or k.fx <= 0 or k.fy <= 0:
-            k = None
+        usable = k.width > 0 and k.height > 0 and k.fx > 0 and k.fy > 0
+        if not (usable and np.isfinite([k.fx, k.fy, k.cx, k.cy]).all()):
+            k = None                                   # no usable camera model: nothing to draw on it
     out: list[tuple[str, int, Any]] = []
     if k is not None and contract.RGB in inputs:
         t_rgb, rgb = inputs[contract.RGB]

@@ -311,6 +311,8 @@ def test_converted_bags_carry_their_own_robot_description_else_ours(tmp_path: Pa
      {"action": "pick", "box": [1, 2, float("nan"), 4], "point": "here"}),
     ({"valid": True, "kind": None, "box": [1, 2, 3], "target": "nowhere"}, {"action": 7, "frame": [1]}),
     ({"valid": False}, None),
+    ({"valid": True, "kind": "pick", "box": [10**400, 0, 1, 1], "target": {"valid": True, "point": [10**400, 0, 0]}},
+     {"action": "pick", "box": [0, 0, 10**400, 1], "point": [0, 10**400, 0]}),      # ints beyond a double
 ])
 def test_odd_records_are_drawn_as_far_as_they_go_and_never_raise(action: dict, truth: dict | None) -> None:
     k = Intrinsics(64, 48, 32.0, 32.0, 32.0, 24.0)
@@ -320,3 +322,18 @@ def test_odd_records_are_drawn_as_far_as_they_go_and_never_raise(action: dict, t
                  decisions.MARKERS_TYPE)
     assert not ann.points and not ann.circles and ann.texts          # no usable box: text lines only
     assert {m.ns for m in arr.markers} == {"", "scene_frames", "scene_frame_labels"}
+
+
+def test_a_camera_model_that_is_not_finite_draws_no_annotations() -> None:
+    from owmm_logs import rosmsg
+    stamp = 1_000
+    inputs = {contract.RGB: (stamp, rosmsg.compressed_image(stamp, contract.CAMERA_FRAME, "png", b"\x89PNG")),
+              contract.CAMERA_INFO: (stamp, rosmsg.camera_info(stamp, contract.CAMERA_FRAME,
+                                                               Intrinsics(64, 48, float("nan"), 32.0, 32.0, 24.0))),
+              contract.ACTION: (stamp, json.dumps({"valid": True, "kind": "pick", "box": [0, 0, 500, 500]}))}
+    state = decisions.DecisionState({1: np.eye(4)}, None)
+    out = decisions.step_messages(inputs, {"action": "pick", "box": [0, 0, 10, 10]}, state, {})
+    assert [topic for topic, _t, _m in out] == [contract.MARKERS]
+    arr = _store(out[0][2], decisions.MARKERS_TYPE)
+    assert all(np.isfinite([c for m in arr.markers for p in m.points for c in (p.x, p.y, p.z)]))
+    assert "scene_frames" not in {m.ns for m in arr.markers}      # frusta need the camera model
