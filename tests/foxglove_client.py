@@ -4,7 +4,8 @@ foxglove.websocket.v1 (the published spec) and foxglove.sdk.v1 (what foxglove-sd
 servers select; the same messages) — and not v1.1 (schemas by table instead of inline).
 
 JSON ops used: serverInfo, advertise (server); subscribe (client). Binary: message data
-(server, opcode 1: subscription id u32, log time u64, payload), playback control request
+(server, opcode 1: subscription id u32, log time u64, payload), time (server, opcode 2:
+timestamp u64), playback control request
 (client, opcode 3: command u8 (0 play, 1 pause), speed f32, had_seek u8, seek time u64,
 request id length u32 + UTF-8).
 """
@@ -19,6 +20,7 @@ from typing import Any
 
 SUBPROTOCOLS = ["foxglove.websocket.v1", "foxglove.sdk.v1"]
 _MESSAGE_DATA = 1
+_TIME = 2
 _PLAYBACK_CONTROL = 3
 
 
@@ -27,6 +29,7 @@ class Received:
     server_info: dict[str, Any] = field(default_factory=dict)
     channels: dict[int, dict[str, Any]] = field(default_factory=dict)          # channel id → advertisement
     messages: list[tuple[str, int, bytes]] = field(default_factory=list)      # (topic, log time, payload)
+    times: list[int] = field(default_factory=list)                            # the server's clock messages
 
 
 def playback_request(play: bool, speed: float, seek_ns: int | None = None, request_id: str = "test") -> bytes:
@@ -53,6 +56,8 @@ class Client:
         if raw and raw[0] == _MESSAGE_DATA:
             sub, t = struct.unpack_from("<IQ", raw, 1)
             self.got.messages.append((self._subs[sub], t, bytes(raw[13:])))
+        elif raw and raw[0] == _TIME:
+            self.got.times.append(struct.unpack_from("<Q", raw, 1)[0])
 
     async def pump(self, until: Any, timeout: float) -> None:
         """Handle what the server sends until `until(received)` holds (TimeoutError if not)."""

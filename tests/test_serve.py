@@ -70,6 +70,7 @@ async def _session(port: int, want: list[tuple[str, int, bytes]], topics: set[st
         first = list(c.got.messages)
         if seek is not None:
             c.got.messages.clear()
+            c.got.times.clear()
             await c.control(play=True, speed=50.0, seek_ns=seek)
             n_after = sum(1 for _t, t, _d in want if t >= seek)
             await c.pump(lambda g: sum(1 for _tp, t, _d in g.messages if t >= seek) >= n_after, 60)
@@ -105,6 +106,10 @@ def test_a_client_receives_every_channel_byte_for_byte_and_can_seek(synthetic_lo
     assert all(m in after for m in latched)
     assert [m for m in after if m[1] >= seek] == [m for m in want if m[1] >= seek]
     assert not [m for m in after if m[1] < seek and m not in latched]
+    # The server's clock follows the seek back: it ticks again from there, not only past where it was.
+    # (the last tick before it, at most 50 ms before the end, may still arrive: it is after the midpoint)
+    midpoint = (seek + want[-1][1]) // 2
+    assert any(seek <= t < midpoint for t in c.got.times), c.got.times
 
 
 def test_logs_play_one_after_another_with_the_second_shifted(synthetic_log: Path, tmp_path: Path) -> None:

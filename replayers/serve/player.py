@@ -124,6 +124,7 @@ class Player:
                 for m in self.timeline.latched_before(t):
                     self._send(m)
                 self._sent = t - 1
+                self._last_time = -1                 # the clock restarts from the seek, backwards too
             if self._joined:
                 topics, self._joined = self._joined, set()
                 for m in self.timeline.latched_before(self._sent + 1, topics):
