@@ -12,6 +12,7 @@ import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import pytest
 from mcap.reader import make_reader
@@ -58,9 +59,15 @@ def serving(*args: str) -> Iterator[int]:
                 proc.kill()
 
 
+def _connect(port: int) -> Any:
+    # max_queue=None: a client that stops reading while the server still plays must still read
+    # the server's close frame (with a bounded queue, closing waits out websockets' 10 s timeout).
+    return websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=SUBPROTOCOLS, max_size=None, max_queue=None)
+
+
 async def _session(port: int, want: list[tuple[str, int, bytes]], topics: set[str],
                    seek: int | None = None) -> tuple[Client, list[tuple[str, int, bytes]]]:
-    async with websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=SUBPROTOCOLS, max_size=None) as ws:
+    async with _connect(port) as ws:
         assert ws.subprotocol in SUBPROTOCOLS
         c = Client(ws)
         await c.pump(lambda g: {ch["topic"] for ch in g.channels.values()} >= topics, 20)
@@ -165,3 +172,33 @@ def test_a_replay_runs_answers_are_served_beside_the_log(synthetic_log: Path, tm
     assert sorted(first) == sorted(want)
     assert [t for _, t, _ in first] == sorted(t for _, t, _ in first)      # the layer merged in by time
     assert {ch["topic"] for ch in c.got.channels.values()} == topics
+
+
+def test_a_client_that_joins_late_gets_the_latched_messages_again(synthetic_log: Path) -> None:
+    want = _log_messages(synthetic_log)
+    topics = set(_schemas(synthetic_log))
+    steps = [t for topic, t, _ in want if topic == contract.STEP]
+
+    async def late(port: int) -> tuple[Client, Client]:
+        async with _connect(port) as ws_a:
+            a = Client(ws_a)
+            await a.pump(lambda g: {ch["topic"] for ch in g.channels.values()} >= topics, 20)
+            await a.subscribe_all()
+            await a.control(play=True, speed=20.0)
+            # The preamble and two steps are out before the second client exists.
+            await a.pump(lambda g: sum(1 for tp, _t, _d in g.messages if tp == contract.STEP) >= 2, 60)
+            async with _connect(port) as ws_b:
+                b = Client(ws_b)
+                await b.pump(lambda g: {ch["topic"] for ch in g.channels.values()} >= topics, 20)
+                await b.subscribe_all()
+                await b.pump(lambda g: any(tp == contract.STEP for tp, _t, _d in g.messages), 60)
+                return a, b
+
+    with serving(str(synthetic_log)) as port:
+        a, b = asyncio.run(late(port))
+    latched = {t for t, ch in b.got.channels.items() if "durability: 1" in ch["metadata"]["offered_qos_profiles"]}
+    latched_topics = {b.got.channels[t]["topic"] for t in latched}
+    before = [m for m in want if m[0] in latched_topics and m[1] < steps[1]]
+    assert {contract.ROBOT_DESCRIPTION, contract.EPISODE_TOPIC, contract.SCENE_IMAGES} <= {m[0] for m in before}
+    assert all(m in b.got.messages for m in before)         # byte for byte, though sent before it joined
+    assert all(m in a.got.messages for m in before)
