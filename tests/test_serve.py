@@ -178,6 +178,8 @@ def test_a_client_that_joins_late_gets_the_latched_messages_again(synthetic_log:
     want = _log_messages(synthetic_log)
     topics = set(_schemas(synthetic_log))
     steps = [t for topic, t, _ in want if topic == contract.STEP]
+    latched_in_contract = {t for t, spec in contract.TOPICS.items() if spec.latched}
+    before = [m for m in want if m[0] in latched_in_contract and m[1] < steps[1]]
 
     async def late(port: int) -> tuple[Client, Client]:
         async with _connect(port) as ws_a:
@@ -191,14 +193,15 @@ def test_a_client_that_joins_late_gets_the_latched_messages_again(synthetic_log:
                 b = Client(ws_b)
                 await b.pump(lambda g: {ch["topic"] for ch in g.channels.values()} >= topics, 20)
                 await b.subscribe_all()
-                await b.pump(lambda g: any(tp == contract.STEP for tp, _t, _d in g.messages), 60)
+                # Every latched message logged before it joined (TimeoutError: they never came).
+                await b.pump(lambda g: all(m in g.messages for m in before), 30)
                 return a, b
 
     with serving(str(synthetic_log)) as port:
         a, b = asyncio.run(late(port))
-    latched = {t for t, ch in b.got.channels.items() if "durability: 1" in ch["metadata"]["offered_qos_profiles"]}
-    latched_topics = {b.got.channels[t]["topic"] for t in latched}
-    before = [m for m in want if m[0] in latched_topics and m[1] < steps[1]]
+    advertised = {ch["topic"] for ch in b.got.channels.values()
+                  if "durability: 1" in ch["metadata"]["offered_qos_profiles"]}
+    assert advertised == latched_in_contract & topics
     assert {contract.ROBOT_DESCRIPTION, contract.EPISODE_TOPIC, contract.SCENE_IMAGES} <= {m[0] for m in before}
-    assert all(m in b.got.messages for m in before)         # byte for byte, though sent before it joined
     assert all(m in a.got.messages for m in before)
+    assert all(m in b.got.messages for m in before)         # byte for byte, though sent before it joined
