@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -25,3 +26,13 @@ def run_owmm(*args: str, cwd: Path | None = None, env: dict[str, str] | None = N
     """Run the real `owmm` console entry point in a subprocess."""
     return subprocess.run([sys.executable, "-m", "owmm_cli", *args], capture_output=True, text=True,
                           cwd=cwd or REPO, env={**os.environ, **(env or {})}, timeout=timeout)
+
+
+def console_tool(name: str, package: str) -> str:
+    """The path of a dependency's console script (`rerun`, `rosbags-convert`): beside this
+    interpreter, else on PATH; skips the test when `package` did not install one."""
+    exe = Path(sys.executable).with_name(name)
+    found = str(exe) if exe.exists() else shutil.which(name)
+    if not found:
+        pytest.skip(f"the {name} CLI ({package}) is not installed")
+    return found

@@ -5,9 +5,7 @@ message at its own time, the same records, and the same oracle replay scores."""
 from __future__ import annotations
 
 import json
-import shutil
 import subprocess
-import sys
 from collections import defaultdict
 from pathlib import Path
 
@@ -18,15 +16,11 @@ from owmm_logs.check import check_log
 from owmm_logs.digest import dumps
 from owmm_logs.reader import EpisodeReader
 from owmm_logs.writer import EpisodeWriter
-from tests.conftest import run_owmm
+from tests.conftest import console_tool, run_owmm
 
 
 def _rosbags_convert() -> str:
-    exe = Path(sys.executable).with_name("rosbags-convert")
-    found = str(exe) if exe.exists() else shutil.which("rosbags-convert")
-    if not found:
-        pytest.skip("rosbags-convert (rosbags) is not installed")
-    return found
+    return console_tool("rosbags-convert", "rosbags")
 
 
 def rosbags_convert(src: Path, dst: Path, *extra: str) -> Path:

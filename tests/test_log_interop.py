@@ -2,18 +2,16 @@
 
 from __future__ import annotations
 
-import shutil
 import subprocess
-import sys
 from pathlib import Path
 
-import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from owmm_logs import contract
+from tests.conftest import console_tool
 
 
 def test_rosbags_anyreader_deserialises_every_message(synthetic_log: Path) -> None:
@@ -49,13 +47,7 @@ def test_mcap_ros2_decodes_every_message(synthetic_log: Path) -> None:
 
 
 def _rerun_binary() -> str:
-    exe = Path(sys.executable).with_name("rerun")
-    if exe.exists():
-        return str(exe)
-    found = shutil.which("rerun")
-    if not found:
-        pytest.skip("the rerun CLI (rerun-sdk) is not installed")
-    return found
+    return console_tool("rerun", "rerun-sdk")
 
 
 def test_rerun_mcap_convert_keeps_images_depth_pinhole_transforms(synthetic_log: Path, tmp_path: Path) -> None:

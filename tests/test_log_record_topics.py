@@ -6,14 +6,11 @@ from __future__ import annotations
 
 import io
 import json
-import shutil
 import subprocess
-import sys
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-import pytest
 from mcap.reader import make_reader
 from mcap.writer import Writer
 from mcap_ros2.decoder import DecoderFactory
@@ -28,7 +25,7 @@ from owmm_logs.geometry import Intrinsics
 from owmm_logs.reader import EpisodeReader
 from owmm_logs.recover import recover
 from owmm_logs.writer import EpisodeWriter
-from tests.conftest import run_owmm
+from tests.conftest import console_tool, run_owmm
 
 RECORDS = {contract.EPISODE_TOPIC: contract.EPISODE_METADATA, contract.RESULT_TOPIC: contract.RESULT_METADATA}
 
@@ -184,11 +181,7 @@ def test_a_crashed_log_recovers_with_one_episode_record_and_a_truncated_result(t
 
 
 def _rosbags_convert() -> str:
-    exe = Path(sys.executable).with_name("rosbags-convert")
-    found = str(exe) if exe.exists() else shutil.which("rosbags-convert")
-    if not found:
-        pytest.skip("rosbags-convert (rosbags) is not installed")
-    return found
+    return console_tool("rosbags-convert", "rosbags")
 
 
 def test_recover_of_a_cut_rosbags_copy_finds_the_episode_on_its_topic(synthetic_log: Path, tmp_path: Path) -> None:

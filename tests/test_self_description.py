@@ -5,9 +5,7 @@ third-party readers (mcap + mcap_ros2, rosbags AnyReader) and by Rerun's MCAP im
 from __future__ import annotations
 
 import json
-import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +21,7 @@ from owmm_logs.episode import EpisodeInfo
 from owmm_logs.geometry import Intrinsics
 from owmm_logs.reader import EpisodeReader
 from owmm_logs.writer import EpisodeWriter
+from tests.conftest import console_tool
 
 NEW_TOPICS = (contract.ROBOT_DESCRIPTION, contract.ANNOTATIONS, contract.MARKERS)
 
@@ -246,13 +245,7 @@ def test_every_overlay_message_is_the_type_stores_bytes(synthetic_log: Path) -> 
 
 
 def _rerun_binary() -> str:
-    exe = Path(sys.executable).with_name("rerun")
-    if exe.exists():
-        return str(exe)
-    found = shutil.which("rerun")
-    if not found:
-        pytest.skip("the rerun CLI (rerun-sdk) is not installed")
-    return found
+    return console_tool("rerun", "rerun-sdk")
 
 
 def test_rerun_mcap_convert_builds_the_robot_from_robot_description(synthetic_log: Path, tmp_path: Path) -> None:
