@@ -179,6 +179,8 @@ class EpisodeWriter:
         return self._preamble
 
     def _put(self, pending: _Pending, topic: str, stamp_ns: int, msg: Any) -> None:
+        if topic in _RECORD_TOPICS:       # once each, from the records: a second copy could disagree
+            raise WriterError(f"{topic} is written by the writer itself, from its episode and set_result() records")
         typename = self._types.get(topic)
         if typename is None:
             raise WriterError(f"topic {topic} is not in the contract; register_topic() it first")

@@ -11,6 +11,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+import pytest
 from mcap.reader import make_reader
 from mcap.writer import Writer
 from mcap_ros2.decoder import DecoderFactory
@@ -200,3 +201,20 @@ def test_recover_of_a_cut_rosbags_copy_finds_the_episode_on_its_topic(synthetic_
         assert report.steps_kept == len(a) and report.had_result     # the result rode on its topic
         assert r.episode == a.episode and r.record_sources[contract.EPISODE_METADATA] == "metadata"
         assert r.result is not None and r.result["outcome"] == a.result["outcome"]
+
+
+def test_only_the_writer_writes_the_record_topics(tmp_path: Path) -> None:
+    from owmm_logs.errors import WriterError
+    info = EpisodeInfo(episode_id="twice", task="Move x from the a to the b.", scene="s", source="synthetic")
+    path = tmp_path / "twice.mcap"
+    with EpisodeWriter(path, info) as w:
+        with w.begin_step(100) as s:
+            for topic in RECORDS:
+                with pytest.raises(WriterError, match="written by the writer itself"):
+                    s.write(topic, 100, dumps({"schema": "x"}))
+            s.end(150)
+        w.set_result("success")
+    with EpisodeReader(path) as r:
+        topics = [m.topic for m in r.iter_raw()]
+        assert [topics.count(t) for t in RECORDS] == [1, 1]
+        assert r.topic_record(contract.RESULT_METADATA) == r.metadata[contract.RESULT_METADATA]
