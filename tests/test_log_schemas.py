@@ -34,6 +34,11 @@ def embedded(log: Path) -> dict[str, str]:
 
 
 def test_the_logs_embed_what_the_writer_defines(synthetic_log: Path) -> None:
+    with open(SAMPLE, "rb") as f:
+        sample_topics = {c.topic for c in make_reader(f).get_summary().channels.values()}
+    # The committed sample is what the writer writes today (`make sample-logs` regenerates it).
+    assert {contract.ROBOT_DESCRIPTION, contract.ANNOTATIONS, contract.MARKERS, contract.EPISODE_TOPIC,
+            contract.RESULT_TOPIC} <= sample_topics
     for log in (SAMPLE, synthetic_log):
         schemas = embedded(log)
         assert schemas and set(schemas) <= set(writer_types())
