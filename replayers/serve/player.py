@@ -49,6 +49,9 @@ class Player:
         self._State, self._Status = PlaybackState, PlaybackStatus
         self.timeline = timeline
         self._lock = threading.Lock()
+        # Held only to add to or take `_joined`, never while calling the SDK: a subscription
+        # callback then never waits on the playing thread, whatever the SDK holds meanwhile.
+        self._join_lock = threading.Lock()
         self._stopped = threading.Event()
         self._speed = float(speed)
         self._status = PlaybackStatus.Playing if play else PlaybackStatus.Paused
@@ -107,7 +110,7 @@ class Player:
     def joined(self, channel_id: int) -> None:
         topic = self._by_id.get(channel_id)
         if topic is not None and self.timeline.channels[topic].latched:
-            with self._lock:
+            with self._join_lock:
                 self._joined.add(topic)
 
     # --- the loop -------------------------------------------------------------------
@@ -120,13 +123,15 @@ class Player:
             if self._seek is not None:
                 t, self._seek = self._seek, None
                 self._iter, self._next = self.timeline.messages(t), None
-                self._joined.clear()
+                with self._join_lock:          # the latched messages go out again to everyone
+                    self._joined.clear()
                 for m in self.timeline.latched_before(t):
                     self._send(m)
                 self._sent = t - 1
                 self._last_time = -1                 # the clock restarts from the seek, backwards too
-            if self._joined:
+            with self._join_lock:
                 topics, self._joined = self._joined, set()
+            if topics:
                 for m in self.timeline.latched_before(self._sent + 1, topics):
                     self._send(m)
             if self._status != self._Status.Playing:
