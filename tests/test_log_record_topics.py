@@ -6,9 +6,7 @@ from __future__ import annotations
 
 import io
 import json
-import shutil
 import subprocess
-import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -28,7 +26,7 @@ from owmm_logs.geometry import Intrinsics
 from owmm_logs.reader import EpisodeReader
 from owmm_logs.recover import recover
 from owmm_logs.writer import EpisodeWriter
-from tests.conftest import run_owmm
+from tests.conftest import console_tool, run_owmm
 
 RECORDS = {contract.EPISODE_TOPIC: contract.EPISODE_METADATA, contract.RESULT_TOPIC: contract.RESULT_METADATA}
 
@@ -130,6 +128,12 @@ def test_check_holds_1_1_logs_to_their_record_topics_and_accepts_1_0(synthetic_l
     assert [str(v) for v in check_log(differs)] == [
         f"[episode] {contract.EPISODE_TOPIC} differs from the owmm.episode metadata record (task)"]
 
+    # A record topic that is not JSON, beside intact metadata: a violation (exit 1), not an unreadable log.
+    garbled = copy_mcap(synthetic_log, tmp_path / "garbled.mcap",
+                        edit=lambda t, d: bytes(cdr.encode_string("{oops")) if t == contract.RESULT_TOPIC else d)
+    p = run_owmm("check", str(garbled))
+    assert p.returncode == 1 and f"[json] {contract.RESULT_TOPIC} at " in p.stdout, p.stdout + p.stderr
+
     lacks = copy_mcap(synthetic_log, tmp_path / "lacks.mcap", edit=lambda t, d: None if t in RECORDS else d)
     found = [str(v) for v in check_log(lacks)]
     assert len(found) == 2 and all("[topic] required topic /owmm/" in v and "contract 1.1" in v for v in found)
@@ -178,11 +182,7 @@ def test_a_crashed_log_recovers_with_one_episode_record_and_a_truncated_result(t
 
 
 def _rosbags_convert() -> str:
-    exe = Path(sys.executable).with_name("rosbags-convert")
-    found = str(exe) if exe.exists() else shutil.which("rosbags-convert")
-    if not found:
-        pytest.skip("rosbags-convert (rosbags) is not installed")
-    return found
+    return console_tool("rosbags-convert", "rosbags")
 
 
 def test_recover_of_a_cut_rosbags_copy_finds_the_episode_on_its_topic(synthetic_log: Path, tmp_path: Path) -> None:
@@ -201,3 +201,20 @@ def test_recover_of_a_cut_rosbags_copy_finds_the_episode_on_its_topic(synthetic_
         assert report.steps_kept == len(a) and report.had_result     # the result rode on its topic
         assert r.episode == a.episode and r.record_sources[contract.EPISODE_METADATA] == "metadata"
         assert r.result is not None and r.result["outcome"] == a.result["outcome"]
+
+
+def test_only_the_writer_writes_the_record_topics(tmp_path: Path) -> None:
+    from owmm_logs.errors import WriterError
+    info = EpisodeInfo(episode_id="twice", task="Move x from the a to the b.", scene="s", source="synthetic")
+    path = tmp_path / "twice.mcap"
+    with EpisodeWriter(path, info) as w:
+        with w.begin_step(100) as s:
+            for topic in RECORDS:
+                with pytest.raises(WriterError, match="written by the writer itself"):
+                    s.write(topic, 100, dumps({"schema": "x"}))
+            s.end(150)
+        w.set_result("success")
+    with EpisodeReader(path) as r:
+        topics = [m.topic for m in r.iter_raw()]
+        assert [topics.count(t) for t in RECORDS] == [1, 1]
+        assert r.topic_record(contract.RESULT_METADATA) == r.metadata[contract.RESULT_METADATA]
