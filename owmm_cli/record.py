@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Optional
 
 import typer
 
@@ -49,6 +49,18 @@ def record_cmd(
                                   help="Longest navigation hop of the expert: each approach is asked at steps at "
                                   f"most this far apart (hop lengths are drawn between {MIN_HOP_M} m and this)."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace logs of the same episodes already in OUTPUT."),
+    workers: int = typer.Option(1, "--workers", min=1, max=256, help="Record episodes in N processes (each loads "
+                                "its own model); with --ray, the most episodes in flight (default: the cluster's "
+                                "CPUs). Logs are byte-identical whatever N."),
+    ray_address: Optional[str] = typer.Option(None, "--ray", metavar="ADDRESS", help="Run the episodes on a Ray "
+                                              "cluster: 'local' starts one on this machine, HOST:PORT joins one "
+                                              "(needs the 'ray' extra)."),
+    resume: bool = typer.Option(False, "--resume", help="Keep the logs in OUTPUT that are complete and valid "
+                                "for these options (pass `owmm check`, have their result) and record the others "
+                                "(a killed run's .partial files are redone)."),
+    renderer: str = typer.Option("auto", "--renderer", metavar="auto|tiny|egl", help="Head-camera renderer: auto "
+                                 "takes EGL where its plugin loads (faster here, also in software), else "
+                                 "TinyRenderer. The pixels differ; the log records which one drew them."),
 ) -> int:
     """Record simulated episodes: the policy answers each step, our planners execute it,
     and every step is logged. Prints the episodic metrics table (strict and lenient) and
@@ -60,9 +72,11 @@ def record_cmd(
         raise OwmmError(f"--split must be train or test, not {split!r}")
     if output.exists() and not output.is_dir():
         raise OwmmError(f"{output}: exists and is not a folder")
+    if renderer not in ("auto", "tiny", "egl"):
+        raise OwmmError(f"--renderer must be auto, tiny or egl, not {renderer!r}")
     from recorders.record import EPISODIC_JSON, RecordSpec, record_episodes   # loads the simulator
-    table = record_episodes(RecordSpec(policy, split, scene_seed, episodes, max_steps, width, height, hfov, max_hop),
-                            output, overwrite=overwrite)
+    spec = RecordSpec(policy, split, scene_seed, episodes, max_steps, width, height, hfov, max_hop, renderer=renderer)
+    table = record_episodes(spec, output, overwrite=overwrite, workers=workers, ray=ray_address, resume=resume)
     from rich.console import Console
     console = Console(highlight=False, width=None if __import__("sys").stdout.isatty() else 120)
     print_episodic(table, console)

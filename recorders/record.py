@@ -1,4 +1,13 @@
-"""`owmm record`: run a policy over seeded simulated episodes, log each, tabulate the metrics."""
+"""`owmm record`: run a policy over seeded simulated episodes, log each, tabulate the metrics.
+
+Episodes are independent jobs keyed by (split, seed): each writes its own log through the
+crash-safe writer (NAME.mcap.XXXX.partial, renamed when complete) and is checked where it
+was recorded; the parent only merges the rows into the episodic table, in seed order. The
+engine (this process, `workers` processes, or Ray) changes the wall time, never a byte of a
+log or of the table. `resume` keeps every log that is complete and valid for this spec
+(it passes `owmm check`, has its result, and was recorded with the same camera, hop and
+scene variety) and redoes the others.
+"""
 
 from __future__ import annotations
 
@@ -7,17 +16,20 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from owmm_logs.check import check_log
 from owmm_logs.digest import dumps
-from owmm_logs.files import atomic_output, folder_lock, refuse_output, write_atomic
+from owmm_logs.errors import LogError
+from owmm_logs.files import PARTIAL_SUFFIX, atomic_output, folder_lock, refuse_output, write_atomic
 from owmm_logs.metrics import EPISODE_FACT_KEYS, EPISODIC_ORDER, EPISODIC_TOLERANCES, episodic_rates
-from owmm_logs.vlm import load_model
+from owmm_logs.reader import EpisodeReader
 from owmm_logs.vlm.base import Model
 
-from .pybullet_fetch.agent_loop import EpisodeResult, episode_id, record_episode
+from .engines import run_jobs
+from .pybullet_fetch.agent_loop import episode_id, record_episode
 from .pybullet_fetch.expert import MAX_HOP_M
+from .pybullet_fetch.scenes import DEFAULT_VARIETY, Variety
 
 EPISODIC_JSON = "episodic.json"
 
@@ -33,57 +45,146 @@ class RecordSpec:
     height: int = 512
     hfov: float = 90.0
     max_hop_m: float = MAX_HOP_M
+    variety: Variety = DEFAULT_VARIETY
+    renderer: str = "auto"
+
+    @property
+    def seeds(self) -> range:
+        return range(self.scene_seed, self.scene_seed + self.episodes)
 
 
-def record_episodes(spec: RecordSpec, out_dir: Path, model: Model | None = None,
-                    progress: bool = True, overwrite: bool = False) -> dict[str, Any]:
+@dataclass(frozen=True)
+class EpisodeJob:
+    """One episode to record: everything its log depends on, and where it goes."""
+    split: str
+    seed: int
+    path: Path
+    max_steps: int
+    width: int
+    height: int
+    hfov: float
+    max_hop_m: float
+    variety: Variety
+    renderer: str
+    overwrite: bool
+
+
+def _row(eid: str, path: Path, outcome: str, reason: str, steps: int, metrics: dict[str, Any]) -> dict[str, Any]:
+    violations = [str(v) for v in check_log(path)]
+    return {"episode_id": eid, "file": path.name, "outcome": outcome, "reason": reason, "steps": steps,
+            "check": violations or "ok", "facts": {k: metrics[k] for k in EPISODE_FACT_KEYS}}
+
+
+def record_job(job: EpisodeJob, model: Model) -> tuple[dict[str, Any], str]:
+    """Record and check one episode; its episodic row and the model's id."""
+    with atomic_output(job.path, overwrite=job.overwrite, keep_on_error=True) as tmp:
+        r = record_episode(job.split, job.seed, model, tmp, max_steps=job.max_steps, width=job.width,
+                           height=job.height, hfov=job.hfov, max_hop_m=job.max_hop_m, variety=job.variety,
+                           renderer=job.renderer)
+    return _row(r.episode_id, job.path, r.outcome, r.reason, r.steps, r.metrics), model.model_id
+
+
+def _same_spec(extra: dict[str, Any], job: EpisodeJob) -> bool:
+    cam = extra.get("camera") or {}
+    return (cam.get("width") == job.width and cam.get("height") == job.height
+            and abs(float(cam.get("hfov_deg", -1)) - job.hfov) < 1e-6
+            and extra.get("max_hop_m") == job.max_hop_m
+            and extra.get("variety", DEFAULT_VARIETY.to_json()) == job.variety.to_json())
+
+
+def finished_row(job: EpisodeJob) -> tuple[dict[str, Any], str] | None:
+    """The row of `job`'s log when it is complete and valid for this job (it passes the
+    check, has its result, matches the spec), else None: the episode must be redone."""
+    if not job.path.is_file():
+        return None
+    try:
+        with EpisodeReader(job.path) as reader:
+            info, result, steps = reader.episode, reader.result, len(reader)
+        if result is None or info.split != job.split or info.seed != job.seed or not _same_spec(info.extra, job):
+            return None
+        if check_log(job.path):
+            return None
+        metrics = result.get("metrics")
+        if not isinstance(metrics, dict) or any(k not in metrics for k in EPISODE_FACT_KEYS):
+            return None
+        row = {"episode_id": info.episode_id, "file": job.path.name, "outcome": result.get("outcome"),
+               "reason": result.get("reason", ""), "steps": steps, "check": "ok",
+               "facts": {k: metrics[k] for k in EPISODE_FACT_KEYS}}
+        return row, str(info.extra.get("policy", ""))
+    except LogError:
+        return None
+
+
+def _stale_partials(path: Path) -> list[Path]:
+    return sorted(path.parent.glob(f"{path.name}.*{PARTIAL_SUFFIX}"))
+
+
+def record_episodes(spec: RecordSpec, out_dir: Path, model: Model | None = None, progress: bool = True,
+                    overwrite: bool = False, *, workers: int = 1, ray: str | None = None,
+                    resume: bool = False) -> dict[str, Any]:
     """Record `spec.episodes` episodes (scene seeds scene_seed, scene_seed + 1, …) into
     `out_dir`, check every file, and write the episodic table to out_dir/episodic.json.
 
     The folder is locked for the run (a second run on it fails at once, naming the
-    holder). An existing log is never replaced without `overwrite`; each log is written
-    as NAME.mcap.XXXX.partial and renamed when complete, so a killed run leaves the old
-    logs untouched and its episode in progress under the .partial name (`owmm recover`)."""
+    holder). An existing log is never replaced without `overwrite` (or, under `resume`,
+    unless it is incomplete or invalid); each log is written as NAME.mcap.XXXX.partial and
+    renamed when complete, so a killed run leaves the finished logs untouched and its
+    episodes in progress under .partial names (`owmm recover`, or `resume`, which redoes
+    them: the same job gives the same bytes). `workers` > 1 records in that many
+    processes, `ray` (an address, or "local") on a Ray cluster; `model` is for serial
+    runs only."""
+    if model is not None and (workers > 1 or ray is not None):
+        raise ValueError("a model object runs in this process only: pass workers=1 and no ray")
     with folder_lock(out_dir):
-        return _record_locked(spec, out_dir, model, progress, overwrite)
+        return _record_locked(spec, out_dir, model, progress, overwrite, workers, ray, resume)
 
 
-def _record_locked(spec: RecordSpec, out_dir: Path, model: Model | None, progress: bool,
-                   overwrite: bool) -> dict[str, Any]:
-    seeds = range(spec.scene_seed, spec.scene_seed + spec.episodes)
-    for seed in seeds:
-        refuse_output(out_dir / f"{episode_id(spec.split, seed)}.mcap", overwrite=overwrite, what="log")
-    owned = model is None
-    model = model or load_model(spec.policy)
-    results: list[EpisodeResult] = []
-    try:
-        with Progress(TextColumn("[bold]record[/bold] {task.description}"), BarColumn(), MofNCompleteColumn(),
-                      TimeElapsedColumn(), disable=not progress, transient=True) as bar:
-            task = bar.add_task(spec.split, total=spec.episodes)
-            for seed in seeds:
-                eid = episode_id(spec.split, seed)
-                bar.update(task, description=eid)
-                final = out_dir / f"{eid}.mcap"
-                with atomic_output(final, overwrite=overwrite, keep_on_error=True) as tmp:
-                    result = record_episode(spec.split, seed, model, tmp, max_steps=spec.max_steps,
-                                            width=spec.width, height=spec.height, hfov=spec.hfov,
-                                            max_hop_m=spec.max_hop_m)
-                results.append(replace(result, path=final))
-                bar.advance(task)
-    finally:
-        if owned:
-            model.close()
-    episodes = []
-    for r in results:
-        assert r.path is not None
-        violations = [str(v) for v in check_log(r.path)]
-        episodes.append({"episode_id": r.episode_id, "file": r.path.name, "outcome": r.outcome,
-                         "reason": r.reason, "steps": r.steps, "check": violations or "ok",
-                         "facts": {k: r.metrics[k] for k in EPISODE_FACT_KEYS}})
-    table = {"schema": "owmm.episodic/1", "policy": model.model_id, "split": spec.split,
+def plan_jobs(spec: RecordSpec, out_dir: Path, overwrite: bool, resume: bool) -> tuple[list[EpisodeJob], list[tuple[dict[str, Any], str]]]:
+    """The episodes still to record, and the rows of those kept from an earlier run."""
+    todo: list[EpisodeJob] = []
+    kept: list[tuple[dict[str, Any], str]] = []
+    for seed in spec.seeds:
+        path = out_dir / f"{episode_id(spec.split, seed)}.mcap"
+        job = EpisodeJob(spec.split, seed, path, spec.max_steps, spec.width, spec.height, spec.hfov,
+                         spec.max_hop_m, spec.variety, spec.renderer, overwrite)
+        if resume:
+            done = finished_row(job)
+            if done is not None and not overwrite:
+                kept.append(done)
+                continue
+            # Redone: what a killed run left of it is reproduced exactly by the job.
+            for stale in _stale_partials(path):
+                stale.unlink(missing_ok=True)
+            job = replace(job, overwrite=True)
+        else:
+            refuse_output(path, overwrite=overwrite, what="log")
+        todo.append(job)
+    return todo, kept
+
+
+def _record_locked(spec: RecordSpec, out_dir: Path, model: Model | None, progress: bool, overwrite: bool,
+                   workers: int, ray: str | None, resume: bool) -> dict[str, Any]:
+    todo, kept = plan_jobs(spec, out_dir, overwrite, resume)
+    rows = [r for r, _ in kept]
+    policies = [p for _, p in kept]
+    successes = sum(r["outcome"] == "success" for r in rows)
+    with Progress(TextColumn("[bold]record[/bold] {task.description}"), BarColumn(), MofNCompleteColumn(),
+                  TextColumn("episodes · {task.fields[success]} success"), TimeElapsedColumn(),
+                  TextColumn("ETA"), TimeRemainingColumn(), disable=not progress, transient=True) as bar:
+        task = bar.add_task(spec.split, total=spec.episodes, completed=len(rows), success=successes)
+        for row, model_id in run_jobs(todo, record_job, spec.policy, workers=workers, ray=ray, model=model):
+            rows.append(row)
+            policies.append(model_id)
+            successes += row["outcome"] == "success"
+            bar.update(task, advance=1, success=successes)
+    episodes = sorted(rows, key=lambda r: r["episode_id"])
+    policy = model.model_id if model is not None else (policies[0] if policies else spec.policy)
+    table = {"schema": "owmm.episodic/1", "policy": policy, "split": spec.split,
              "scene_seeds": [spec.scene_seed, spec.scene_seed + spec.episodes - 1],
              "max_steps": spec.max_steps, "max_hop_m": spec.max_hop_m,
              "rates": episodic_rates(e["facts"] for e in episodes), "episodes": episodes}
+    if not spec.variety.is_default:
+        table["variety"] = spec.variety.to_json()
     write_atomic(out_dir / EPISODIC_JSON, (json.dumps(json.loads(dumps(table)), indent=2) + "\n").encode())
     return table
 

@@ -37,6 +37,7 @@ from owmm_logs.writer import EpisodeWriter, NullEpisodeWriter, StepWriter
 
 from .expert import MAX_HOP_M, SEARCH_GOAL, SEARCH_SOURCE, Expert, View
 from .planning import STRICT_GRASP_RADIUS
+from .scenes import DEFAULT_VARIETY, Variety
 from .sim import Sim
 
 NS = 1_000_000_000
@@ -313,17 +314,20 @@ def episode_info(sim: Sim, eid: str, model_id: str, grasp_radius: float, max_hop
                "scene_frame_base_poses": {str(f.index): [round(float(v), 6) for v in f.base_pose] for f in pm.frames},
                "camera": {"width": k.width, "height": k.height, "hfov_deg": round(k.hfov_deg, 6)},
                "policy": model_id, "grasp_radius_m": grasp_radius, "renderer": sim.renderer,
-               "head_tilt_rad": sim.head_tilt, "max_hop_m": max_hop_m})
+               "head_tilt_rad": sim.head_tilt, "max_hop_m": max_hop_m,
+               # provenance of a non-default scene variety (default logs stay as they were)
+               **({} if sim.variety.is_default else {"variety": sim.variety.to_json()})})
 
 
 def record_episode(split: str, seed: int, model: Model, output: str | Path | None, *,
                    max_steps: int = 30, width: int = 512, height: int = 512, hfov: float = 90.0,
                    grasp_radius: float = STRICT_GRASP_RADIUS, renderer: str = "auto",
-                   max_hop_m: float = MAX_HOP_M) -> EpisodeResult:
+                   max_hop_m: float = MAX_HOP_M, variety: Variety = DEFAULT_VARIETY) -> EpisodeResult:
     """Run one episode of scene `seed` of `split` with `model` and log it to `output`
-    (None: run with a null sink, nothing written)."""
+    (None: run with a null sink, nothing written). The renderer that drew its frames is in
+    the episode record (`renderer`): the pixels depend on it."""
     eid = episode_id(split, seed)
-    with Sim(split, seed, width, height, hfov, renderer=renderer) as sim:
+    with Sim(split, seed, width, height, hfov, renderer=renderer, variety=variety) as sim:
         info = episode_info(sim, eid, model.model_id, grasp_radius, max_hop_m)
         writer: EpisodeWriter | NullEpisodeWriter = (EpisodeWriter(output, info) if output is not None
                                                      else NullEpisodeWriter())

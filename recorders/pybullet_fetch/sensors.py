@@ -1,11 +1,14 @@
 """The head camera: RGB, metric depth and segmentation from PyBullet.
 
-Rendering uses PyBullet's CPU TinyRenderer (``ER_TINY_RENDERER``). The EGL plugin
-(``eglRenderer``) is used instead when a GPU render device is present and the plugin loads;
-on a machine without one, EGL would fall back to a software rasteriser (Mesa llvmpipe) that is
-several times slower than TinyRenderer, so ``renderer="auto"`` keeps TinyRenderer there.
-Choose explicitly with ``renderer="tiny"`` / ``"egl"`` or the ``OWMM_SIM_RENDERER`` variable.
-The two renderers give slightly different pixels; one machine always gives the same ones.
+The renderer is chosen by measurement (bench/bench_sim.py times both on the same frame):
+PyBullet's EGL plugin (``eglRenderer``) draws a 512² frame faster than its CPU TinyRenderer
+(``ER_TINY_RENDERER``) both on a GPU and on a machine without one, where EGL runs on Mesa's
+software rasteriser (llvmpipe) — about 41–45 ms against 59–62 ms on a quiet 2-core host. So
+``renderer="auto"`` loads the EGL plugin whenever it loads, and keeps TinyRenderer when it
+does not (or when bodies exist already). Choose explicitly with ``renderer="tiny"`` /
+``"egl"`` or the ``OWMM_SIM_RENDERER`` variable. The two renderers give slightly different
+pixels, so the one used is part of a log's provenance (the episode record's ``renderer``);
+one machine and one renderer always give the same pixels.
 The EGL renderer only draws bodies loaded after its plugin, so create the camera before the
 scene (`Sim` does).
 
@@ -109,7 +112,7 @@ class HeadCamera:
         empty = p.getNumBodies(physicsClientId=client) == 0
         if choice == "egl" and not empty:
             raise ValueError("with renderer='egl' create the HeadCamera before loading any body")
-        if choice == "egl" or (choice == "auto" and empty and _gpu_render_device()):
+        if choice == "egl" or (choice == "auto" and empty):
             use_egl = _try_load_egl(client)
         self.renderer = "egl" if use_egl else "tiny"
         self._renderer_flag = p.ER_BULLET_HARDWARE_OPENGL if use_egl else p.ER_TINY_RENDERER

@@ -39,7 +39,7 @@ from .planning import (
 from .premap import Premap, capture_premap
 from .quiet import quiet_fds
 from .robot import NAV_TILT_RANGE, ROBOT_RADIUS, FetchRobot, JointState, TfEdge, driving_head
-from .scenes import SPLIT_SALT, Scene, make_scene
+from .scenes import DEFAULT_VARIETY, SPLIT_SALT, Scene, Variety, make_scene
 from .sensors import DEFAULT_FAR, DEFAULT_NEAR, CameraImage, HeadCamera
 
 
@@ -51,14 +51,16 @@ class Sim:
 
     def __init__(self, split: str, seed: int, width: int = 512, height: int = 512, hfov: float = 90.0,
                  *, tick_hz: float = DEFAULT_TICK_HZ, renderer: str = "auto", near: float = DEFAULT_NEAR,
-                 far: float = DEFAULT_FAR, grid_resolution: float = 0.05) -> None:
+                 far: float = DEFAULT_FAR, grid_resolution: float = 0.05,
+                 variety: Variety = DEFAULT_VARIETY) -> None:
         self.client = p.connect(p.DIRECT)
         try:
             p.setGravity(0, 0, -9.81, physicsClientId=self.client)
             p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, physicsClientId=self.client)
             # the camera first: an EGL renderer only draws bodies loaded after it
             self.camera = HeadCamera(self.client, width, height, hfov, near, far, renderer)
-            self.scene: Scene = make_scene(split, seed, self.client)
+            self.scene: Scene = make_scene(split, seed, self.client, variety)
+            self.variety = variety
             self.robot = FetchRobot(self.client, self.scene.robot_start)
         except Exception:
             p.disconnect(self.client)

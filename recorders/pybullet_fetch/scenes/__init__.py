@@ -22,7 +22,8 @@ receptacle surfaces. The episode: the target object lies on a source receptacle;
 to move it to a different goal receptacle — ``Move {object} from the {source} to the {goal}.``
 
 Modules: `designs` (receptacle designs, room types), `catalogue` (object kinds and their
-splits), `layout` (the pure, seeded layout), `build` (a layout built in PyBullet).
+splits), `layout` (the pure, seeded layout), `build` (a layout built in PyBullet), `variety` (the
+knobs on kinds and counts; defaults as the generator always drew).
 """
 
 from .build import (
@@ -52,11 +53,12 @@ from .layout import (
     generate_layout,
     scene_rng,
 )
+from .variety import DEFAULT_VARIETY, Variety, VarietyError
 
 __all__ = [
-    "BodyInfo", "DOOR_WIDTH_RANGE", "Design", "DoorLayout", "EpisodeLayout", "EpisodeSpec", "FLOOR",
+    "BodyInfo", "DEFAULT_VARIETY", "DOOR_WIDTH_RANGE", "Design", "DoorLayout", "EpisodeLayout", "EpisodeSpec", "FLOOR",
     "OBJECTS_BY_KEY", "OBJECT_CATALOGUE", "ObjectLayout", "ObjectSpec", "Part", "RECEPTACLE_DESIGNS",
     "RECEPTACLE_KINDS", "ROOM_TYPES", "ReceptacleLayout", "Rgba", "RoomLayout", "SPLITS", "SPLIT_SALT",
     "Scene", "SceneLayout", "Surface", "WallLayout", "build_scene", "check_split", "generate_layout",
-    "make_scene", "objects_of_split", "scene_rng", "set_down",
+    "make_scene", "objects_of_split", "scene_rng", "set_down", "Variety", "VarietyError",
 ]

@@ -24,6 +24,7 @@ from ..occupancy import OccupancyGrid
 from .catalogue import OBJECTS_BY_KEY, ObjectSpec
 from .designs import Part
 from .layout import FLOOR, ReceptacleLayout, RoomLayout, SceneLayout, generate_layout
+from .variety import DEFAULT_VARIETY, Variety
 
 
 @dataclass(frozen=True)
@@ -310,7 +311,7 @@ def build_scene(layout: SceneLayout, client: int | None = None) -> Scene:
     return Scene(client, layout)
 
 
-def make_scene(split: str, seed: int, client: int | None = None) -> Scene:
+def make_scene(split: str, seed: int, client: int | None = None, variety: Variety = DEFAULT_VARIETY) -> Scene:
     """Scene `seed` of `split`, built (deterministic: same inputs, same layout and body ids in
     a fresh client)."""
-    return build_scene(generate_layout(split, seed), client)
+    return build_scene(generate_layout(split, seed, variety), client)

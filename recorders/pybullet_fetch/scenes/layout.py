@@ -26,7 +26,8 @@ import numpy as np
 from owmm_logs.agent.prompt import task_instruction
 
 from ..occupancy import OccupancyGrid
-from .catalogue import ObjectSpec, check_split, objects_of_split
+from .catalogue import ObjectSpec, check_split
+from .variety import DEFAULT_VARIETY, Variety
 from .designs import FLOOR_COLOURS, RECEPTACLE_DESIGNS, ROOM_TYPES, WALL_COLOURS, Design, Rgba, draw
 
 SPLIT_SALT = {"train": 0x0A11CE, "test": 0x7E57ED}
@@ -44,7 +45,6 @@ FRONT_STRIP = 0.38
 
 FLOOR = -1
 """`ObjectLayout.receptacle` of an object lying on the floor."""
-FLOOR_DISTRACTORS = (1, 4)                  # floor objects per scene: 1 to 3
 FLOOR_DISTRACTOR_CLEARANCE_M = 0.9          # open floor only: no passage narrows
 
 _HALF_PI = math.pi / 2
@@ -255,7 +255,7 @@ def _rect_gap(a, b) -> float:
     return math.hypot(dx, dy)
 
 
-def _place_receptacles(rng, rooms, doors, names_taken):
+def _place_receptacles(rng, rooms, doors, names_taken, variety: Variety = DEFAULT_VARIETY):
     placed: list[ReceptacleLayout] = []
     keepout = []
     for d in doors:
@@ -263,8 +263,10 @@ def _place_receptacles(rng, rooms, doors, names_taken):
         a, b = d.width / 2 + 0.25, 1.1
         keepout.append((cx - a, cy - b, cx + a, cy + b) if d.along == "x" else (cx - b, cy - a, cx + b, cy + a))
     for room in rooms:
-        kinds = list(ROOM_TYPES[room.name])
-        chosen = [kinds[i] for i in rng.permutation(len(kinds))[: int(rng.integers(2, 4))]]
+        allowed = variety.receptacle_kind_set()
+        kinds = [k for k in ROOM_TYPES[room.name] if allowed is None or k in allowed]
+        lo, hi = variety.furniture_per_room
+        chosen = [kinds[i] for i in rng.permutation(len(kinds))[: int(rng.integers(lo, hi + 1))]]
         x0, y0, x1, y1 = room.bounds
         ix0, iy0, ix1, iy1 = x0 + WALL_THICKNESS / 2, y0 + WALL_THICKNESS / 2, x1 - WALL_THICKNESS / 2, y1 - WALL_THICKNESS / 2
         for kind in chosen:
@@ -352,17 +354,19 @@ def _place_objects_on(rng, rec: ReceptacleLayout, specs: Sequence[ObjectSpec], t
     return out
 
 
-def generate_layout(split: str, seed: int) -> SceneLayout:
-    """The layout of scene `seed` of `split` (pure and deterministic)."""
+def generate_layout(split: str, seed: int, variety: Variety = DEFAULT_VARIETY) -> SceneLayout:
+    """The layout of scene `seed` of `split` (pure and deterministic); `variety` bounds
+    its kinds and counts (the default draws exactly as it always did)."""
     rng = scene_rng(split, seed)
     for _attempt in range(50):
-        layout = _try_layout(rng, split, int(seed))
+        layout = _try_layout(rng, split, int(seed), variety)
         if layout is not None:
             return layout
-    raise RuntimeError(f"could not generate a scene for split={split!r} seed={seed}")
+    raise RuntimeError(f"could not generate a scene for split={split!r} seed={seed}"
+                       + ("" if variety.is_default else f" with variety {variety.to_json()}"))
 
 
-def _try_layout(rng, split: str, seed: int) -> SceneLayout | None:
+def _try_layout(rng, split: str, seed: int, variety: Variety = DEFAULT_VARIETY) -> SceneLayout | None:
     n_rooms = int(rng.integers(2, 5))
     cells = _grid_cells(rng, n_rooms)
     n_cols = 1 + max(c for _, c in cells)
@@ -378,7 +382,7 @@ def _try_layout(rng, split: str, seed: int) -> SceneLayout | None:
     rooms = tuple(RoomLayout(rt, (xs[c], ys[r], xs[c + 1], ys[r + 1]), FLOOR_COLOURS[rt])
                   for rt, (r, c) in zip(room_types, cells))
     walls, doors = _walls_and_doors(rng, cells, xs, ys)
-    recs = _place_receptacles(rng, rooms, doors, set())
+    recs = _place_receptacles(rng, rooms, doors, set(), variety)
     if len(recs) < 3:
         return None
     # navigability: the robot's free space (inflated) must be one component reaching every receptacle
@@ -401,7 +405,7 @@ def _try_layout(rng, split: str, seed: int) -> SceneLayout | None:
     if len(recs) < 3:
         return None
     # the episode: target on a source receptacle, a different goal receptacle
-    specs = objects_of_split(split)
+    specs = variety.objects(split)
     order = [int(i) for i in rng.permutation(len(recs))]
     source, goal = order[0], order[1]
     target_spec = specs[int(rng.integers(len(specs)))]
@@ -412,7 +416,7 @@ def _try_layout(rng, split: str, seed: int) -> SceneLayout | None:
     objects = [ObjectLayout(target_spec.key, target_spec.name, source, tpos[0], tpos[1],
                             draw(rng, -math.pi, math.pi))]
     others = [s for s in specs if s.name != target_spec.name]
-    n_distract = int(rng.integers(2, 6))
+    n_distract = int(rng.integers(variety.distractors[0], variety.distractors[1] + 1))
     for i in rng.permutation(len(others))[:n_distract]:
         spec = others[int(i)]
         ri = int(rng.integers(len(recs)))
@@ -425,7 +429,8 @@ def _try_layout(rng, split: str, seed: int) -> SceneLayout | None:
     open_rows, open_cols = np.nonzero(main & (clear >= FLOOR_DISTRACTOR_CLEARANCE_M))
     floor_taken: list[tuple[float, float, float]] = []
     if open_rows.size:
-        for i in rng.permutation(len(others))[:int(rng.integers(*FLOOR_DISTRACTORS))]:
+        lo, hi = variety.floor_distractors
+        for i in rng.permutation(len(others))[:int(rng.integers(lo, hi + 1))]:
             spec = others[int(i)]
             k = int(rng.integers(open_rows.size))
             fx, fy = (float(v) for v in grid.cell_to_world(open_rows[k], open_cols[k]))

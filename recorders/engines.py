@@ -1,0 +1,133 @@
+"""Where recording jobs run: in this process, in a pool of worker processes, or on Ray.
+
+A job is one episode, keyed by (split, seed); its log depends only on the job and the
+options, never on the worker that runs it or on what ran before it there, so every engine
+gives the same bytes. Each worker loads its own model once (from the policy spec) and
+reuses it for its jobs; the parent only collects the rows the jobs return, in completion
+order (the caller sorts them).
+
+    for row in run_jobs(jobs, run_one, policy, workers=2):    # or ray="local" / "HOST:PORT"
+        ...
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing as mp
+import os
+import signal
+import sys
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any, TypeVar
+
+from owmm_logs.errors import OwmmError
+from owmm_logs.procs import die_with_parent
+from owmm_logs.vlm import load_model
+from owmm_logs.vlm.base import Model
+
+J = TypeVar("J")
+R = TypeVar("R")
+JobFn = Callable[[J, Model], R]
+
+
+class EngineError(OwmmError):
+    """A worker died, or the Ray cluster cannot be reached."""
+
+
+_WORKER: dict[str, Any] = {}
+
+
+def _init_worker(policy: str, parent_pid: int) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)     # Ctrl-C is the parent's to handle
+    die_with_parent(parent_pid)                      # a killed parent leaves no worker writing
+    _WORKER.clear()
+    _WORKER["policy"] = policy
+
+
+def _worker_model(policy: str) -> Model:
+    model = _WORKER.get(("model", policy))
+    if model is None:
+        model = _WORKER[("model", policy)] = load_model(policy)
+    return model
+
+
+def _pool_task(fn: JobFn, job: Any) -> Any:
+    return fn(job, _worker_model(_WORKER["policy"]))
+
+
+def _ray_task(fn: JobFn, job: Any, policy: str) -> Any:
+    return fn(job, _worker_model(policy))
+
+
+def run_jobs(jobs: Sequence[J], fn: JobFn, policy: str, *, workers: int = 1, ray: str | None = None,
+             model: Model | None = None) -> Iterator[R]:
+    """Run `fn(job, model)` for every job; yield each result as it completes. `model`
+    (serial only) is used instead of loading `policy`."""
+    if ray is not None:
+        yield from _ray(jobs, fn, policy, workers, ray)
+    elif workers <= 1 or len(jobs) <= 1:
+        own = model is None
+        m = model if model is not None else load_model(policy)
+        try:
+            for job in jobs:
+                yield fn(job, m)
+        finally:
+            if own:
+                m.close()
+    else:
+        yield from _pool(jobs, fn, policy, workers)
+
+
+def _pool(jobs: Sequence[J], fn: JobFn, policy: str, workers: int) -> Iterator[R]:
+    ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+    pool = ProcessPoolExecutor(min(workers, len(jobs)), mp_context=ctx, initializer=_init_worker,
+                               initargs=(policy, os.getpid()))
+    try:
+        pending = {pool.submit(_pool_task, fn, job) for job in jobs}
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for f in done:
+                yield f.result()
+    except BrokenProcessPool:
+        raise EngineError("a worker process died (killed, or out of memory?); finished episodes are kept: "
+                          "rerun with --resume") from None
+    except BaseException:
+        for proc in list(getattr(pool, "_processes", {}).values()):   # interrupted: stop the workers now
+            proc.terminate()
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _ray(jobs: Sequence[J], fn: JobFn, policy: str, workers: int, address: str) -> Iterator[R]:
+    try:
+        import ray
+    except ImportError:
+        raise EngineError("--ray needs the optional extra: pip install 'owmm-logs[ray]'") from None
+    started = False
+    if not ray.is_initialized():
+        try:
+            # "local" starts a one-machine cluster; an address joins a running one.
+            ray.init(address=None if address in ("", "local") else address, include_dashboard=False,
+                     log_to_driver=False, logging_level=logging.ERROR)
+        except (ConnectionError, ValueError, RuntimeError) as exc:
+            raise EngineError(f"--ray {address}: cannot connect ({' '.join(str(exc).split())[:200]})") from None
+        started = True
+    try:
+        task = ray.remote(_ray_task)
+        # At most `workers` in flight (default: the cluster's CPUs), so progress is live
+        # and a cancelled run leaves few episodes half done.
+        limit = workers if workers > 1 else max(1, int(ray.cluster_resources().get("CPU", 1)))
+        todo = list(jobs)
+        running: list[Any] = []
+        while todo or running:
+            while todo and len(running) < limit:
+                running.append(task.remote(fn, todo.pop(0), policy))
+            ready, running = ray.wait(running, num_returns=1)
+            for ref in ready:
+                yield ray.get(ref)
+    finally:
+        if started:
+            ray.shutdown()
