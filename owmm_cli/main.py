@@ -11,7 +11,7 @@ from typing import Any
 
 import typer
 
-from owmm_cli import convert, demo, export_sft, logs, record, replay, view
+from owmm_cli import convert, demo, export_sft, logs, record, replay, synth, view
 from owmm_logs.errors import OwmmError
 from owmm_logs.printable import printable
 
@@ -40,6 +40,7 @@ def _register(app: typer.Typer) -> None:
     app.command("demo")(demo.demo_cmd)
     app.command("export-sft")(export_sft.export_sft_cmd)
     app.command("record")(record.record_cmd)
+    app.command("synth")(synth.synth_cmd)
     app.command("replay")(replay.replay_cmd)
     app.command("view", help=view.HELP)(view.view_cmd)
 

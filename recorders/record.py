@@ -177,15 +177,20 @@ def _record_locked(spec: RecordSpec, out_dir: Path, model: Model | None, progres
             policies.append(model_id)
             successes += row["outcome"] == "success"
             bar.update(task, advance=1, success=successes)
-    episodes = sorted(rows, key=lambda r: r["episode_id"])
     policy = model.model_id if model is not None else (policies[0] if policies else spec.policy)
+    return write_episodic(out_dir, spec, rows, policy)
+
+
+def write_episodic(folder: Path, spec: RecordSpec, rows: list[dict[str, Any]], policy: str) -> dict[str, Any]:
+    """The episodic table of `rows` (sorted by episode id) as folder/episodic.json."""
+    episodes = sorted(rows, key=lambda r: r["episode_id"])
     table = {"schema": "owmm.episodic/1", "policy": policy, "split": spec.split,
              "scene_seeds": [spec.scene_seed, spec.scene_seed + spec.episodes - 1],
              "max_steps": spec.max_steps, "max_hop_m": spec.max_hop_m,
              "rates": episodic_rates(e["facts"] for e in episodes), "episodes": episodes}
     if not spec.variety.is_default:
         table["variety"] = spec.variety.to_json()
-    write_atomic(out_dir / EPISODIC_JSON, (json.dumps(json.loads(dumps(table)), indent=2) + "\n").encode())
+    write_atomic(folder / EPISODIC_JSON, (json.dumps(json.loads(dumps(table)), indent=2) + "\n").encode())
     return table
 
 

@@ -1,0 +1,243 @@
+"""Agentic data synthesis at scale: a run spec (TOML) → sharded, resumable logs and a manifest.
+
+    [run]                       # every key optional
+    policy = "oracle"
+    max_steps = 30
+    shard_size = 100            # episodes per shard folder
+    renderer = "auto"
+    max_hop_m = 1.8
+    [camera]
+    width = 512
+    height = 512
+    hfov = 90.0
+    [variety]                   # scene variety (defaults: the generator's own ranges)
+    object_kinds = 5
+    receptacle_kinds = 8
+    furniture_per_room = [2, 3]
+    distractors = [2, 5]
+    floor_distractors = [1, 3]
+    [[splits]]
+    name = "train"
+    seeds = [0, 9999]           # first and last seed, inclusive
+    [export]                    # the rules `owmm export-sft DIR/manifest.json` applies
+    split = "train"
+    nav_per_phase = 4
+
+DIR/shard-00000/ holds the logs of one split's consecutive seeds and their episodic.json;
+DIR/manifest.json lists every shard with its counts and a digest over its logs' digests,
+and the export rules. Every episode is a job keyed by (split, seed), run by one engine
+(processes or Ray) across all shards; a rerun of the same spec on the same DIR keeps what
+is complete and valid and redoes the rest, so an interrupted run resumes to the same
+manifest. The manifest is written last: its presence marks a complete run.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import tomllib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from owmm_logs.errors import OwmmError
+from owmm_logs.files import folder_lock, write_atomic
+from owmm_logs.manifest import MANIFEST, MANIFEST_SCHEMA, file_sha256
+
+from .engines import run_jobs
+from .hops import MAX_HOP_M, MIN_HOP_M
+from .pybullet_fetch.scenes import DEFAULT_VARIETY, Variety, VarietyError
+from .record import EpisodeJob, RecordSpec, plan_jobs, record_job, write_episodic
+
+SPEC_COPY = "spec.json"
+SHARD_PREFIX = "shard-"
+EXPORT_KEYS = {"split": str, "all_steps": bool, "nav_per_phase": int, "depth_tolerance": float,
+               "shuffle_frames": int}
+
+
+class SynthSpecError(OwmmError):
+    """A synthesis spec that cannot be run as written (names the file and the key)."""
+
+
+@dataclass(frozen=True)
+class SplitRange:
+    split: str
+    first: int
+    last: int
+
+
+@dataclass(frozen=True)
+class SynthSpec:
+    splits: tuple[SplitRange, ...]
+    policy: str = "oracle"
+    max_steps: int = 30
+    shard_size: int = 100
+    renderer: str = "auto"
+    max_hop_m: float = MAX_HOP_M
+    width: int = 512
+    height: int = 512
+    hfov: float = 90.0
+    variety: Variety = DEFAULT_VARIETY
+    export: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"policy": self.policy, "max_steps": self.max_steps, "shard_size": self.shard_size,
+                "renderer": self.renderer, "max_hop_m": self.max_hop_m,
+                "camera": {"width": self.width, "height": self.height, "hfov": self.hfov},
+                "variety": self.variety.to_json(),
+                "splits": [{"name": s.split, "seeds": [s.first, s.last]} for s in self.splits],
+                "export": dict(sorted(self.export.items()))}
+
+    def shards(self) -> list[RecordSpec]:
+        """The shards in order: each split's seed range cut into `shard_size` pieces."""
+        out = []
+        for s in self.splits:
+            for a in range(s.first, s.last + 1, self.shard_size):
+                n = min(self.shard_size, s.last + 1 - a)
+                out.append(RecordSpec(self.policy, s.split, a, n, self.max_steps, self.width, self.height,
+                                      self.hfov, self.max_hop_m, self.variety, self.renderer))
+        return out
+
+
+def _take(table: Mapping[str, Any], key: str, kind: type, where: str, default: Any) -> Any:
+    if key not in table:
+        return default
+    v = table[key]
+    ok = isinstance(v, kind) and not (kind is int and isinstance(v, bool))
+    if kind is float and isinstance(v, int) and not isinstance(v, bool):
+        v, ok = float(v), True
+    if not ok:
+        raise SynthSpecError(f"{where}.{key} must be a {kind.__name__}, not {v!r}")
+    return v
+
+
+def parse_spec(data: Mapping[str, Any], where: str = "spec") -> SynthSpec:
+    """A SynthSpec from the TOML tables (SynthSpecError naming the bad key)."""
+    known = {"run", "camera", "variety", "splits", "export"}
+    for k in data:
+        if k not in known:
+            raise SynthSpecError(f"{where}: unknown table [{k}] (known: {', '.join(sorted(known))})")
+    run = data.get("run", {})
+    cam = data.get("camera", {})
+    for name, table, keys in (("run", run, {"policy", "max_steps", "shard_size", "renderer", "max_hop_m"}),
+                              ("camera", cam, {"width", "height", "hfov"}),
+                              ("export", data.get("export", {}), set(EXPORT_KEYS))):
+        if not isinstance(table, Mapping):
+            raise SynthSpecError(f"{where}: [{name}] must be a table")
+        for k in table:
+            if k not in keys:
+                raise SynthSpecError(f"{where}: unknown key {name}.{k} (known: {', '.join(sorted(keys))})")
+    splits = data.get("splits")
+    if not isinstance(splits, list) or not splits:
+        raise SynthSpecError(f"{where}: needs at least one [[splits]] entry with name and seeds = [first, last]")
+    ranges = []
+    for i, s in enumerate(splits):
+        w = f"{where}: splits[{i}]"
+        name = s.get("name") if isinstance(s, Mapping) else None
+        if name not in ("train", "test"):
+            raise SynthSpecError(f"{w}.name must be train or test, not {name!r}")
+        seeds = s.get("seeds")
+        if (not isinstance(seeds, list) or len(seeds) != 2 or not all(isinstance(x, int) and not isinstance(x, bool)
+                                                                       for x in seeds) or not 0 <= seeds[0] <= seeds[1]):
+            raise SynthSpecError(f"{w}.seeds must be [first, last] with 0 <= first <= last, not {seeds!r}")
+        ranges.append(SplitRange(name, seeds[0], seeds[1]))
+    try:
+        variety = Variety.from_json(dict(data.get("variety", {})))
+    except (VarietyError, TypeError) as e:
+        raise SynthSpecError(f"{where}: [variety] {e}") from None
+    export = {k: _take(data.get("export", {}), k, t, "export", None) for k, t in EXPORT_KEYS.items()}
+    spec = SynthSpec(
+        splits=tuple(ranges), policy=_take(run, "policy", str, "run", "oracle"),
+        max_steps=_take(run, "max_steps", int, "run", 30), shard_size=_take(run, "shard_size", int, "run", 100),
+        renderer=_take(run, "renderer", str, "run", "auto"), max_hop_m=_take(run, "max_hop_m", float, "run", MAX_HOP_M),
+        width=_take(cam, "width", int, "camera", 512), height=_take(cam, "height", int, "camera", 512),
+        hfov=_take(cam, "hfov", float, "camera", 90.0), variety=variety,
+        export={k: v for k, v in export.items() if v is not None})
+    if spec.renderer not in ("auto", "tiny", "egl"):
+        raise SynthSpecError(f"{where}: run.renderer must be auto, tiny or egl, not {spec.renderer!r}")
+    if not 1 <= spec.shard_size <= 1_000_000 or not 1 <= spec.max_steps <= 1000:
+        raise SynthSpecError(f"{where}: run.shard_size must be >= 1 and run.max_steps 1 to 1000")
+    if not (16 <= spec.width <= 4096 and 16 <= spec.height <= 4096 and 1.0 <= spec.hfov <= 170.0):
+        raise SynthSpecError(f"{where}: camera width/height must be 16 to 4096 px, hfov 1 to 170 degrees")
+    if not MIN_HOP_M <= spec.max_hop_m <= 10.0:
+        raise SynthSpecError(f"{where}: run.max_hop_m must be {MIN_HOP_M} to 10")
+    return spec
+
+
+def load_spec(path: Path) -> SynthSpec:
+    try:
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+    except FileNotFoundError:
+        raise SynthSpecError(f"{path}: no such spec file") from None
+    except tomllib.TOMLDecodeError as e:
+        raise SynthSpecError(f"{path}: not valid TOML ({e})") from None
+    except OSError as e:
+        raise SynthSpecError(f"{path}: cannot read ({e.strerror})") from None
+    return parse_spec(data, str(path))
+
+
+def shard_name(i: int) -> str:
+    return f"{SHARD_PREFIX}{i:05d}"
+
+
+
+def synthesize(spec: SynthSpec, out_dir: Path, *, workers: int = 1, ray: str | None = None,
+               overwrite: bool = False, tick: Callable[[int, int], Callable[[dict[str, Any]], None]] | None = None
+               ) -> dict[str, Any]:
+    """Run `spec` into `out_dir` (resuming what an earlier run of the same spec left) and
+    write the manifest. `tick(total, done)` is called once and returns the per-episode tick."""
+    with folder_lock(out_dir):
+        copy = out_dir / SPEC_COPY
+        want = spec.to_json()
+        if copy.is_file() and not overwrite:
+            have = json.loads(copy.read_text())
+            if have != want:
+                raise SynthSpecError(f"{out_dir}: holds a run of another spec ({copy}); choose a new folder or "
+                                     "pass --overwrite to redo it with this one")
+        write_atomic(copy, (json.dumps(want, indent=2, sort_keys=True) + "\n").encode())
+        (out_dir / MANIFEST).unlink(missing_ok=True)          # complete again only when this run is
+        shards = spec.shards()
+        todo: list[EpisodeJob] = []
+        rows: dict[int, list[dict[str, Any]]] = {}
+        policies: list[str] = []
+        shard_of: dict[tuple[str, int], int] = {}
+        for i, rs in enumerate(shards):
+            folder = out_dir / shard_name(i)
+            folder.mkdir(parents=True, exist_ok=True)
+            jobs, kept = plan_jobs(rs, folder, overwrite, resume=True)
+            rows[i] = [r for r, _ in kept]
+            policies += [p for _, p in kept]
+            for j in jobs:
+                shard_of[(j.split, j.seed)] = i
+            todo += jobs
+        step = tick(sum(rs.episodes for rs in shards), sum(len(r) for r in rows.values())) if tick else None
+        for row, model_id in run_jobs(todo, record_job, spec.policy, workers=workers, ray=ray):
+            split, seed = row["episode_id"].rsplit("-", 1)
+            rows[shard_of[(split, int(seed))]].append(row)
+            policies.append(model_id)
+            if step is not None:
+                step(row)
+        policy = policies[0] if policies else spec.policy
+        entries = []
+        for i, rs in enumerate(shards):
+            folder = out_dir / shard_name(i)
+            table = write_episodic(folder, rs, rows[i], policy)
+            logs = {e["file"]: file_sha256(folder / e["file"]) for e in table["episodes"]}
+            digest = hashlib.sha256("".join(f"{n} {d}\n" for n, d in sorted(logs.items())).encode()).hexdigest()
+            entries.append({"name": shard_name(i), "split": rs.split, "seeds": table["scene_seeds"],
+                            "episodes": len(table["episodes"]), "steps": sum(e["steps"] for e in table["episodes"]),
+                            "success": sum(e["outcome"] == "success" for e in table["episodes"]),
+                            "check_failures": sum(e["check"] != "ok" for e in table["episodes"]),
+                            "digest": digest, "logs": logs})
+        manifest = {"schema": MANIFEST_SCHEMA, "spec": want, "policy": policy,
+                    "episodes": sum(e["episodes"] for e in entries), "steps": sum(e["steps"] for e in entries),
+                    "success": sum(e["success"] for e in entries),
+                    "digest": hashlib.sha256("".join(e["digest"] + "\n" for e in entries).encode()).hexdigest(),
+                    "shards": entries}
+        write_atomic(out_dir / MANIFEST, (json.dumps(manifest, indent=2, sort_keys=True) + "\n").encode())
+        return manifest
+
+
+__all__ = ["SynthSpec", "SynthSpecError", "load_spec", "parse_spec", "synthesize"]
