@@ -32,8 +32,9 @@ def _progress(enabled: bool) -> tuple[list[Any], Any]:
 
 
 def export_sft_cmd(
-    logs: list[Path] = typer.Argument(..., metavar="LOG_OR_DIR...", help="Episode logs (.mcap) or folders "
-                                      "of them (searched recursively).", show_default=False),
+    logs: list[Path] = typer.Argument(..., metavar="LOG_OR_DIR...", help="Episode logs (.mcap), folders "
+                                      "of them (searched recursively), or an `owmm synth` manifest.json (its "
+                                      "logs, with its spec's export rules).", show_default=False),
     output: Path = typer.Option(..., "-o", "--output", metavar="DATASET_DIR", help="Dataset folder to write; "
                                 "must be new or empty."),
     split: Optional[str] = typer.Option(None, "--split", metavar="train|test", help="Export only episodes of "
@@ -57,6 +58,12 @@ def export_sft_cmd(
                                                  "(the ground-truth frame and every Image-N reference follow), "
                                                  "drawn from SEED, as the authors' training data; --split train "
                                                  "only (evaluation keeps the logged order)."),
+    workers: int = typer.Option(1, "--workers", min=1, max=256, help="Read logs in N processes (the dataset is "
+                                "the same bytes for any N)."),
+    shard_size: Optional[int] = typer.Option(None, "--shard-size", min=1, metavar="EPISODES", help="Write "
+                                             "DATASET_DIR/shard-00000/… of this many episodes each (each a "
+                                             "complete dataset folder), a meta.json naming every shard and "
+                                             "stats.json aggregated over them."),
     strict: bool = typer.Option(False, "--strict", help="Stop on an unreadable log (exit 2) instead of "
                                 "skipping it."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar on stderr."),
@@ -80,15 +87,31 @@ def export_sft_cmd(
     from replayers.sft.stats import print_tables
 
     from owmm_logs.errors import OwmmError
+    from owmm_logs.manifest import is_manifest, read_manifest
+    inputs: list[Path] = []
+    for p in logs:
+        if not is_manifest(p):
+            inputs.append(p)
+            continue
+        # A synthesis manifest: its logs, and its spec's export rules where the command
+        # line leaves an option at its default.
+        listed, rules_of_spec = read_manifest(p)
+        inputs += listed
+        split = split if split is not None else rules_of_spec.get("split")
+        all_steps = all_steps or bool(rules_of_spec.get("all_steps", False))
+        nav_per_phase = nav_per_phase if nav_per_phase is not None else rules_of_spec.get("nav_per_phase")
+        if depth_tolerance == 0.25 and "depth_tolerance" in rules_of_spec:
+            depth_tolerance = float(rules_of_spec["depth_tolerance"])
+        shuffle_frames = shuffle_frames if shuffle_frames is not None else rules_of_spec.get("shuffle_frames")
     if shuffle_frames is not None and split != "train":
         raise OwmmError("--shuffle-frames is for training sets: give --split train (a test set keeps the "
                         "logged frame order)")
     rules = Rules(all_steps=all_steps, nav_per_phase=nav_per_phase, depth_tolerance_m=depth_tolerance)
     opts = ExportOptions(output=output, split=split, rules=rules, name=name, root=root, strict=strict,
-                         shuffle_frames=shuffle_frames)
+                         shuffle_frames=shuffle_frames, workers=workers, shard_size=shard_size)
     bars, start = _progress(progress)
     try:
-        result = export_sft(logs, opts, progress=start)
+        result = export_sft(inputs, opts, progress=start)
     except KeyboardInterrupt:
         typer.echo(f"owmm: interrupted; nothing was written to {output}", err=True)
         return 130
@@ -102,6 +125,10 @@ def export_sft_cmd(
     else:
         print_tables(result.stats, Console(highlight=False, soft_wrap=True,
                                            width=None if sys.stdout.isatty() else 160))
-        typer.echo(f"wrote {output}/meta.json, annotation.jsonl ({result.stats['samples']} samples), "
-                   f"samples.jsonl, stats.json, images/")
+        if shard_size is None:
+            typer.echo(f"wrote {output}/meta.json, annotation.jsonl ({result.stats['samples']} samples), "
+                       f"samples.jsonl, stats.json, images/")
+        else:
+            typer.echo(f"wrote {output}/meta.json, stats.json and {len(result.stats['shards'])} shard folder(s) "
+                       f"({result.stats['samples']} samples)")
     return 0

@@ -10,9 +10,11 @@ images land by rename, and meta.json, the mark of a complete export, is written 
 
 from __future__ import annotations
 
+import io
 import json
 import posixpath
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
@@ -43,8 +45,79 @@ def check_output(root: Path) -> None:
                                  "with other files)")
 
 
+@dataclass
+class EpisodeLines:
+    """One episode's part of the dataset, ready to append: its annotation.jsonl and
+    samples.jsonl lines (bytes), and its episodes.jsonl record (offsets added on append)."""
+    annotation: bytes
+    samples: bytes
+    record: dict[str, Any]
+    count: int
+
+
+def write_image(root: Path, img: PromptImage, seen: set[str]) -> str:
+    """The image's path in the dataset, written the first time its digest is met (the
+    folder is the dedup index; writers in several processes may race on one digest:
+    each lands the same bytes by rename)."""
+    sha = img.sha256
+    rel = image_relpath(sha, img.format)
+    if sha not in seen:
+        seen.add(sha)
+        path = root / rel
+        if not path.exists():
+            write_atomic(path, img.data)
+    return rel
+
+
+def episode_lines(root: Path, ep: EpisodeInputs, samples: Iterable[Sample], source_log: str,
+                  shuffle_seed: int | None = None) -> EpisodeLines:
+    """Render one episode's samples (consumed one at a time, in step order) into lines,
+    writing their images into root/images."""
+    info = ep.info
+    seen: set[str] = set()          # digests met in this episode: no stat() per scene frame
+    ann, side = io.BytesIO(), io.BytesIO()
+    n = 0
+    for s in samples:
+        sid = sample_id(info.episode_id, s.step)
+        images, sizes, text, answer = s.prompt.images, s.sizes, s.prompt.text, s.answer
+        if shuffle_seed is not None:
+            mixed = shuffle_sample(s.prompt, sizes, s.ground_truth, shuffle_seed, sid)
+            images, sizes, text, answer = mixed.images, mixed.sizes, mixed.text, mixed.answer
+        ann.write(json_line({
+            "id": sid, "image": [write_image(root, img, seen) for img in images],
+            # `height` / `width` lists as the issue names them, and InternVL's own
+            # multi-image names `height_list` / `width_list` (its loader reads these).
+            "height": [h for _, h in sizes], "width": [w for w, _ in sizes],
+            "width_list": [w for w, _ in sizes], "height_list": [h for _, h in sizes],
+            "conversations": [{"from": "human", "value": text}, {"from": "gpt", "value": answer}],
+        }))
+        side.write(json_line({
+            "schema": SAMPLE_SCHEMA, "id": sid, "episode_id": info.episode_id, "step": s.step,
+            "split": info.split, "scene": info.scene, "phase": s.phase, "outcome": s.outcome,
+            "start_ns": s.start_ns, "end_ns": s.end_ns, "action_ns": s.action_ns,
+            "ground_truth": s.ground_truth.to_json(),
+            "request": {k: v for k, v in s.request.items() if k != "parts"},
+            "action": s.action,
+        }))
+        n += 1
+    frames = []
+    for img, pose in zip(ep.scene, ep.poses):
+        frames.append({"index": img.index, "image": write_image(root, img, seen), "sha256": img.sha256,
+                       "format": img.format, "stamp_ns": img.stamp_ns,
+                       "pose": None if pose is None else np.asarray(pose).tolist()})
+    record = {"schema": EPISODE_SCHEMA, "episode_id": info.episode_id, "episode": info.to_metadata(),
+              "source_log": source_log, "scene_frames": frames, "samples": n}
+    return EpisodeLines(ann.getvalue(), side.getvalue(), record, n)
+
+
+def count_images(root: Path) -> int:
+    """The images a dataset folder holds (each digest once)."""
+    return sum(1 for sub in (root / IMAGES).iterdir() if sub.is_dir() for f in sub.iterdir() if f.is_file()) \
+        if (root / IMAGES).is_dir() else 0
+
+
 class DatasetWriter:
-    """Appends episodes' samples to a dataset folder; `finish` writes stats and meta."""
+    """Appends episodes' lines to a dataset folder; `finish` writes stats and meta."""
 
     def __init__(self, root: Path, name: str, root_prefix: str | None = None,
                  shuffle_seed: int | None = None) -> None:
@@ -54,7 +127,10 @@ class DatasetWriter:
         (root / IMAGES).mkdir(parents=True, exist_ok=True)
         self._files: dict[str, IO[bytes]] = {n: open(root / n, "wb") for n in (ANNOTATION, SAMPLES, EPISODES)}
         self.samples = 0
-        self.images = 0
+
+    @property
+    def images(self) -> int:
+        return count_images(self.root)
 
     def close(self) -> None:
         for f in self._files.values():
@@ -66,57 +142,18 @@ class DatasetWriter:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    # --- images -------------------------------------------------------------------
-    def _image(self, img: PromptImage, seen: set[str]) -> str:
-        """The image's path in the dataset, written the first time its digest is met."""
-        sha = img.sha256
-        rel = image_relpath(sha, img.format)
-        if sha not in seen:
-            seen.add(sha)
-            path = self.root / rel
-            if not path.exists():
-                write_atomic(path, img.data)
-                self.images += 1
-        return rel
+    def append(self, lines: EpisodeLines) -> None:
+        """Append one rendered episode, its record pointing at where its lines start."""
+        record = {**lines.record, "annotation_offset": self._files[ANNOTATION].tell(),
+                  "samples_offset": self._files[SAMPLES].tell()}
+        self._files[ANNOTATION].write(lines.annotation)
+        self._files[SAMPLES].write(lines.samples)
+        self._files[EPISODES].write(json_line(record))
+        self.samples += lines.count
 
-    # --- samples ------------------------------------------------------------------
-    def write_episode(self, ep: EpisodeInputs, samples: Sequence[Sample], source_log: str) -> None:
+    def write_episode(self, ep: EpisodeInputs, samples: Iterable[Sample], source_log: str) -> None:
         """Append one episode's samples (in step order) and its episodes.jsonl line."""
-        info = ep.info
-        seen: set[str] = set()          # digests met in this episode: no stat() per scene frame
-        offsets = {n: self._files[n].tell() for n in (ANNOTATION, SAMPLES)}
-        for s in samples:
-            sid = sample_id(info.episode_id, s.step)
-            images, sizes, text, answer = s.prompt.images, s.sizes, s.prompt.text, s.answer
-            if self.shuffle_seed is not None:
-                mixed = shuffle_sample(s.prompt, sizes, s.ground_truth, self.shuffle_seed, sid)
-                images, sizes, text, answer = mixed.images, mixed.sizes, mixed.text, mixed.answer
-            self._files[ANNOTATION].write(json_line({
-                "id": sid, "image": [self._image(img, seen) for img in images],
-                # `height` / `width` lists as the issue names them, and InternVL's own
-                # multi-image names `height_list` / `width_list` (its loader reads these).
-                "height": [h for _, h in sizes], "width": [w for w, _ in sizes],
-                "width_list": [w for w, _ in sizes], "height_list": [h for _, h in sizes],
-                "conversations": [{"from": "human", "value": text}, {"from": "gpt", "value": answer}],
-            }))
-            self._files[SAMPLES].write(json_line({
-                "schema": SAMPLE_SCHEMA, "id": sid, "episode_id": info.episode_id, "step": s.step,
-                "split": info.split, "scene": info.scene, "phase": s.phase, "outcome": s.outcome,
-                "start_ns": s.start_ns, "end_ns": s.end_ns, "action_ns": s.action_ns,
-                "ground_truth": s.ground_truth.to_json(),
-                "request": {k: v for k, v in s.request.items() if k != "parts"},
-                "action": s.action,
-            }))
-            self.samples += 1
-        frames = []
-        for img, pose in zip(ep.scene, ep.poses):
-            frames.append({"index": img.index, "image": self._image(img, seen), "sha256": img.sha256, "format": img.format,
-                           "stamp_ns": img.stamp_ns, "pose": None if pose is None else np.asarray(pose).tolist()})
-        self._files[EPISODES].write(json_line({
-            "schema": EPISODE_SCHEMA, "episode_id": info.episode_id, "episode": info.to_metadata(),
-            "source_log": source_log, "scene_frames": frames, "samples": len(samples),
-            "annotation_offset": offsets[ANNOTATION], "samples_offset": offsets[SAMPLES],
-        }))
+        self.append(episode_lines(self.root, ep, samples, source_log, self.shuffle_seed))
 
     # --- the end ------------------------------------------------------------------
     def meta(self) -> dict[str, Any]:

@@ -14,13 +14,14 @@ while the step is in memory; a candidate keeps only the bytes and records a samp
 
 from __future__ import annotations
 
+import io
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import cv2
 import numpy as np
+import PIL.Image
 
 from owmm_logs import contract, rosmsg
 from owmm_logs.agent.backproject import back_project, project
@@ -79,9 +80,15 @@ class Candidate:
 
 
 def image_size(data: bytes) -> tuple[int, int] | None:
-    """(width, height) of encoded image bytes; None when they do not decode."""
-    arr = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
-    return None if arr is None else (int(arr.shape[1]), int(arr.shape[0]))
+    """(width, height) of encoded image bytes from their header (Pillow reads it without
+    decoding the pixels: decoding every head-camera PNG only for its size was a third of
+    the export's time); None when the header does not parse."""
+    try:
+        with PIL.Image.open(io.BytesIO(data)) as im:
+            w, h = im.size
+    except (PIL.UnidentifiedImageError, OSError, ValueError, SyntaxError):
+        return None
+    return (int(w), int(h)) if w > 0 and h > 0 else None
 
 
 def _position(value: Any) -> tuple[float, float, float] | None:

@@ -13,20 +13,25 @@ stats.json and on stderr), or stops the export under `strict`.
 
 from __future__ import annotations
 
+import collections
 import logging
-from collections.abc import Callable, Sequence
+import multiprocessing as mp
+import posixpath
+import sys
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from owmm_logs.episode import EpisodeInfo
 from owmm_logs.errors import LogError, OwmmError
-from owmm_logs.files import atomic_folder, named_errors
+from owmm_logs.files import atomic_folder, named_errors, write_atomic
 from owmm_logs.reader import EpisodeReader
-from replayers.replay.inputs import discover_logs, probe_logs
-from replayers.sft.dataset_writer import DatasetWriter, check_output
-from replayers.sft.extract import Candidate, EpisodeInputs, extract
-from replayers.sft.layout import dataset_name
+from replayers.replay.inputs import LogEntry, discover_logs, probe_logs
+from replayers.sft.dataset_writer import DatasetWriter, EpisodeLines, check_output, episode_lines, pretty_json
+from replayers.sft.extract import EpisodeInputs, Sample, extract
+from replayers.sft.layout import META, STATS, dataset_name
 from replayers.sft.select import Rules, select
 from replayers.sft.stats import ExportStats
 
@@ -52,6 +57,8 @@ class ExportOptions:
     root: str | None = None
     strict: bool = False
     shuffle_frames: int | None = None   # seed of the per-sample scene-frame order (training sets)
+    workers: int = 1                    # processes over logs (the output is the same for any)
+    shard_size: int | None = None       # episodes per shard folder (None: one dataset folder)
 
 
 @dataclass(frozen=True)
@@ -69,15 +76,82 @@ def same_receptacle(info: EpisodeInfo) -> bool:
     return src.strip().lower() == goal.strip().lower()
 
 
-def _read_episode(path: str, rules: Rules, tick: Tick) -> tuple[EpisodeInputs, list[Candidate]]:
-    """One log's candidates, streamed step by step (a step's depth is gone once read)."""
-    with EpisodeReader(path) as reader:
-        ep = EpisodeInputs.of(reader.episode, reader.scene_frames)
-        candidates = []
-        for step in reader:
-            candidates.append(extract(ep, step, rules.depth_tolerance_m))
-            tick(1)
-    return ep, candidates
+@dataclass
+class LogOutput:
+    """What exporting one log gives the parent: its lines (None: nothing to write), its
+    counts, and the problem that skipped it (None: it was read)."""
+    lines: EpisodeLines | None
+    stats: ExportStats
+    problem: str | None = None
+
+
+def export_log(log: str, root: Path, rules: Rules, shuffle_seed: int | None = None) -> LogOutput:
+    """One log → its dataset lines, in two streaming passes: the first turns each step into
+    the facts selection needs (a step's images and depth are gone once read), the second
+    reads only the selected steps again, through the index, and renders them. Memory holds
+    one step and one episode's text, whatever the log's size."""
+    stats = ExportStats()
+    try:
+        with EpisodeReader(log) as reader:
+            ep = EpisodeInputs.of(reader.episode, reader.scene_frames)
+            facts, usable = [], []
+            for step in reader:
+                c = extract(ep, step, rules.depth_tolerance_m)
+                facts.append(c.facts)
+                usable.append(c.sample is not None)
+            stats.episodes["read"] += 1
+            same = same_receptacle(ep.info)
+            stats.episodes["same_receptacle"] += same
+            reasons = select(facts, rules, same)
+            keep = [k for k, (why, ok) in enumerate(zip(reasons, usable)) if why is None and ok]
+            for f, why, ok in zip(facts, reasons, usable):
+                stats.add_step(f.action, why)
+
+            def samples() -> Iterator[Sample]:
+                for k in keep:
+                    sample = extract(ep, reader.step(k), rules.depth_tolerance_m).sample
+                    assert sample is not None     # the same step gives the same candidate
+                    stats.validity.add_label(sample.ground_truth)
+                    yield sample
+
+            lines = episode_lines(root, ep, samples(), Path(log).name, shuffle_seed) if keep else None
+    except LogError as exc:
+        stats = ExportStats()
+        stats.skip(log, exc.problem)
+        return LogOutput(None, stats, str(exc))
+    stats.validity.add_episode(len(facts), len(keep))
+    stats.episodes["exported"] += lines is not None
+    return LogOutput(lines, stats)
+
+
+def _export_task(args: tuple[str, Path, Rules, int | None]) -> LogOutput:
+    return export_log(*args)
+
+
+def _outputs(logs: Sequence[str], root: Path, options: "ExportOptions") -> Iterator[LogOutput]:
+    """Every log's output, in the given order: in this process, or in `options.workers`
+    processes with a bounded window of logs in flight (so neither memory nor the parent's
+    queue grows with the number of logs)."""
+    args = [(log, root, options.rules, options.shuffle_frames) for log in logs]
+    if options.workers <= 1 or len(logs) <= 1:
+        for a in args:
+            yield _export_task(a)
+        return
+    ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+    window = 4 * options.workers
+    with ProcessPoolExecutor(min(options.workers, len(logs)), mp_context=ctx) as pool:
+        pending: collections.deque[Future[LogOutput]] = collections.deque()
+        todo = iter(args)
+        for a in todo:
+            pending.append(pool.submit(_export_task, a))
+            if len(pending) >= window:
+                break
+        while pending:
+            out = pending.popleft().result()
+            nxt = next(todo, None)
+            if nxt is not None:
+                pending.append(pool.submit(_export_task, nxt))
+            yield out
 
 
 def export_sft(inputs: Sequence[str | Path], options: ExportOptions,
@@ -103,32 +177,56 @@ def export_sft(inputs: Sequence[str | Path], options: ExportOptions,
                                                          f"{skipped[0].reason})" if skipped else ""))
     tick = progress(sum(e.steps for e in wanted)) if progress is not None else (lambda n: None)
     problems = [f"{s.log}: {s.reason}" for s in skipped]
-    with named_errors(o.output), atomic_folder(o.output) as folder, \
-            DatasetWriter(folder, o.name or dataset_name(o.split), o.root, o.shuffle_frames) as writer:
-        for entry in wanted:
-            try:
-                ep, candidates = _read_episode(entry.log, o.rules, tick)
-            except LogError as exc:
-                if o.strict:
-                    raise ExportError(f"{exc} (--strict stops on an unreadable log)") from None
-                logger.info("skipped %s", exc)
-                stats.skip(entry.log, exc.problem)
-                problems.append(str(exc))
-                continue
-            stats.episodes["read"] += 1
-            same = same_receptacle(ep.info)
-            stats.episodes["same_receptacle"] += same
-            reasons = select([c.facts for c in candidates], o.rules, same)
-            kept = []
-            for c, why in zip(candidates, reasons):
-                stats.add_step(c.facts.action, why)
-                if why is None and c.sample is not None:
-                    kept.append(c.sample)
-                    stats.validity.add_label(c.sample.ground_truth)
-            stats.validity.add_episode(len(candidates), len(kept))
-            if kept:
-                writer.write_episode(ep, kept, Path(entry.log).name)
-                stats.episodes["exported"] += 1
-        result = stats.to_json(writer.images)
-        writer.finish(result)
+    shards = _shard_plan(wanted, o.shard_size)
+    with named_errors(o.output), atomic_folder(o.output) as folder:
+        shard_stats = []
+        for i, group in enumerate(shards):
+            root = folder if o.shard_size is None else folder / shard_folder(i)
+            part = ExportStats()
+            with DatasetWriter(root, o.name or dataset_name(o.split), o.root if o.shard_size is None
+                               else _join(o.root, shard_folder(i)), o.shuffle_frames) as writer:
+                for entry, out in zip(group, _outputs([e.log for e in group], root, o)):
+                    tick(entry.steps)
+                    if out.problem is not None:
+                        if o.strict:
+                            raise ExportError(f"{out.problem} (--strict stops on an unreadable log)")
+                        logger.info("skipped %s", out.problem)
+                        problems.append(out.problem)
+                    part.merge(out.stats)
+                    if out.lines is not None:
+                        writer.append(out.lines)
+                if o.shard_size is None:          # one folder: its stats are the run's
+                    stats.merge(part)
+                    result = stats.to_json(writer.images)
+                    writer.finish(result)
+                else:
+                    writer.finish(part.to_json(writer.images))
+                shard_stats.append((part, writer.images, writer.meta()))
+        if o.shard_size is not None:          # stats.json aggregated over the shards
+            for part, _, _ in shard_stats:
+                stats.merge(part)
+            result = stats.to_json(sum(n for _, n, _ in shard_stats))
+            result["shards"] = [{"name": shard_folder(i), "samples": p.to_json(n)["samples"], "images": n}
+                                for i, (p, n, _) in enumerate(shard_stats)]
+            write_atomic(folder / STATS, pretty_json(result))
+            meta: dict[str, Any] = {}
+            for i, (_, _, m) in enumerate(shard_stats):
+                for name, entry in m.items():
+                    meta[f"{name}_{shard_folder(i)}"] = entry
+            write_atomic(folder / META, pretty_json(meta))
     return ExportResult(o.output, result, problems)
+
+
+def shard_folder(i: int) -> str:
+    return f"shard-{i:05d}"
+
+
+def _join(prefix: str | None, name: str) -> str:
+    return name if not prefix else posixpath.join(prefix, name)
+
+
+def _shard_plan(entries: Sequence[LogEntry], shard_size: int | None) -> list[list[LogEntry]]:
+    """Episodes (in order) cut into shards of `shard_size` episodes; one group when None."""
+    if shard_size is None:
+        return [list(entries)]
+    return [list(entries[i:i + shard_size]) for i in range(0, len(entries), shard_size)]

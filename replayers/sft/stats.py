@@ -42,6 +42,15 @@ class ExportStats:
     def skip(self, log: str, reason: str) -> None:
         self.skipped.append({"log": log, "reason": reason})
 
+    def merge(self, other: "ExportStats") -> None:
+        """Add `other`'s counts (an episode's, a worker's or a shard's), in that order."""
+        self.samples.update(other.samples)
+        for r in REASONS:
+            self.dropped[r].update(other.dropped[r])
+        self.episodes.update(other.episodes)
+        self.skipped.extend(other.skipped)
+        self.validity.merge(other.validity)
+
     def to_json(self, images: int) -> dict[str, Any]:
         kept = sum(self.samples.values())
         dropped = sum(sum(c.values()) for c in self.dropped.values())

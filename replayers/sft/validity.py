@@ -35,6 +35,16 @@ class ValidityStats:
         self._steps: list[int] = []
         self._samples: list[int] = []
 
+    def merge(self, other: "ValidityStats") -> None:
+        """Append `other`'s labels after this one's (the order a serial export adds them)."""
+        for mine, theirs in ((self._x, other._x), (self._y, other._y), (self._center, other._center)):
+            for k, v in theirs.items():
+                mine[k].extend(v)
+        self._nav_points += other._nav_points
+        self._nav_floor += other._nav_floor
+        self._steps.extend(other._steps)
+        self._samples.extend(other._samples)
+
     def add_episode(self, steps: int, samples: int) -> None:
         self._steps.append(steps)
         self._samples.append(samples)
