@@ -1,4 +1,5 @@
-"""The simulator's speed: one 512×512 head-camera frame (TinyRenderer on the CPU; target
+"""The simulator's speed: TinyRenderer against EGL per frame at 160², 320² and 512² (wall
+and CPU, the measurement `renderer="auto"` follows); one 512×512 head-camera frame (target
 < 1 s a frame) and a scripted oracle episode at 512×512 — pre-mapping, then navigate, pick,
 navigate, place with a render per step, as `tests/test_sim_planners.py` runs it (target
 < 30 s). Wall times, best of a few runs."""
@@ -35,7 +36,42 @@ def scripted_episode(split: str = "train", seed: int = 3) -> float:
         return sim.object_to_goal_distance()
 
 
+def renderer_costs(size: int, renderer: str, repeat: int = 7) -> tuple[float, float, str]:
+    """(median wall s, median CPU s of this process and its threads, renderer used) of one
+    size×size frame with segmentation, as the agent loop renders it."""
+    with Sim("train", 3, size, size, renderer=renderer) as sim:
+        sim.render_image()                # the first frame pays for the scene's textures
+        wall, cpu = [], []
+        for _ in range(repeat):
+            t, c = time.perf_counter(), time.process_time()
+            sim.render_image()
+            wall.append(time.perf_counter() - t)
+            cpu.append(time.process_time() - c)
+        return sorted(wall)[repeat // 2], sorted(cpu)[repeat // 2], sim.renderer
+
+
+def compare_renderers() -> list[dict[str, object]]:
+    """TinyRenderer against EGL at the test size and the paper's: the measurement behind
+    `renderer="auto"` (see recorders/pybullet_fetch/sensors.py). CPU time decides, since
+    a synthesis run keeps every core busy with episodes."""
+    rows = []
+    for size in (160, 320, 512):
+        tw, tc, _ = renderer_costs(size, "tiny")
+        ew, ec, used = renderer_costs(size, "egl")
+        if used != "egl":
+            print(f"{size}²: the EGL plugin does not load here; TinyRenderer {tw * 1e3:.0f} ms")
+            continue
+        with Sim("train", 3, size, size) as sim:
+            auto = sim.renderer
+        print(f"{size}² frame: TinyRenderer {tw * 1e3:.0f} ms wall / {tc * 1e3:.0f} ms CPU · EGL {ew * 1e3:.0f} ms "
+              f"wall / {ec * 1e3:.0f} ms CPU · CPU ratio tiny/egl {tc / ec:.2f}× · auto takes {auto}")
+        rows.append({"bench": f"render {size}", "tiny_cpu_s": tc, "egl_cpu_s": ec, "tiny_wall_s": tw,
+                     "egl_wall_s": ew, "auto": auto})
+    return rows
+
+
 def main() -> dict[str, object]:
+    compare_renderers()
     with Sim("train", 3) as sim:
         sim.render()                      # the first frame pays for the scene's textures
         frame = best_of(sim.render, repeat=5)

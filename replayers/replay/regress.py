@@ -22,7 +22,7 @@ compared with itself is never a regression.
 from __future__ import annotations
 
 import json
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -185,7 +185,7 @@ def compare_step(cur: Mapping[str, Any], base: Mapping[str, Any], box_threshold:
     return {"changes": changes, "regressed": bool(why), "why": why}
 
 
-def compare_runs(summary: Mapping[str, Any], records: Sequence[Mapping[str, Any]], baseline: Baseline,
+def compare_runs(summary: Mapping[str, Any], records: Iterable[Mapping[str, Any]], baseline: Baseline,
                  tolerances: Mapping[str, float] | None = None,
                  box_threshold: float = DEFAULT_BOX_THRESHOLD) -> dict[str, Any]:
     """The regression report of a run (its summary and step records) against `baseline`."""

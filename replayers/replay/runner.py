@@ -47,9 +47,9 @@ from replayers.replay.episode import EpisodeJob, EpisodeOutcome, Progress, run_e
 from replayers.replay.inputs import LogEntry, ReplayInputError, Skipped, discover_logs, probe_logs
 from replayers.replay.regress import DEFAULT_BOX_THRESHOLD, compare_runs, load_baseline
 from replayers.replay.report import render_junit, render_report
-from replayers.replay.rundir import (RUN_SCHEMA, RunDir, episode_key, json_line, latest_by_step,
-                                     read_jsonl, write_atomic, write_json)
-from replayers.replay.summary import summarize
+from replayers.replay.rundir import (RUN_SCHEMA, RunDir, episode_key,
+                                     write_atomic, write_json)
+from replayers.replay.sink import ResultsSink, iter_steps
 
 class ReplayError(OwmmError):
     """The run cannot go on as asked (a run directory in the way, Ray missing, …)."""
@@ -353,21 +353,16 @@ def replay(inputs: Sequence[str | Path], options: ReplayOptions) -> ReplayResult
 def _finish(run: RunDir, entries: Sequence[LogEntry], skipped: list[Skipped], outcomes: list[EpisodeOutcome],
             model_id: str, decoding: dict[str, Any], baseline: Any, o: ReplayOptions) -> ReplayResult:
     failures = sorted((Skipped(x.log, x.failure) for x in outcomes if x.failure), key=lambda s: s.log)
-    records: list[dict[str, Any]] = []
-    timings = bytearray()
-    for e in entries:                                   # sorted by episode id
-        key = episode_key(e.episode_id)
-        records += latest_by_step(read_jsonl(run.part(key)))
-        timings += b"".join(json_line(t) for t in latest_by_step(read_jsonl(run.part_timings(key))))
-    write_atomic(run.steps, b"".join(json_line(r) for r in records))
-    write_atomic(run.timings, bytes(timings))
+    with ResultsSink(run) as sink:                      # steps streamed, summary aggregated online
+        for e in entries:                               # sorted by episode id
+            sink.add_episode(episode_key(e.episode_id))
     all_skipped = [s.to_json() for s in [*skipped, *failures]]
-    summary = summarize(records, model_id=model_id, decoding=decoding, logs=len(entries) + len(skipped),
-                        episodes=[e.episode_id for e in entries], skipped=all_skipped)
+    summary = sink.summary.result(model_id=model_id, decoding=decoding, logs=len(entries) + len(skipped),
+                                  episodes=[e.episode_id for e in entries], skipped=all_skipped)
     write_json(run.summary, summary)
     regression = None
     if baseline is not None:
-        regression = compare_runs(summary, records, baseline, o.tolerances, o.box_threshold)
+        regression = compare_runs(summary, iter_steps(run.steps), baseline, o.tolerances, o.box_threshold)
         write_json(run.regression, regression)
     write_atomic(run.report, render_report(summary, regression,
                                            baseline.summary if baseline is not None else None).encode("utf-8"))
@@ -384,7 +379,7 @@ def _finish(run: RunDir, entries: Sequence[LogEntry], skipped: list[Skipped], ou
         problems.append(f"--strict: {failures[0].log}: {failures[0].reason}")
     counts = summary["counts"]
     if counts["steps"] and counts["errors"] == counts["steps"]:
-        first = next((r.get("error") for r in records if r.get("error")), None)
+        first = sink.summary.first_error
         problems.append(f"every step failed ({counts['steps']} of {counts['steps']})"
                         + (f"; the first: {first}" if first else ""))
     code = 2 if o.strict and failures else 1 if problems else 0

@@ -43,54 +43,91 @@ class _Group:
                 "metrics": self.acc.result()}
 
 
-def _agreement(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+class _Agreement:
     """How the replayed actions compare with the logged ones (useful where there is no
-    ground truth: a real robot's log)."""
-    diffs = [r["diff"] for r in records if r.get("status") == "ok" and r.get("diff") is not None]
-    same = sum(not d["action_changed"] for d in diffs)
-    moved = [float(d["box_center_moved"]) for d in diffs if d.get("box_center_moved") is not None]
-    frames = sum(bool(d.get("frame_changed")) for d in diffs)
-    return {"compared": len(diffs), "same_action": same,
-            "same_action_rate": same / len(diffs) if diffs else None,
-            "frame_changed": frames,
-            "box_center_moved_mean": sum(moved) / len(moved) if moved else None,
-            "box_compared": len(moved)}
+    ground truth: a real robot's log), counted as the records go by."""
+
+    def __init__(self) -> None:
+        self.compared = self.same = self.frames = self.box_compared = 0
+        self.moved_sum = 0.0
+
+    def add(self, r: Mapping[str, Any]) -> None:
+        d = r.get("diff")
+        if r.get("status") != "ok" or d is None:
+            return
+        self.compared += 1
+        self.same += not d["action_changed"]
+        self.frames += bool(d.get("frame_changed"))
+        if d.get("box_center_moved") is not None:
+            self.box_compared += 1
+            self.moved_sum += float(d["box_center_moved"])
+
+    def to_json(self) -> dict[str, Any]:
+        return {"compared": self.compared, "same_action": self.same,
+                "same_action_rate": self.same / self.compared if self.compared else None,
+                "frame_changed": self.frames,
+                "box_center_moved_mean": self.moved_sum / self.box_compared if self.box_compared else None,
+                "box_compared": self.box_compared}
+
+
+class SummaryBuilder:
+    """summary.json computed online: `add` each step record as it is written, `result` at
+    the end. Memory holds counters and the scores, never the records themselves."""
+
+    def __init__(self) -> None:
+        self.overall = _Group()
+        self.splits: dict[str, _Group] = {}
+        self.scenes: dict[str, _Group] = {}
+        self.drift: Counter[str] = Counter()
+        self.agreement = _Agreement()
+        self.errors: list[dict[str, Any]] = []            # the first MAX_LISTED_ERRORS
+        self.errors_by_episode: Counter[str] = Counter()
+
+    def add(self, rec: Mapping[str, Any]) -> None:
+        self.overall.add(rec)
+        self.splits.setdefault(str(rec.get("split")), _Group()).add(rec)
+        self.scenes.setdefault(str(rec.get("scene")), _Group()).add(rec)
+        self.drift.update((rec.get("fingerprint") or {}).get("drift") or [])
+        self.agreement.add(rec)
+        if rec.get("status") != "ok":
+            self.errors_by_episode[str(rec.get("episode_id"))] += 1
+            if len(self.errors) < MAX_LISTED_ERRORS:
+                self.errors.append({"episode_id": rec.get("episode_id"), "step": rec.get("step"),
+                                    "error": rec.get("error")})
+
+    @property
+    def first_error(self) -> str | None:
+        return next((e["error"] for e in self.errors if e.get("error")), None)
+
+    def result(self, *, model_id: str, decoding: Mapping[str, Any], logs: int, episodes: Sequence[str],
+               skipped: Sequence[Mapping[str, str]]) -> dict[str, Any]:
+        body = self.overall.to_json()
+        return {
+            "schema": SUMMARY_SCHEMA,
+            "model": model_id,
+            "decoding": dict(decoding),
+            "counts": {**body["counts"], "logs": logs, "episodes": len(episodes), "skipped_logs": len(skipped)},
+            "episode_ids": sorted(episodes),
+            "metrics": body["metrics"],
+            "by_split": {k: self.splits[k].to_json() for k in sorted(self.splits)},
+            "by_scene": {k: self.scenes[k].to_json() for k in sorted(self.scenes)},
+            "agreement_with_log": self.agreement.to_json(),
+            "drift": {k: self.drift[k] for k in sorted(self.drift)},
+            "errors": list(self.errors),
+            "errors_listed": len(self.errors),
+            # every episode's error count, also past the listed ones (junit marks each episode)
+            "errors_by_episode": dict(sorted(self.errors_by_episode.items())),
+            "skipped": sorted((dict(s) for s in skipped), key=lambda s: (s.get("log", ""), s.get("reason", ""))),
+        }
 
 
 def summarize(records: Iterable[Mapping[str, Any]], *, model_id: str, decoding: Mapping[str, Any],
               logs: int, episodes: Sequence[str], skipped: Sequence[Mapping[str, str]]) -> dict[str, Any]:
     """The summary of a run's step records (see the module docstring)."""
-    records = list(records)
-    overall = _Group()
-    splits: dict[str, _Group] = {}
-    scenes: dict[str, _Group] = {}
-    drift: Counter[str] = Counter()
-    errors: list[dict[str, Any]] = []
+    builder = SummaryBuilder()
     for rec in records:
-        overall.add(rec)
-        splits.setdefault(str(rec.get("split")), _Group()).add(rec)
-        scenes.setdefault(str(rec.get("scene")), _Group()).add(rec)
-        drift.update((rec.get("fingerprint") or {}).get("drift") or [])
-        if rec.get("status") != "ok":
-            errors.append({"episode_id": rec.get("episode_id"), "step": rec.get("step"), "error": rec.get("error")})
-    body = overall.to_json()
-    return {
-        "schema": SUMMARY_SCHEMA,
-        "model": model_id,
-        "decoding": dict(decoding),
-        "counts": {**body["counts"], "logs": logs, "episodes": len(episodes), "skipped_logs": len(skipped)},
-        "episode_ids": sorted(episodes),
-        "metrics": body["metrics"],
-        "by_split": {k: splits[k].to_json() for k in sorted(splits)},
-        "by_scene": {k: scenes[k].to_json() for k in sorted(scenes)},
-        "agreement_with_log": _agreement(records),
-        "drift": {k: drift[k] for k in sorted(drift)},
-        "errors": errors[:MAX_LISTED_ERRORS],
-        "errors_listed": min(len(errors), MAX_LISTED_ERRORS),
-        # every episode's error count, also past the listed ones (junit marks each episode)
-        "errors_by_episode": dict(sorted(Counter(str(e["episode_id"]) for e in errors).items())),
-        "skipped": sorted((dict(s) for s in skipped), key=lambda s: (s.get("log", ""), s.get("reason", ""))),
-    }
+        builder.add(rec)
+    return builder.result(model_id=model_id, decoding=decoding, logs=logs, episodes=episodes, skipped=skipped)
 
 
 # --- shown as a table ------------------------------------------------------------

@@ -1,0 +1,97 @@
+"""Synthesis throughput: `owmm record` of the same 8 oracle episodes with 1 worker, 2 workers
+and Ray (local), in one run; byte-identical logs across the three; and the projection of
+the paper's 21,046-episode synthesis from the measured per-episode cost.
+
+    python bench/bench_synth.py [--episodes 8] [--size 512] [--max-steps 30] [--cluster-cores 64]
+
+* speed-up of 2 workers over 1 — bar ≥ 1.8× (on a 2-core machine, the whole machine);
+* Ray local against the 2-worker pool — bar: within 10 % (pool wall / Ray wall ≥ 0.9);
+* the logs of the three runs are the same bytes (the run fails otherwise).
+
+Exit 0 when every bar is met, 1 otherwise. Figures from a machine that other work shares
+say little about the ratios: the run prints the cores other processes kept busy.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from recorders.record import RecordSpec, record_episodes  # noqa: E402
+
+PAPER_EPISODES = 21_046
+
+
+def _cpu_busy_s() -> float:
+    fields = [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    return (sum(fields[:8]) - fields[3] - fields[4]) / os.sysconf("SC_CLK_TCK")
+
+
+def _own_cpu_s() -> float:
+    a, b = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return a.ru_utime + a.ru_stime + b.ru_utime + b.ru_stime
+
+
+def run(spec: RecordSpec, out: Path, **engine: object) -> tuple[float, float, dict[str, bytes], dict]:
+    busy0, own0 = _cpu_busy_s(), _own_cpu_s()
+    t = time.perf_counter()
+    table = record_episodes(spec, out, progress=False, **engine)   # type: ignore[arg-type]
+    wall = time.perf_counter() - t
+    others = max(0.0, (_cpu_busy_s() - busy0) - (_own_cpu_s() - own0)) / wall
+    files = {p.name: p.read_bytes() for p in sorted(out.glob("*.mcap"))}
+    files["episodic.json"] = (out / "episodic.json").read_bytes()
+    return wall, others, files, table
+
+
+def _cores() -> int:
+    return len(os.sched_getaffinity(0))
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--episodes", type=int, default=8)
+    ap.add_argument("--size", type=int, default=512, help="head-camera width and height (px)")
+    ap.add_argument("--max-steps", type=int, default=30)
+    ap.add_argument("--cluster-cores", type=int, default=64, help="cores of the Ray cluster in the projection")
+    ap.add_argument("--no-ray", action="store_true")
+    a = ap.parse_args()
+    spec = RecordSpec("oracle", "train", 0, a.episodes, a.max_steps, a.size, a.size)
+    root = Path(tempfile.mkdtemp(prefix="bench_synth_"))
+    ok = True
+    try:
+        w1, o1, f1, table = run(spec, root / "w1")
+        w2, o2, f2, _ = run(spec, root / "w2", workers=2)
+        same = f1 == f2
+        print(f"record {a.episodes} episodes {a.size}²: 1 worker {w1:.1f} s · 2 workers {w2:.1f} s · speed-up "
+              f"{w1 / w2:.2f}× (bar ≥ 1.8×; {_cores()} cores; other processes kept {o1:.2f} / {o2:.2f} cores "
+              f"busy) · logs identical: {same}")
+        ok &= same and w1 / w2 >= 1.8
+        if not a.no_ray:
+            wr, orr, fr, _ = run(spec, root / "ray", ray="local", workers=2)
+            same_r = fr == f1
+            print(f"record --ray local (2 in flight, cluster start included): {wr:.1f} s · pool/ray {w2 / wr:.2f} "
+                  f"(bar ≥ 0.90; others kept {orr:.2f} cores busy) · logs identical: {same_r}")
+            ok &= same_r and w2 / wr >= 0.9
+        steps = sum(e["steps"] for e in table["episodes"])
+        per_ep = w1 / a.episodes
+        print(f"measured: {per_ep:.2f} s per episode on one core ({steps / a.episodes:.1f} steps/episode, "
+              f"{sum(e['outcome'] == 'success' for e in table['episodes'])}/{a.episodes} success)")
+        for label, cores, eff in (("1 core", 1, 1.0), (f"this machine ({_cores()} cores)", _cores(), min(1.0, w1 / w2 / 2)),
+                                  (f"a {a.cluster_cores}-core Ray cluster", a.cluster_cores, min(1.0, w1 / w2 / 2))):
+            hours = PAPER_EPISODES * per_ep / (cores * eff) / 3600
+            print(f"projection, the paper's {PAPER_EPISODES:,} episodes on {label}: {hours:.1f} h")
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
+    print("PASS" if ok else "FAIL: a bar is not met (see above)")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

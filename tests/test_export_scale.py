@@ -1,0 +1,88 @@
+"""`owmm export-sft` at scale: the same bytes with N workers, shards whose stats add up to
+the unsharded run's, image sizes from headers, and memory flat in the length of a log."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from recorders.synthetic import SyntheticSpec, write_synthetic_episode
+from replayers.sft import ExportOptions, export_sft, iter_dataset_steps
+from replayers.sft.extract import image_size
+from tests.conftest import run_owmm
+from tests.export_support import expert_logs, tree_bytes
+
+
+@pytest.fixture(scope="module")
+def logs(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return expert_logs(tmp_path_factory)
+
+
+@pytest.fixture(scope="module")
+def serial(logs: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("serial") / "all"
+    export_sft([logs], ExportOptions(output=out))
+    return out
+
+
+def test_workers_give_the_same_dataset_bytes(logs: Path, serial: Path, tmp_path: Path) -> None:
+    p = run_owmm("export-sft", str(logs), "-o", str(tmp_path / "two"), "--workers", "2", "--no-progress")
+    assert p.returncode == 0, p.stderr
+    assert tree_bytes(tmp_path / "two") == tree_bytes(serial)
+
+
+def test_shards_are_datasets_whose_stats_add_up(logs: Path, serial: Path, tmp_path: Path) -> None:
+    out = tmp_path / "sharded"
+    result = export_sft([logs], ExportOptions(output=out, shard_size=2, workers=2))
+    whole = json.loads((serial / "stats.json").read_text())
+    agg = json.loads((out / "stats.json").read_text())
+    assert agg == result.stats
+    shards = sorted(p for p in out.iterdir() if p.is_dir())
+    assert [s.name for s in shards] == ["shard-00000", "shard-00001", "shard-00002"]    # 5 episodes, 2 a shard
+    for key in ("samples", "steps", "by_action", "dropped", "dropped_by_action", "episodes", "validity"):
+        assert agg[key] == whole[key], key
+    assert sum(s["samples"] for s in agg["shards"]) == whole["samples"]
+    meta = json.loads((out / "meta.json").read_text())
+    assert sorted(meta) == [f"owmm_sft_{s.name}" for s in shards]
+    ids = [s.id for shard in shards for s in iter_dataset_steps(shard)]
+    assert ids == [s.id for s in iter_dataset_steps(serial)]
+    for shard in shards:
+        assert json.loads((shard / "meta.json").read_text())["owmm_sft"]["length"] == \
+            json.loads((shard / "stats.json").read_text())["samples"]
+
+
+def test_image_size_reads_the_header_of_png_and_jpeg() -> None:
+    img = np.zeros((37, 53, 3), np.uint8)
+    for ext in (".png", ".jpg"):
+        ok, buf = cv2.imencode(ext, img)
+        assert ok and image_size(buf.tobytes()) == (53, 37)
+    ok, buf = cv2.imencode(".png", np.random.default_rng(0).integers(0, 255, (300, 400, 3), dtype=np.uint8))
+    assert image_size(buf.tobytes()[:64]) == (400, 300)        # the header alone: no pixel is decoded
+    assert image_size(b"not an image") is None and image_size(b"") is None
+
+
+def test_memory_is_flat_in_the_length_of_a_log(tmp_path: Path) -> None:
+    """A log 4× as long costs about what a short one does: no step is held past its pass."""
+    import tracemalloc
+
+    def peak(steps: int) -> int:
+        log = write_synthetic_episode(tmp_path / f"s{steps}.mcap", SyntheticSpec(
+            episode_id=f"long-{steps}", steps=steps, width=256, height=256, noise=True))
+        tracemalloc.start()
+        try:
+            export_sft([log], ExportOptions(output=tmp_path / f"out{steps}", rules=_all_steps()))
+            return tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+
+    short, long = peak(6), peak(24)
+    assert long < 1.3 * short + 1_000_000, (short, long)
+
+
+def _all_steps():
+    from replayers.sft import Rules
+    return Rules(all_steps=True)

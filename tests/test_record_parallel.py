@@ -1,0 +1,150 @@
+"""`owmm record --workers / --ray / --resume` and `owmm synth`: the same bytes whatever the
+engine, and a killed run resumes to the same logs and manifest."""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from owmm_logs.reader import EpisodeReader
+from recorders.record import RecordSpec, record_episodes
+from tests.conftest import REPO, run_owmm
+
+TINY = {"width": 96, "height": 96, "max_steps": 8}
+
+
+def _spec(seed: int = 5, n: int = 3) -> RecordSpec:
+    return RecordSpec("oracle", "test", seed, n, **TINY)
+
+
+def _files(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.is_file() and not p.name.startswith(".")}
+
+
+@pytest.fixture(scope="module")
+def serial(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("serial")
+    record_episodes(_spec(), out, progress=False)
+    return out
+
+
+def test_two_workers_write_the_same_bytes_as_one(serial: Path, tmp_path: Path) -> None:
+    table = record_episodes(_spec(), tmp_path, progress=False, workers=2)
+    assert [e["episode_id"] for e in table["episodes"]] == ["test-000005", "test-000006", "test-000007"]
+    assert _files(tmp_path) == _files(serial)
+    with EpisodeReader(tmp_path / "test-000005.mcap") as r:
+        assert r.episode.extra["renderer"] in ("tiny", "egl")     # provenance of the pixels
+
+
+def test_resume_keeps_valid_logs_and_redoes_the_rest(serial: Path, tmp_path: Path) -> None:
+    for name, data in _files(serial).items():
+        (tmp_path / name).write_bytes(data)
+    kept = tmp_path / "test-000007.mcap"
+    before = kept.stat()
+    (tmp_path / "test-000006.mcap").unlink()                       # never finished
+    (tmp_path / "test-000005.mcap").write_bytes(_files(serial)["test-000005.mcap"][:30_000])   # torn
+    (tmp_path / "test-000006.mcap.x1y2.partial").write_bytes(b"\x89MCAP0\r\n")                # a killed writer's
+    p = run_owmm("record", "--split", "test", "--scene-seed", "5", "--episodes", "3", "--width", "96",
+                 "--height", "96", "--max-steps", "8", "-o", str(tmp_path))
+    assert p.returncode == 2 and "--overwrite" in p.stderr and "Traceback" not in p.stderr
+    record_episodes(_spec(), tmp_path, progress=False, resume=True)
+    assert _files(tmp_path) == _files(serial)
+    after = kept.stat()
+    assert (after.st_ino, after.st_mtime_ns) == (before.st_ino, before.st_mtime_ns)   # not rewritten
+
+
+def test_resume_redoes_a_log_of_other_options(serial: Path, tmp_path: Path) -> None:
+    record_episodes(RecordSpec("oracle", "test", 5, 1, width=64, height=64, max_steps=8), tmp_path, progress=False)
+    record_episodes(_spec(n=1), tmp_path, progress=False, resume=True)
+    assert (tmp_path / "test-000005.mcap").read_bytes() == (serial / "test-000005.mcap").read_bytes()
+
+
+def test_ray_local_writes_the_same_bytes(serial: Path, tmp_path: Path) -> None:
+    pytest.importorskip("ray", reason="ray is an optional extra (pip install 'owmm-logs[ray]')")
+    p = run_owmm("record", "--split", "test", "--scene-seed", "5", "--episodes", "3", "--width", "96",
+                 "--height", "96", "--max-steps", "8", "--ray", "local", "--workers", "2", "-o", str(tmp_path),
+                 timeout=300)
+    assert p.returncode in (0, 1), p.stderr
+    assert _files(tmp_path) == _files(serial)
+
+
+SPEC = """
+[run]
+max_steps = 8
+shard_size = 2
+[camera]
+width = 96
+height = 96
+[[splits]]
+name = "test"
+seeds = [5, 7]
+[[splits]]
+name = "train"
+seeds = [3, 3]
+[export]
+all_steps = true
+"""
+
+
+def _synth(spec: Path, out: Path, *extra: str) -> subprocess.Popen[str]:
+    return subprocess.Popen([sys.executable, "-m", "owmm_cli", "synth", str(spec), "-o", str(out), "--no-progress",
+                             *extra], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+
+
+def test_synth_killed_at_random_points_resumes_to_the_same_manifest(tmp_path: Path, serial: Path) -> None:
+    spec = tmp_path / "run.toml"
+    spec.write_text(SPEC)
+    whole = tmp_path / "whole"
+    p = run_owmm("synth", str(spec), "-o", str(whole), "--no-progress")
+    assert p.returncode in (0, 1), p.stderr
+    manifest = json.loads((whole / "manifest.json").read_text())
+    assert [s["name"] for s in manifest["shards"]] == ["shard-00000", "shard-00001", "shard-00002"]
+    assert [s["episodes"] for s in manifest["shards"]] == [2, 1, 1] and manifest["episodes"] == 4
+    assert (whole / "shard-00000" / "test-000005.mcap").read_bytes() == (serial / "test-000005.mcap").read_bytes()
+
+    cut = tmp_path / "cut"
+    rng = random.Random(7)
+    for _ in range(3):                         # killed at random points, then resumed
+        proc = _synth(spec, cut, "--workers", "2")
+        time.sleep(rng.uniform(0.5, 4.0))
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+    p = run_owmm("synth", str(spec), "-o", str(cut), "--no-progress")
+    assert p.returncode in (0, 1), p.stderr
+    resumed = json.loads((cut / "manifest.json").read_text())
+    assert resumed["digest"] == manifest["digest"]
+    assert [s["digest"] for s in resumed["shards"]] == [s["digest"] for s in manifest["shards"]]
+    assert not list(cut.rglob("*.partial"))
+
+    data = tmp_path / "sft"
+    p = run_owmm("export-sft", str(cut / "manifest.json"), "-o", str(data), "--no-progress", "--json")
+    assert p.returncode == 0, p.stderr
+    stats = json.loads(p.stdout)
+    assert stats["episodes"]["read"] == 4
+    assert stats["steps"] == manifest["steps"] == stats["samples"] + sum(stats["dropped"].values())
+
+
+def test_synth_spec_mistakes_are_one_line_and_exit_2(tmp_path: Path) -> None:
+    spec = tmp_path / "run.toml"
+    spec.write_text(SPEC.replace("seeds = [3, 3]", "seeds = [3, 2]"))
+    p = run_owmm("synth", str(spec), "-o", str(tmp_path / "out"))
+    assert p.returncode == 2 and "splits[1].seeds" in p.stderr and len(p.stderr.strip().splitlines()) == 1
+    spec.write_text(SPEC.replace("[camera]", "[camera]\nfps = 3"))
+    p = run_owmm("synth", str(spec), "-o", str(tmp_path / "out"))
+    assert p.returncode == 2 and "camera.fps" in p.stderr
+    spec.write_text(SPEC + "\n[variety]\nobject_kinds = 1\n")
+    p = run_owmm("synth", str(spec), "-o", str(tmp_path / "out"))
+    assert p.returncode == 2 and "object_kinds" in p.stderr
+    spec.write_text("[run\n")
+    p = run_owmm("synth", str(spec), "-o", str(tmp_path / "out"))
+    assert p.returncode == 2 and "not valid TOML" in p.stderr
