@@ -54,17 +54,19 @@ def _cores() -> int:
     return len(os.sched_getaffinity(0))
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> dict[str, object]:
+    """Run the bench (`argv`: its options; none when `bench/run_all.py` calls it)."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--episodes", type=int, default=8)
     ap.add_argument("--size", type=int, default=512, help="head-camera width and height (px)")
     ap.add_argument("--max-steps", type=int, default=30)
     ap.add_argument("--cluster-cores", type=int, default=64, help="cores of the Ray cluster in the projection")
     ap.add_argument("--no-ray", action="store_true")
-    a = ap.parse_args()
+    a = ap.parse_args(argv if argv is not None else [])
     spec = RecordSpec("oracle", "train", 0, a.episodes, a.max_steps, a.size, a.size)
     root = Path(tempfile.mkdtemp(prefix="bench_synth_"))
     ok = True
+    res: dict[str, object] = {"bench": "synth record", "episodes": a.episodes, "size": a.size}
     try:
         w1, o1, f1, table = run(spec, root / "w1")
         w2, o2, f2, _ = run(spec, root / "w2", workers=2)
@@ -73,12 +75,14 @@ def main() -> int:
               f"{w1 / w2:.2f}× (bar ≥ 1.8×; {_cores()} cores; other processes kept {o1:.2f} / {o2:.2f} cores "
               f"busy) · logs identical: {same}")
         ok &= same and w1 / w2 >= 1.8
+        res.update(w1_s=w1, w2_s=w2, speedup=w1 / w2, identical=same, target="≥ 1.8×; ray within 10 %")
         if not a.no_ray:
             wr, orr, fr, _ = run(spec, root / "ray", ray="local", workers=2)
             same_r = fr == f1
             print(f"record --ray local (2 in flight, cluster start included): {wr:.1f} s · pool/ray {w2 / wr:.2f} "
                   f"(bar ≥ 0.90; others kept {orr:.2f} cores busy) · logs identical: {same_r}")
             ok &= same_r and w2 / wr >= 0.9
+            res.update(ray_s=wr, pool_over_ray=w2 / wr, ray_identical=same_r)
         steps = sum(e["steps"] for e in table["episodes"])
         per_ep = w1 / a.episodes
         print(f"measured: {per_ep:.2f} s per episode on one core ({steps / a.episodes:.1f} steps/episode, "
@@ -87,11 +91,14 @@ def main() -> int:
                                   (f"a {a.cluster_cores}-core Ray cluster", a.cluster_cores, min(1.0, w1 / w2 / 2))):
             hours = PAPER_EPISODES * per_ep / (cores * eff) / 3600
             print(f"projection, the paper's {PAPER_EPISODES:,} episodes on {label}: {hours:.1f} h")
+            res[f"projection_h {label}"] = hours
+        res["episode_s"] = per_ep
     finally:
         shutil.rmtree(root, ignore_errors=True)
     print("PASS" if ok else "FAIL: a bar is not met (see above)")
-    return 0 if ok else 1
+    res["pass"] = bool(ok)
+    return res
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(0 if main(sys.argv[1:])["pass"] else 1)
