@@ -87,11 +87,17 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         per_ep = w1 / a.episodes
         print(f"measured: {per_ep:.2f} s per episode on one core ({steps / a.episodes:.1f} steps/episode, "
               f"{sum(e['outcome'] == 'success' for e in table['episodes'])}/{a.episodes} success)")
-        for label, cores, eff in (("1 core", 1, 1.0), (f"this machine ({_cores()} cores)", _cores(), min(1.0, w1 / w2 / 2)),
-                                  (f"a {a.cluster_cores}-core Ray cluster", a.cluster_cores, min(1.0, w1 / w2 / 2))):
-            hours = PAPER_EPISODES * per_ep / (cores * eff) / 3600
-            print(f"projection, the paper's {PAPER_EPISODES:,} episodes on {label}: {hours:.1f} h")
-            res[f"projection_h {label}"] = hours
+        # Episodes are independent jobs: the wall time divides by the cores, at the
+        # parallel efficiency this run measured (2 workers on 2 cores) or, ideally, 1.
+        eff = min(1.0, (w1 / w2) / 2)
+        one_core_h = PAPER_EPISODES * per_ep / 3600
+        for label, cores in (("1 core", 1), (f"this machine ({_cores()} cores)", _cores()),
+                             (f"a {a.cluster_cores}-core Ray cluster", a.cluster_cores)):
+            ideal = one_core_h / cores
+            measured = one_core_h / (cores * eff) if cores > 1 else one_core_h
+            print(f"projection, the paper's {PAPER_EPISODES:,} episodes on {label}: {ideal:.1f} h at linear scaling"
+                  + (f", {measured:.1f} h at this run's parallel efficiency ({eff:.2f})" if cores > 1 else ""))
+            res[f"projection_h {label}"] = ideal
         res["episode_s"] = per_ep
     finally:
         shutil.rmtree(root, ignore_errors=True)

@@ -148,13 +148,14 @@ def plan_jobs(spec: RecordSpec, out_dir: Path, overwrite: bool, resume: bool) ->
         job = EpisodeJob(spec.split, seed, path, spec.max_steps, spec.width, spec.height, spec.hfov,
                          spec.max_hop_m, spec.variety, spec.renderer, overwrite)
         if resume:
+            # What a killed run left of this episode (the folder is locked: no writer is
+            # live) is either the complete log already or reproduced exactly by the job.
+            for stale in _stale_partials(path):
+                stale.unlink(missing_ok=True)
             done = finished_row(job)
             if done is not None and not overwrite:
                 kept.append(done)
                 continue
-            # Redone: what a killed run left of it is reproduced exactly by the job.
-            for stale in _stale_partials(path):
-                stale.unlink(missing_ok=True)
             job = replace(job, overwrite=True)
         else:
             refuse_output(path, overwrite=overwrite, what="log")

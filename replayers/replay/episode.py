@@ -20,7 +20,7 @@ from owmm_logs.errors import LogError
 from owmm_logs.reader import EpisodeReader
 from owmm_logs.vlm.base import Model
 from replayers.replay.layer import write_layer
-from replayers.replay.rundir import JsonlAppender, RunDir, latest_by_step, read_jsonl
+from replayers.replay.rundir import JsonlAppender, RunDir, iter_latest_by_step, read_jsonl
 from replayers.replay.step import OK, EpisodeContext, log_name, logged_history, replay_step
 
 Progress = Callable[[int], None]
@@ -126,6 +126,11 @@ def run_episode(job: EpisodeJob, model: Model, progress: Progress | None = None)
                 emit(*fut.result())
         if pool is not None:
             pool.shutdown(wait=True)
-    records = latest_by_step(read_jsonl(part))
-    write_layer(run.layer(job.key), episode, log_name(job.log), model.model_id, records)
-    return EpisodeOutcome(job.key, job.log, episode_id, len(records), replayed, failure)
+    count = [0]
+
+    def records() -> Iterator[dict[str, Any]]:       # streamed: one record in memory at a time
+        for rec in iter_latest_by_step(part):
+            count[0] += 1
+            yield rec
+    write_layer(run.layer(job.key), episode, log_name(job.log), model.model_id, records())
+    return EpisodeOutcome(job.key, job.log, episode_id, count[0], replayed, failure)

@@ -13,7 +13,7 @@ same records give the same bytes.
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Iterable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -41,17 +41,20 @@ def replay_step_record(rec: dict[str, Any]) -> dict[str, Any]:
 
 
 def write_layer(path: Path, source: EpisodeInfo, log: str, model_id: str,
-                records: Sequence[dict[str, Any]]) -> Path:
+                records: Iterable[dict[str, Any]]) -> Path:
     """Write the replay layer of one episode from its step records (in step order,
     keeping the source's step indexes — a replay of a key-step dataset has gaps)."""
     tmp = path.with_name(f".{path.name}.tmp")
     path.parent.mkdir(parents=True, exist_ok=True)
-    written: list[dict[str, Any]] = []
+    # Streamed: what the result needs is kept, never the records (memory flat in the steps).
+    last_step: int | None = None
+    written = errors = 0
+    scores: list[dict[str, Any]] = []
     with EpisodeWriter(tmp, layer_episode(source, log, model_id)) as w:
         for topic, typename in contract.REPLAY_TOPICS.items():
             w.register_topic(topic, typename)
         for rec in records:
-            if written and rec["step"] <= written[-1]["step"]:
+            if last_step is not None and rec["step"] <= last_step:
                 break   # records come in step order; anything else is not this episode's
             stamp = min(max(int(rec.get("action_ns", rec["start_ns"])), rec["start_ns"]), rec["end_ns"])
             with w.begin_step(rec["start_ns"], index=rec["step"]) as s:
@@ -70,10 +73,11 @@ def write_layer(path: Path, source: EpisodeInfo, log: str, model_id: str,
                 s.write(contract.REPLAY_STEP, stamp, dumps(replay_step_record(rec)))
                 s.end(rec["end_ns"], model=rec.get("model"), outcome=str(rec.get("status") or "error"),
                       ground_truth=rec.get("ground_truth"))
-            written.append(rec)
-        scores = [r["scores"] for r in written if r.get("status") == "ok" and r.get("scores") is not None]
-        errors = sum(r.get("status") != "ok" for r in written)
-        w.set_result("replayed", reason=f"{len(written)} steps replayed by {model_id}, {errors} with errors",
+            last_step, written = rec["step"], written + 1
+            errors += rec.get("status") != "ok"
+            if rec.get("status") == "ok" and rec.get("scores") is not None:
+                scores.append(rec["scores"])
+        w.set_result("replayed", reason=f"{written} steps replayed by {model_id}, {errors} with errors",
                      metrics=single_step_metrics(scores))
     os.replace(tmp, path)
     return path

@@ -164,3 +164,30 @@ def latest_by_step(records: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
         if isinstance(step, int):
             by_step[step] = rec
     return [by_step[k] for k in sorted(by_step)]
+
+
+def iter_latest_by_step(path: Path) -> Iterator[dict[str, Any]]:
+    """`rundir.latest_by_step(read_jsonl(path))` without holding the records: one pass
+    notes where each step's last complete line starts (a retried step supersedes its
+    earlier error; a line a killed writer cut short is not a record), a second reads
+    those lines in step order. Memory: one offset per step."""
+    where: dict[int, int] = {}
+    try:
+        f = open(path, "rb")
+    except FileNotFoundError:
+        return
+    with f:
+        pos = 0
+        for line in f:
+            start, pos = pos, pos + len(line)
+            if not line.endswith(b"\n") or not line.strip():
+                continue
+            try:
+                value = orjson.loads(line)
+            except orjson.JSONDecodeError:
+                continue
+            if isinstance(value, dict) and isinstance(value.get("step"), int):
+                where[value["step"]] = start
+        for step in sorted(where):
+            f.seek(where[step])
+            yield orjson.loads(f.readline())

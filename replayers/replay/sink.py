@@ -11,13 +11,14 @@ is flat in the number of steps (one episode's records at a time).
 from __future__ import annotations
 
 from collections.abc import Iterator
+from contextlib import ExitStack
 from pathlib import Path
 from typing import IO, Any
 
 import orjson
 
 from owmm_logs.files import atomic_output, json_line, named_errors
-from replayers.replay.rundir import RunDir, latest_by_step, read_jsonl
+from replayers.replay.rundir import RunDir, iter_latest_by_step
 from replayers.replay.summary import SummaryBuilder
 
 
@@ -28,29 +29,29 @@ class ResultsSink:
     def __init__(self, run: RunDir) -> None:
         self.run = run
         self.summary = SummaryBuilder()
-        self._outputs = [atomic_output(run.steps), atomic_output(run.timings)]
+        self._stack = ExitStack()
         self._files: list[IO[bytes]] = []
 
     def __enter__(self) -> "ResultsSink":
-        for out in self._outputs:
-            self._files.append(open(out.__enter__(), "wb"))
+        with ExitStack() as stack:
+            for path in (self.run.steps, self.run.timings):
+                tmp = stack.enter_context(atomic_output(path))
+                self._files.append(stack.enter_context(open(tmp, "wb")))
+            self._stack = stack.pop_all()
         return self
 
-    def __exit__(self, *exc: Any) -> None:
-        for f in self._files:
-            f.close()
-        for out in reversed(self._outputs):
-            out.__exit__(*exc)
+    def __exit__(self, *exc: Any) -> bool | None:
+        return self._stack.__exit__(*exc)
 
     def add_episode(self, key: str) -> None:
         """Append one episode's latest step records and timings (step order)."""
         steps, timings = self._files
         with named_errors(self.run.steps):
-            for rec in latest_by_step(read_jsonl(self.run.part(key))):
+            for rec in iter_latest_by_step(self.run.part(key)):
                 steps.write(json_line(rec))
                 self.summary.add(rec)
         with named_errors(self.run.timings):
-            for t in latest_by_step(read_jsonl(self.run.part_timings(key))):
+            for t in iter_latest_by_step(self.run.part_timings(key)):
                 timings.write(json_line(t))
 
 
