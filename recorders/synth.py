@@ -192,8 +192,12 @@ def synthesize(spec: SynthSpec, out_dir: Path, *, workers: int = 1, ray: str | N
         copy = out_dir / SPEC_COPY
         want = spec.to_json()
         if copy.is_file() and not overwrite:
-            have = json.loads(copy.read_text())
-            if have != want:
+            try:
+                have = json.loads(copy.read_text(encoding="utf-8"))
+            except (OSError, ValueError):
+                have = {}
+            if {k: v for k, v in have.items() if k != "export"} != {k: v for k, v in want.items() if k != "export"}:
+                # (new export rules alone leave the logs as they are)
                 raise SynthSpecError(f"{out_dir}: holds a run of another spec ({copy}); choose a new folder or "
                                      "pass --overwrite to redo it with this one")
         write_atomic(copy, (json.dumps(want, indent=2, sort_keys=True) + "\n").encode())

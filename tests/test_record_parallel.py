@@ -126,6 +126,12 @@ def test_synth_killed_at_random_points_resumes_to_the_same_manifest(tmp_path: Pa
     assert [s["digest"] for s in resumed["shards"]] == [s["digest"] for s in manifest["shards"]]
     assert not list(cut.rglob("*.partial"))
 
+    other = tmp_path / "other.toml"
+    other.write_text(SPEC.replace("width = 96", "width = 112"))
+    p = run_owmm("synth", str(other), "-o", str(cut), "--no-progress")
+    assert p.returncode == 2 and "another spec" in p.stderr
+    assert json.loads((cut / "manifest.json").read_text()) == resumed         # the refused run changed nothing
+
     data = tmp_path / "sft"
     p = run_owmm("export-sft", str(cut / "manifest.json"), "-o", str(data), "--no-progress", "--json")
     assert p.returncode == 0, p.stderr
