@@ -4,7 +4,9 @@ A job is one episode, keyed by (split, seed); its log depends only on the job an
 options, never on the worker that runs it or on what ran before it there, so every engine
 gives the same bytes. Each worker loads its own model once (from the policy spec) and
 reuses it for its jobs; the parent only collects the rows the jobs return, in completion
-order (the caller sorts them).
+order (the caller sorts them). Pool workers start from a fork server, so a script that
+calls `run_jobs` (or `record_episodes(..., workers=N)`) needs the usual
+``if __name__ == "__main__":`` guard.
 
     for row in run_jobs(jobs, run_one, policy, workers=2):    # or ray="local" / "HOST:PORT"
         ...
@@ -16,7 +18,6 @@ import logging
 import multiprocessing as mp
 import os
 import signal
-import sys
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -39,9 +40,11 @@ class EngineError(OwmmError):
 _WORKER: dict[str, Any] = {}
 
 
-def _init_worker(policy: str, parent_pid: int) -> None:
+def _init_worker(policy: str) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)     # Ctrl-C is the parent's to handle
-    die_with_parent(parent_pid)                      # a killed parent leaves no worker writing
+    # The worker's parent is the fork server, which exits with this run's process: a killed
+    # run leaves no worker writing.
+    die_with_parent(os.getppid())
     _WORKER.clear()
     _WORKER["policy"] = policy
 
@@ -81,9 +84,12 @@ def run_jobs(jobs: Sequence[J], fn: JobFn, policy: str, *, workers: int = 1, ray
 
 
 def _pool(jobs: Sequence[J], fn: JobFn, policy: str, workers: int) -> Iterator[R]:
-    ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+    # Workers come from a fork server, never from this process: a simulator that ran here
+    # (the EGL renderer and its threads) would leave a forked child holding locks of
+    # threads it does not have, and hang it.
+    ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
     pool = ProcessPoolExecutor(min(workers, len(jobs)), mp_context=ctx, initializer=_init_worker,
-                               initargs=(policy, os.getpid()))
+                               initargs=(policy,))
     try:
         pending = {pool.submit(_pool_task, fn, job) for job in jobs}
         while pending:

@@ -154,3 +154,27 @@ def test_synth_spec_mistakes_are_one_line_and_exit_2(tmp_path: Path) -> None:
     spec.write_text("[run\n")
     p = run_owmm("synth", str(spec), "-o", str(tmp_path / "out"))
     assert p.returncode == 2 and "not valid TOML" in p.stderr
+
+
+SERIAL_THEN_POOL = """
+from pathlib import Path
+from recorders.record import RecordSpec, record_episodes
+def main():
+    spec = RecordSpec("oracle", "test", 5, 2, 4, 320, 320)
+    a, b = Path(r"{a}"), Path(r"{b}")
+    record_episodes(spec, a, progress=False)        # a simulator (EGL where it loads) ran in this process
+    record_episodes(spec, b, progress=False, workers=2)
+    print(all(p.read_bytes() == (b / p.name).read_bytes() for p in a.glob("*.mcap")), len(list(b.glob("*.mcap"))))
+if __name__ == "__main__":
+    main()
+"""
+
+
+def test_a_pool_after_a_simulator_ran_in_the_same_process(tmp_path: Path) -> None:
+    """Workers never inherit a renderer's state: a pool started after an in-process
+    recording (EGL at 320²) finishes, and writes the same bytes."""
+    script = tmp_path / "run.py"
+    script.write_text(SERIAL_THEN_POOL.format(a=tmp_path / "a", b=tmp_path / "b"))
+    p = subprocess.run([sys.executable, str(script)], cwd=REPO, capture_output=True, text=True, timeout=240)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert p.stdout.split() == ["True", "2"]
