@@ -39,12 +39,20 @@ def _own_cpu_s() -> float:
     return a.ru_utime + a.ru_stime + b.ru_utime + b.ru_stime
 
 
-def run(spec: RecordSpec, out: Path, **engine: object) -> tuple[float, float, dict[str, bytes], dict]:
+def _busy_cores(seconds: float = 2.0) -> float:
+    """Cores the rest of the machine keeps busy while this bench waits (the workers of a
+    fork server or of Ray are not this process's children, so the load is sampled idle)."""
     busy0, own0 = _cpu_busy_s(), _own_cpu_s()
+    time.sleep(seconds)
+    return max(0.0, (_cpu_busy_s() - busy0) - (_own_cpu_s() - own0)) / seconds
+
+
+def run(spec: RecordSpec, out: Path, **engine: object) -> tuple[float, float, dict[str, bytes], dict]:
+    """(wall s, cores busy elsewhere just before, the files, the episodic table) of one run."""
+    others = _busy_cores()
     t = time.perf_counter()
     table = record_episodes(spec, out, progress=False, **engine)   # type: ignore[arg-type]
     wall = time.perf_counter() - t
-    others = max(0.0, (_cpu_busy_s() - busy0) - (_own_cpu_s() - own0)) / wall
     files = {p.name: p.read_bytes() for p in sorted(out.glob("*.mcap"))}
     files["episodic.json"] = (out / "episodic.json").read_bytes()
     return wall, others, files, table
@@ -91,7 +99,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         same = f1 == f2
         print(f"record {a.episodes} episodes {a.size}²: 1 worker {w1:.1f} s · 2 workers {w2:.1f} s · speed-up "
               f"{w1 / w2:.2f}× (bar ≥ 1.8×; {_cores()} cores; other processes kept {o1:.2f} / {o2:.2f} cores "
-              f"busy) · logs identical: {same}")
+              f"busy just before) · logs identical: {same}")
         ok &= same and w1 / w2 >= 1.8
         res.update(w1_s=w1, w2_s=w2, speedup=w1 / w2, identical=same, target="≥ 1.8×; ray within 10 %")
         if not a.no_ray:
@@ -99,7 +107,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
             wr, orr, fr, _ = run(spec, root / "ray", ray="local", workers=2)
             same_r = fr == f1
             print(f"record --ray local (2 in flight, on a started cluster; starting it took {start:.1f} s): {wr:.1f} s"
-                  f" · pool/ray {w2 / wr:.2f} (bar ≥ 0.90; others kept {orr:.2f} cores busy) · logs identical: {same_r}")
+                  f" · pool/ray {w2 / wr:.2f} (bar ≥ 0.90; others kept {orr:.2f} cores busy just before) · logs identical: {same_r}")
             ok &= same_r and w2 / wr >= 0.9
             res.update(ray_s=wr, pool_over_ray=w2 / wr, ray_identical=same_r)
         steps = sum(e["steps"] for e in table["episodes"])
