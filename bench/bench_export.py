@@ -1,7 +1,7 @@
 """`owmm export-sft` at scale: peak memory on one ≥ 1 GB log and on 1,000 episodes, and the
 speed-up of 2 workers over 1.
 
-    python bench/bench_export.py [--gb 1.0] [--episodes 1000] [--throughput-logs 16]
+    python bench/bench_export.py [--gb 1.0] [--episodes 1000] [--throughput-logs 32]
 
 * peak RSS < 300 MB exporting one log of ≥ GB (512², incompressible pixels) — every
   step with ground truth is exported (--all-steps), so the samples are as many as the steps;
@@ -90,7 +90,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--gb", type=float, default=1.0, help="size of the big log (GB); the bar needs >= 1")
     ap.add_argument("--episodes", type=int, default=1000)
-    ap.add_argument("--throughput-logs", type=int, default=16, help="512² logs of 30 steps for the speed-up")
+    ap.add_argument("--throughput-logs", type=int, default=32, help="512² logs of 30 steps for the speed-up")
     a = ap.parse_args(argv if argv is not None else [])
     ok = True
     res: dict[str, object] = {"bench": "export-sft scale"}
