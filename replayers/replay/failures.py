@@ -17,30 +17,41 @@ from typing import Any
 from replayers.replay.episode import EpisodeOutcome
 
 
-def _answers(records: Sequence[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
-    return [r["answer"] for r in records if isinstance(r.get("answer"), Mapping)]
+class AnswerFacts:
+    """Facts about the answers, gathered online as the step records are written (memory
+    holds sets and counters, never the records)."""
+
+    def __init__(self) -> None:
+        self.layouts: set[str] = set()
+        self.finish: Counter[str] = Counter()
+        self.served: set[str] = set()
+
+    def add(self, rec: Mapping[str, Any]) -> None:
+        a = rec.get("answer")
+        if not isinstance(a, Mapping):
+            return
+        if isinstance(a.get("layout"), str):
+            self.layouts.add(a["layout"])
+        if a.get("finish_reason") is not None:
+            self.finish[str(a.get("finish_reason"))] += 1
+        if isinstance(a.get("served_model"), str):
+            self.served.add(a["served_model"])
+
+    def to_json(self, outcomes: Sequence[EpisodeOutcome]) -> dict[str, Any]:
+        """Facts for summary.json: the content layouts the prompts were sent in, how answers
+        ended (``length``: cut at max_tokens), the server models that gave them, and why the
+        run stopped early (None: it did not)."""
+        stopped = next((o.stopped for o in sorted(outcomes, key=lambda o: o.key) if o.stopped), None)
+        return {"layouts": sorted(self.layouts), "finish_reasons": dict(sorted(self.finish.items())),
+                "served_models": sorted(self.served), "stopped": stopped}
 
 
-def failure_facts(records: Sequence[Mapping[str, Any]], outcomes: Sequence[EpisodeOutcome]) -> dict[str, Any]:
-    """Facts for summary.json: the content layouts the prompts were sent in, how answers
-    ended (``length``: cut at max_tokens), the server models that gave them, and why the
-    run stopped early (None: it did not)."""
-    answers = _answers(records)
-    finish = Counter(str(a.get("finish_reason")) for a in answers if a.get("finish_reason") is not None)
-    stopped = next((o.stopped for o in sorted(outcomes, key=lambda o: o.key) if o.stopped), None)
-    return {"layouts": sorted({a["layout"] for a in answers if isinstance(a.get("layout"), str)}),
-            "finish_reasons": dict(sorted(finish.items())),
-            "served_models": sorted({a["served_model"] for a in answers if isinstance(a.get("served_model"), str)}),
-            "stopped": stopped}
-
-
-def error_problems(summary: Mapping[str, Any], records: Sequence[Mapping[str, Any]], expected_steps: int,
+def error_problems(summary: Mapping[str, Any], first_error: str | None, expected_steps: int,
                    allow_errors: bool) -> list[str]:
     """One line per reason the run fails on its errors (empty: it does not)."""
     out: list[str] = []
     counts = summary["counts"]
-    first = next((r.get("error") for r in records if r.get("error")), None)
-    first_text = f"; the first: {first}" if first else ""
+    first_text = f"; the first: {first_error}" if first_error else ""
     if summary.get("stopped"):
         missing = max(0, expected_steps - counts["steps"])
         out.append(f"stopped: {summary['stopped']} ({missing} step(s) not asked; rerun with --resume "

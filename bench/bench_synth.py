@@ -1,0 +1,139 @@
+"""Synthesis throughput: `owmm record` of the same 8 oracle episodes with 1 worker, 2 workers
+and Ray (local), in one run; byte-identical logs across the three; and the projection of
+the paper's 21,046-episode synthesis from the measured per-episode cost.
+
+    python bench/bench_synth.py [--episodes 8] [--size 512] [--max-steps 30] [--cluster-cores 64]
+
+* speed-up of 2 workers over 1 — bar ≥ 1.8× (on a 2-core machine, the whole machine);
+* Ray local against the 2-worker pool — bar: within 10 % (pool wall / Ray wall ≥ 0.9);
+* the logs of the three runs are the same bytes (the run fails otherwise).
+
+Exit 0 when every bar is met, 1 otherwise. Figures from a machine that other work shares
+say little about the ratios: the run prints the cores other processes kept busy.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from recorders.record import RecordSpec, record_episodes  # noqa: E402
+
+PAPER_EPISODES = 21_046
+
+
+def _cpu_busy_s() -> float:
+    fields = [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    return (sum(fields[:8]) - fields[3] - fields[4]) / os.sysconf("SC_CLK_TCK")
+
+
+def _own_cpu_s() -> float:
+    a, b = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return a.ru_utime + a.ru_stime + b.ru_utime + b.ru_stime
+
+
+def _busy_cores(seconds: float = 2.0) -> float:
+    """Cores the rest of the machine keeps busy while this bench waits (the workers of a
+    fork server or of Ray are not this process's children, so the load is sampled idle)."""
+    busy0, own0 = _cpu_busy_s(), _own_cpu_s()
+    time.sleep(seconds)
+    return max(0.0, (_cpu_busy_s() - busy0) - (_own_cpu_s() - own0)) / seconds
+
+
+def run(spec: RecordSpec, out: Path, **engine: object) -> tuple[float, float, dict[str, bytes], dict]:
+    """(wall s, cores busy elsewhere just before, the files, the episodic table) of one run."""
+    others = _busy_cores()
+    t = time.perf_counter()
+    table = record_episodes(spec, out, progress=False, **engine)   # type: ignore[arg-type]
+    wall = time.perf_counter() - t
+    files = {p.name: p.read_bytes() for p in sorted(out.glob("*.mcap"))}
+    files["episodic.json"] = (out / "episodic.json").read_bytes()
+    return wall, others, files, table
+
+
+def _start_ray() -> float:
+    """Start the local cluster and its two workers before the timed run, as a long
+    synthesis on a running cluster (`--ray HOST:PORT`) finds them: start-up is paid once
+    per cluster, not per run (the time is printed)."""
+    import logging
+
+    import ray
+    t = time.perf_counter()
+    ray.init(include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR)
+
+    @ray.remote
+    def warm(i: int) -> int:
+        time.sleep(0.5)
+        return i
+    ray.get([warm.remote(i) for i in range(2)])
+    return time.perf_counter() - t
+
+
+def _cores() -> int:
+    return len(os.sched_getaffinity(0))
+
+
+def main(argv: list[str] | None = None) -> dict[str, object]:
+    """Run the bench (`argv`: its options; none when `bench/run_all.py` calls it)."""
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--episodes", type=int, default=8)
+    ap.add_argument("--size", type=int, default=512, help="head-camera width and height (px)")
+    ap.add_argument("--max-steps", type=int, default=30)
+    ap.add_argument("--cluster-cores", type=int, default=64, help="cores of the Ray cluster in the projection")
+    ap.add_argument("--no-ray", action="store_true")
+    a = ap.parse_args(argv if argv is not None else [])
+    spec = RecordSpec("oracle", "train", 0, a.episodes, a.max_steps, a.size, a.size)
+    root = Path(tempfile.mkdtemp(prefix="bench_synth_"))
+    ok = True
+    res: dict[str, object] = {"bench": "synth record", "episodes": a.episodes, "size": a.size}
+    try:
+        w1, o1, f1, table = run(spec, root / "w1")
+        w2, o2, f2, _ = run(spec, root / "w2", workers=2)
+        same = f1 == f2
+        print(f"record {a.episodes} episodes {a.size}²: 1 worker {w1:.1f} s · 2 workers {w2:.1f} s · speed-up "
+              f"{w1 / w2:.2f}× (bar ≥ 1.8×; {_cores()} cores; other processes kept {o1:.2f} / {o2:.2f} cores "
+              f"busy just before) · logs identical: {same}")
+        ok &= same and w1 / w2 >= 1.8
+        res.update(w1_s=w1, w2_s=w2, speedup=w1 / w2, identical=same, target="≥ 1.8×; ray within 10 %")
+        if not a.no_ray:
+            start = _start_ray()
+            wr, orr, fr, _ = run(spec, root / "ray", ray="local", workers=2)
+            same_r = fr == f1
+            print(f"record --ray local (2 in flight, on a started cluster; starting it took {start:.1f} s): {wr:.1f} s"
+                  f" · pool/ray {w2 / wr:.2f} (bar ≥ 0.90; others kept {orr:.2f} cores busy just before) · logs identical: {same_r}")
+            ok &= same_r and w2 / wr >= 0.9
+            res.update(ray_s=wr, pool_over_ray=w2 / wr, ray_identical=same_r)
+        steps = sum(e["steps"] for e in table["episodes"])
+        per_ep = w1 / a.episodes
+        print(f"measured: {per_ep:.2f} s per episode on one core ({steps / a.episodes:.1f} steps/episode, "
+              f"{sum(e['outcome'] == 'success' for e in table['episodes'])}/{a.episodes} success)")
+        # Episodes are independent jobs: the wall time divides by the cores, at the
+        # parallel efficiency this run measured (2 workers on 2 cores) or, ideally, 1.
+        eff = min(1.0, (w1 / w2) / 2)
+        one_core_h = PAPER_EPISODES * per_ep / 3600
+        for label, cores in (("1 core", 1), (f"this machine ({_cores()} cores)", _cores()),
+                             (f"a {a.cluster_cores}-core Ray cluster", a.cluster_cores)):
+            ideal = one_core_h / cores
+            measured = one_core_h / (cores * eff) if cores > 1 else one_core_h
+            print(f"projection, the paper's {PAPER_EPISODES:,} episodes on {label}: {ideal:.1f} h at linear scaling"
+                  + (f", {measured:.1f} h at this run's parallel efficiency ({eff:.2f})" if cores > 1 else ""))
+            res[f"projection_h {label}"] = ideal
+        res["episode_s"] = per_ep
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
+        if "ray" in sys.modules and sys.modules["ray"].is_initialized():
+            sys.modules["ray"].shutdown()
+    print("PASS" if ok else "FAIL: a bar is not met (see above)")
+    res["pass"] = bool(ok)
+    return res
+
+
+if __name__ == "__main__":
+    sys.exit(0 if main(sys.argv[1:])["pass"] else 1)
