@@ -14,7 +14,6 @@ calls `run_jobs` (or `record_episodes(..., workers=N)`) needs the usual
 
 from __future__ import annotations
 
-import logging
 import multiprocessing as mp
 import os
 import signal
@@ -24,6 +23,7 @@ from concurrent.futures.process import BrokenProcessPool
 from typing import Any, TypeVar
 
 from owmm_logs.errors import OwmmError
+from owmm_logs.parallel import WorkerPids, ray_session
 from owmm_logs.procs import die_with_parent
 from owmm_logs.vlm import load_model
 from owmm_logs.vlm.base import Model
@@ -40,11 +40,12 @@ class EngineError(OwmmError):
 _WORKER: dict[str, Any] = {}
 
 
-def _init_worker(policy: str, options: dict[str, Any]) -> None:
+def _init_worker(policy: str, options: dict[str, Any], pids: WorkerPids) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)     # Ctrl-C is the parent's to handle
     # The worker's parent is the fork server, which exits with this run's process: a killed
     # run leaves no worker writing.
     die_with_parent(os.getppid())
+    pids.register()                                   # an interrupted run stops its workers
     _WORKER.clear()
     _WORKER["policy"] = policy
     _WORKER["options"] = options
@@ -92,8 +93,9 @@ def _pool(jobs: Sequence[J], fn: JobFn, policy: str, options: dict[str, Any], wo
     # (the EGL renderer and its threads) would leave a forked child holding locks of
     # threads it does not have, and hang it.
     ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
+    pids = WorkerPids(ctx)
     pool = ProcessPoolExecutor(min(workers, len(jobs)), mp_context=ctx, initializer=_init_worker,
-                               initargs=(policy, options))
+                               initargs=(policy, options, pids))
     try:
         pending = {pool.submit(_pool_task, fn, job) for job in jobs}
         while pending:
@@ -104,8 +106,7 @@ def _pool(jobs: Sequence[J], fn: JobFn, policy: str, options: dict[str, Any], wo
         raise EngineError("a worker process died (killed, or out of memory?); finished episodes are kept: "
                           "rerun with --resume") from None
     except BaseException:
-        for proc in list(getattr(pool, "_processes", {}).values()):   # interrupted: stop the workers now
-            proc.terminate()
+        pids.terminate()          # interrupted: stop the workers now, not after their episodes
         raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
@@ -113,20 +114,7 @@ def _pool(jobs: Sequence[J], fn: JobFn, policy: str, options: dict[str, Any], wo
 
 def _ray(jobs: Sequence[J], fn: JobFn, policy: str, options: dict[str, Any], workers: int,
          address: str) -> Iterator[R]:
-    try:
-        import ray
-    except ImportError:
-        raise EngineError("--ray needs the optional extra: pip install 'owmm-logs[ray]'") from None
-    started = False
-    if not ray.is_initialized():
-        try:
-            # "local" starts a one-machine cluster; an address joins a running one.
-            ray.init(address=None if address in ("", "local") else address, include_dashboard=False,
-                     log_to_driver=False, logging_level=logging.ERROR)
-        except (ConnectionError, ValueError, RuntimeError) as exc:
-            raise EngineError(f"--ray {address}: cannot connect ({' '.join(str(exc).split())[:200]})") from None
-        started = True
-    try:
+    with ray_session(address, EngineError) as ray:
         task = ray.remote(_ray_task)
         # At most `workers` in flight (default: the cluster's CPUs), so progress is live
         # and a cancelled run leaves few episodes half done.
@@ -139,6 +127,3 @@ def _ray(jobs: Sequence[J], fn: JobFn, policy: str, options: dict[str, Any], wor
             ready, running = ray.wait(running, num_returns=1)
             for ref in ready:
                 yield ray.get(ref)
-    finally:
-        if started:
-            ray.shutdown()

@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import json
 import os
+import queue
 import random
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -178,3 +180,52 @@ def test_a_pool_after_a_simulator_ran_in_the_same_process(tmp_path: Path) -> Non
     p = subprocess.run([sys.executable, str(script)], cwd=REPO, capture_output=True, text=True, timeout=240)
     assert p.returncode == 0, p.stderr[-2000:]
     assert p.stdout.split() == ["True", "2"]
+
+
+INTERRUPTED_POOL = """
+import sys, threading
+from recorders.engines import run_jobs
+def stuck(job, model):
+    print("worker", __import__("os").getpid(), flush=True)
+    threading.Event().wait()           # an episode that would never end by itself
+def main():
+    try:
+        for _ in run_jobs([1, 2], stuck, "oracle", workers=2):
+            pass
+    except KeyboardInterrupt:
+        print("interrupted", flush=True)
+    sys.stdin.readline()               # stay alive: the workers must be gone before this process is
+if __name__ == "__main__":
+    main()
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_an_interrupted_pool_stops_its_busy_workers(tmp_path: Path) -> None:
+    """Ctrl-C stops the workers at once, while the run's process lives on: a pool that
+    waited for their episodes would never return here."""
+    from owmm_logs.procs import is_alive
+    script = tmp_path / "run.py"
+    script.write_text(INTERRUPTED_POOL)
+    proc = subprocess.Popen([sys.executable, str(script)], cwd=REPO, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                            stderr=subprocess.DEVNULL, text=True)
+    lines: queue.Queue[str] = queue.Queue()
+    assert proc.stdin is not None and proc.stdout is not None
+    # only our own lines: a library may print on import
+    threading.Thread(target=lambda: [lines.put(line) for line in proc.stdout
+                                     if line.split()[:1] in (["worker"], ["interrupted"])], daemon=True).start()
+    try:
+        workers = [int(lines.get(timeout=120).split()[1]) for _ in range(2)]
+        proc.send_signal(signal.SIGINT)
+        assert lines.get(timeout=30).strip() == "interrupted"       # a pool that waited would hang here
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and any(is_alive(w) for w in workers):
+            time.sleep(0.05)
+        assert not any(is_alive(w) for w in workers)
+        assert proc.poll() is None                         # stopped by the run, not by its exit
+        proc.stdin.close()
+        assert proc.wait(timeout=30) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()

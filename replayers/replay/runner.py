@@ -22,7 +22,6 @@ model's answers.
 from __future__ import annotations
 
 import json
-import logging
 import multiprocessing as mp
 import os
 import queue as queue_mod
@@ -40,6 +39,7 @@ from typing import Any, ContextManager
 
 from owmm_logs.errors import FolderLockedError, OwmmError
 from owmm_logs.files import folder_lock, folder_locked
+from owmm_logs.parallel import WorkerPids, ray_session
 from owmm_logs.procs import die_with_parent
 from owmm_logs.vlm import Model, load_model
 from owmm_logs.vlm.spec import parse_spec
@@ -112,9 +112,11 @@ def _serial(jobs: Sequence[EpisodeJob], spec: str, options: Mapping[str, Any], l
 _WORKER: dict[str, Any] = {}
 
 
-def _init_worker(spec: str, options: dict[str, Any], limit: int, progress_queue: Any, parent_pid: int) -> None:
+def _init_worker(spec: str, options: dict[str, Any], limit: int, progress_queue: Any, parent_pid: int,
+                 pids: WorkerPids) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)     # Ctrl-C is the parent's to handle
     die_with_parent(parent_pid)                      # a killed parent leaves no worker writing parts/
+    pids.register()                                  # an interrupted run stops its workers
     _WORKER["queue"] = progress_queue
     try:
         _WORKER["model"] = CircuitBreaker(load_model(spec, **options), limit)
@@ -171,8 +173,9 @@ def _pool(jobs: Sequence[EpisodeJob], spec: str, options: Mapping[str, Any], lim
           progress: Progress, live: ContextManager[Any]) -> list[EpisodeOutcome]:
     ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
     q = ctx.Queue()
+    pids = WorkerPids(ctx)
     pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
-                               initargs=(spec, dict(options), limit, q, os.getpid()))
+                               initargs=(spec, dict(options), limit, q, os.getpid(), pids))
     try:
         # Longest episodes first: the pool ends on short ones and balances better.
         futures = [pool.submit(_pool_task, job) for job in sorted(jobs, key=lambda j: (-j.steps, j.key))]
@@ -188,8 +191,7 @@ def _pool(jobs: Sequence[EpisodeJob], spec: str, options: Mapping[str, Any], lim
         raise ReplayError("a worker process died (killed, or out of memory?); finished steps are kept: "
                           "rerun with --resume") from None
     except BaseException:
-        for proc in list(getattr(pool, "_processes", {}).values()):   # interrupted: stop the workers now
-            proc.terminate()
+        pids.terminate()          # interrupted: stop the workers now, not after their episodes
         raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
@@ -209,19 +211,7 @@ def _ray_task(job: EpisodeJob, spec: str, options: dict[str, Any], limit: int) -
 
 def _ray(jobs: Sequence[EpisodeJob], spec: str, options: Mapping[str, Any], limit: int, workers: int, address: str,
          progress: Progress, live: ContextManager[Any]) -> list[EpisodeOutcome]:
-    try:
-        import ray
-    except ImportError:
-        raise ReplayError("--ray needs the optional extra: pip install 'owmm-logs[ray]'") from None
-    started = False
-    if not ray.is_initialized():
-        try:
-            ray.init(address=None if address in ("", "local") else address, include_dashboard=False,
-                     log_to_driver=False, logging_level=logging.ERROR)
-        except (ConnectionError, ValueError, RuntimeError) as exc:
-            raise ReplayError(f"--ray {address}: cannot connect ({' '.join(str(exc).split())[:200]})") from None
-        started = True
-    try:
+    with ray_session(address, ReplayError) as ray:
         # A task that only waits on a server reserves no CPU: otherwise Ray runs at most one
         # per core, however many requests the server could take (--workers / --max-inflight
         # bound them instead).
@@ -242,9 +232,6 @@ def _ray(jobs: Sequence[EpisodeJob], spec: str, options: Mapping[str, Any], limi
                     if outcomes[-1].stopped is not None:   # the model is down: start no more episodes
                         todo.clear()
         return outcomes
-    finally:
-        if started:
-            ray.shutdown()
 
 
 # --- the run ------------------------------------------------------------------------

@@ -1,0 +1,73 @@
+"""What the worker pools and Ray runs of `owmm record` and `owmm replay` share.
+
+* `WorkerPids`: a pool's workers report their process ids as they start, so an
+  interrupted run can stop them at once (``ProcessPoolExecutor`` offers no public way to
+  stop workers that are busy before Python 3.14; `shutdown` waits for their tasks).
+* `ray_session`: joins a Ray cluster (``"local"`` starts one on this machine) for the
+  length of a run, and shuts down only what it started.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+from owmm_logs.errors import OwmmError
+
+
+class WorkerPids:
+    """The ids of a pool's live workers. Create it with the pool's multiprocessing context,
+    pass it in the pool's ``initargs``, call `register` in the initializer and `terminate`
+    in the parent when the run is interrupted."""
+
+    def __init__(self, ctx: Any) -> None:
+        self._queue = ctx.SimpleQueue()
+        self._seen: list[int] = []
+
+    def register(self) -> None:
+        """In a worker: report this process."""
+        self._queue.put(os.getpid())
+
+    def pids(self) -> list[int]:
+        """In the parent: every worker that has reported so far."""
+        while not self._queue.empty():
+            self._seen.append(int(self._queue.get()))
+        return list(self._seen)
+
+    def terminate(self) -> None:
+        """In the parent: stop every reported worker now (SIGTERM; one that is gone already
+        is skipped). Call it while the pool is still open, so no id has been reused."""
+        for pid in self.pids():
+            try:
+                os.kill(pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+
+
+@contextmanager
+def ray_session(address: str, error: type[OwmmError]) -> Iterator[Any]:
+    """The `ray` module, connected to the cluster at `address` ("local" or "": a new
+    one-machine cluster) unless this process is connected already; on leaving, shut down
+    what was started here. Raises `error` with one line when Ray is not installed or the
+    cluster cannot be reached."""
+    try:
+        import ray
+    except ImportError:
+        raise error("--ray needs the optional extra: pip install 'owmm-logs[ray]'") from None
+    started = False
+    if not ray.is_initialized():
+        try:
+            ray.init(address=None if address in ("", "local") else address, include_dashboard=False,
+                     log_to_driver=False, logging_level=logging.ERROR)
+        except (ConnectionError, ValueError, RuntimeError) as exc:
+            raise error(f"--ray {address}: cannot connect ({' '.join(str(exc).split())[:200]})") from None
+        started = True
+    try:
+        yield ray
+    finally:
+        if started:
+            ray.shutdown()
