@@ -10,7 +10,7 @@ import pytest
 
 from recorders.pybullet_fetch.scenes import (
     DOOR_WIDTH_RANGE, OBJECT_CATALOGUE, RECEPTACLE_DESIGNS, RECEPTACLE_KINDS, ReceptacleLayout,
-    _build_object, _build_receptacle, generate_layout, make_scene, objects_of_split)
+    build_object, build_receptacle, generate_layout, make_scene, objects_of_split)
 
 
 @pytest.fixture()
@@ -79,11 +79,11 @@ def test_every_receptacle_kind_and_object_builds(client):
     for k, kind in enumerate(RECEPTACLE_KINDS):
         d = RECEPTACLE_DESIGNS[kind](rng)
         lay = ReceptacleLayout(d, d.name, "test room", 3.0 * k, 0.0, 0.0)
-        bid = _build_receptacle(client, lay)
+        bid = build_receptacle(client, lay)
         lo, hi = np.array(p.getAABB(bid, -1, physicsClientId=client))
         assert bid >= 0 and lo[2] >= -1e-3
     for k, spec in enumerate(OBJECT_CATALOGUE):
-        bid = _build_object(client, spec, 3.0 * k, 10.0, 0.5, 0.3)
+        bid = build_object(client, spec, 3.0 * k, 10.0, 0.5, 0.3)
         lo, hi = np.array(p.getAABB(bid, -1, physicsClientId=client))
         size = hi - lo
         assert lo[2] == pytest.approx(0.5, abs=0.01), spec.key             # rests on the surface

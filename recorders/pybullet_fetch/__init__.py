@@ -7,10 +7,12 @@ segmentation), `occupancy` (2-D grid), `premap` (the 8 scene frames), `planning`
 following, IK, suction grasp), `sim` (the facade).
 """
 
+from importlib import import_module as _import_module
+
 from .quiet import quiet_fds as _quiet_fds
 
-with _quiet_fds():   # pybullet prints its build time on stdout when first imported
-    import pybullet as _pybullet  # noqa: F401
+with _quiet_fds():   # pybullet prints its build time on stdout when first imported: import it quietly once
+    _import_module("pybullet")
 
 from .planning import BasePlan, BaseState, ManipulationResult  # noqa: E402
 from .premap import Premap, SceneFrame  # noqa: E402

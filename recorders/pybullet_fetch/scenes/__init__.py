@@ -31,8 +31,8 @@ from .build import (
     EpisodeSpec,
     Scene,
     Surface,
-    _build_object,  # noqa: F401  (one receptacle or object built alone)
-    _build_receptacle,  # noqa: F401
+    build_object,
+    build_receptacle,
     build_scene,
     make_scene,
     set_down,
@@ -59,6 +59,7 @@ __all__ = [
     "BodyInfo", "DEFAULT_VARIETY", "DOOR_WIDTH_RANGE", "Design", "DoorLayout", "EpisodeLayout", "EpisodeSpec", "FLOOR",
     "OBJECTS_BY_KEY", "OBJECT_CATALOGUE", "ObjectLayout", "ObjectSpec", "Part", "RECEPTACLE_DESIGNS",
     "RECEPTACLE_KINDS", "ROOM_TYPES", "ReceptacleLayout", "Rgba", "RoomLayout", "SPLITS", "SPLIT_SALT",
-    "Scene", "SceneLayout", "Surface", "WallLayout", "build_scene", "check_split", "generate_layout",
+    "Scene", "SceneLayout", "Surface", "WallLayout", "build_object", "build_receptacle", "build_scene",
+    "check_split", "generate_layout",
     "make_scene", "objects_of_split", "scene_rng", "set_down", "Variety", "VarietyError",
 ]

@@ -187,7 +187,7 @@ class Scene:
             self.wall_ids.append(bid)
             self._add(bid, f"wall {i}", "wall", "wall")
         for r in lay.receptacles:
-            bid = _build_receptacle(c, r)
+            bid = build_receptacle(c, r)
             self.receptacle_ids.append(bid)
             self._add(bid, r.name, r.kind, "receptacle", r.room)
             x0, y0, x1, y1, z = r.surface_rect
@@ -195,7 +195,7 @@ class Scene:
         for o in lay.objects:
             spec = OBJECTS_BY_KEY[o.key]
             z_top = 0.0 if o.receptacle == FLOOR else self.surfaces[self.receptacle_ids[o.receptacle]].z
-            bid = _build_object(c, spec, o.x, o.y, z_top, o.yaw)
+            bid = build_object(c, spec, o.x, o.y, z_top, o.yaw)
             self.object_ids.append(bid)
             self._add(bid, o.name, o.key, "object")
 
@@ -232,7 +232,7 @@ def _shape(client, part: Part, offset: bool = False) -> tuple[int, int]:
     return col, vis
 
 
-def _build_receptacle(client: int, r: ReceptacleLayout) -> int:
+def build_receptacle(client: int, r: ReceptacleLayout) -> int:
     """One static multibody: the first part is the base (its frame the receptacle origin on the
     floor), the others fixed links — so the whole receptacle has one body id in segmentation."""
     parts = r.design.parts
@@ -254,7 +254,9 @@ def _data_path(rel: str) -> str:
     return str(Path(pybullet_data.getDataPath()) / rel)
 
 
-def _build_object(client: int, spec: ObjectSpec, x: float, y: float, z_surface: float, yaw: float) -> int:
+def build_object(client: int, spec: ObjectSpec, x: float, y: float, z_surface: float, yaw: float) -> int:
+    """One graspable object of kind `spec`, resting at (x, y) on a surface at height
+    `z_surface`, turned by `yaw` about the world z; its body id."""
     # orientation: resting rpy, then the random yaw about the world z
     q_rest = rpy_to_quat(*spec.rpy)
     q_yaw = rpy_to_quat(0.0, 0.0, yaw)
