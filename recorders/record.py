@@ -5,8 +5,9 @@ crash-safe writer (NAME.mcap.XXXX.partial, renamed when complete) and is checked
 was recorded; the parent only merges the rows into the episodic table, in seed order. The
 engine (this process, `workers` processes, or Ray) changes the wall time, never a byte of a
 log or of the table. `resume` keeps every log that is complete and valid for this spec
-(it passes `owmm check`, has its result, and was recorded with the same camera, hop and
-scene variety) and redoes the others.
+(it passes `owmm check`, has its result, and was recorded by the same model with the same
+camera, hop, scene variety, renderer when one is named, and a step limit that gives the
+same episode) and redoes the others.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from .engines import run_jobs
 from .pybullet_fetch.agent_loop import episode_id, record_episode
 from .pybullet_fetch.expert import MAX_HOP_M
 from .pybullet_fetch.scenes import DEFAULT_VARIETY, Variety
+from .pybullet_fetch.sensors import renderer_choice
 
 EPISODIC_JSON = "episodic.json"
 
@@ -69,6 +71,10 @@ class EpisodeJob:
     variety: Variety
     renderer: str
     overwrite: bool
+    kept: tuple[dict[str, Any], str] | None = None
+    """Under resume: the row of the complete log already at `path`, and the model id that
+    recorded it. The job keeps it when that is the id of its own model (known only where
+    the model is loaded), and redoes the episode otherwise."""
 
 
 def _row(eid: str, path: Path, outcome: str, reason: str, steps: int, metrics: dict[str, Any]) -> dict[str, Any]:
@@ -79,6 +85,8 @@ def _row(eid: str, path: Path, outcome: str, reason: str, steps: int, metrics: d
 
 def record_job(job: EpisodeJob, model: Model) -> tuple[dict[str, Any], str]:
     """Record and check one episode; its episodic row and the model's id."""
+    if job.kept is not None and job.kept[1] == model.model_id:
+        return job.kept
     with atomic_output(job.path, overwrite=job.overwrite, keep_on_error=True) as tmp:
         r = record_episode(job.split, job.seed, model, tmp, max_steps=job.max_steps, width=job.width,
                            height=job.height, hfov=job.hfov, max_hop_m=job.max_hop_m, variety=job.variety,
@@ -88,21 +96,34 @@ def record_job(job: EpisodeJob, model: Model) -> tuple[dict[str, Any], str]:
 
 def _same_spec(extra: dict[str, Any], job: EpisodeJob) -> bool:
     cam = extra.get("camera") or {}
+    renderer = renderer_choice(job.renderer)
     return (cam.get("width") == job.width and cam.get("height") == job.height
             and abs(float(cam.get("hfov_deg", -1)) - job.hfov) < 1e-6
             and extra.get("max_hop_m") == job.max_hop_m
-            and extra.get("variety", DEFAULT_VARIETY.to_json()) == job.variety.to_json())
+            and extra.get("variety", DEFAULT_VARIETY.to_json()) == job.variety.to_json()
+            and (renderer == "auto" or extra.get("renderer") == renderer))
+
+
+def _same_length(outcome: Any, steps: int, max_steps: int) -> bool:
+    """Whether an episode that ended so would end the same under `max_steps`: the step
+    limit only cuts an episode short (a log does not hold it otherwise), so one that ended
+    by itself within the limit is the same, and one cut by a limit only under that limit."""
+    return steps == max_steps if outcome == "step_limit" else steps <= max_steps
 
 
 def finished_row(job: EpisodeJob) -> tuple[dict[str, Any], str] | None:
-    """The row of `job`'s log when it is complete and valid for this job (it passes the
-    check, has its result, matches the spec), else None: the episode must be redone."""
+    """The row of `job`'s log and the model id that recorded it, when the log is complete
+    and valid for this job (it passes the check, has its result, matches the spec and the
+    step limit), else None: the episode must be redone. Whether its model is the job's is
+    for `record_job` to see."""
     if not job.path.is_file():
         return None
     try:
         with EpisodeReader(job.path) as reader:
             info, result, steps = reader.episode, reader.result, len(reader)
         if result is None or info.split != job.split or info.seed != job.seed or not _same_spec(info.extra, job):
+            return None
+        if not _same_length(result.get("outcome"), steps, job.max_steps):
             return None
         if check_log(job.path):
             return None
@@ -141,8 +162,10 @@ def record_episodes(spec: RecordSpec, out_dir: Path, model: Model | None = None,
         return _record_locked(spec, out_dir, model, progress, overwrite, workers, ray, resume)
 
 
-def plan_jobs(spec: RecordSpec, out_dir: Path, overwrite: bool, resume: bool) -> tuple[list[EpisodeJob], list[tuple[dict[str, Any], str]]]:
-    """The episodes still to record, and the rows of those kept from an earlier run."""
+def plan_jobs(spec: RecordSpec, out_dir: Path, overwrite: bool, resume: bool, model: Model | None = None
+              ) -> tuple[list[EpisodeJob], list[tuple[dict[str, Any], str]]]:
+    """The episodes still to record (under `resume`, some with a log to keep if their model
+    recorded it), and the rows of those kept from an earlier run (by `model`, when given)."""
     todo: list[EpisodeJob] = []
     kept: list[tuple[dict[str, Any], str]] = []
     for seed in spec.seeds:
@@ -154,11 +177,13 @@ def plan_jobs(spec: RecordSpec, out_dir: Path, overwrite: bool, resume: bool) ->
             # live) is either the complete log already or reproduced exactly by the job.
             for stale in _stale_partials(path):
                 stale.unlink(missing_ok=True)
-            done = finished_row(job)
-            if done is not None and not overwrite:
+            done = None if overwrite else finished_row(job)
+            if done is not None and model is not None and done[1] == model.model_id:
                 kept.append(done)
                 continue
-            job = replace(job, overwrite=True)
+            # The model that will run is known only where it is loaded: the job itself keeps
+            # the log when that model recorded it.
+            job = replace(job, overwrite=True, kept=done)
         else:
             refuse_output(path, overwrite=overwrite, what="log")
         todo.append(job)
@@ -167,7 +192,7 @@ def plan_jobs(spec: RecordSpec, out_dir: Path, overwrite: bool, resume: bool) ->
 
 def _record_locked(spec: RecordSpec, out_dir: Path, model: Model | None, progress: bool, overwrite: bool,
                    workers: int, ray: str | None, resume: bool) -> dict[str, Any]:
-    todo, kept = plan_jobs(spec, out_dir, overwrite, resume)
+    todo, kept = plan_jobs(spec, out_dir, overwrite, resume, model)
     rows = [r for r, _ in kept]
     policies = [p for _, p in kept]
     successes = sum(r["outcome"] == "success" for r in rows)

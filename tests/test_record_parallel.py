@@ -12,6 +12,7 @@ import subprocess
 import sys
 import threading
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -63,10 +64,42 @@ def test_resume_keeps_valid_logs_and_redoes_the_rest(serial: Path, tmp_path: Pat
     assert (after.st_ino, after.st_mtime_ns) == (before.st_ino, before.st_mtime_ns)   # not rewritten
 
 
-def test_resume_redoes_a_log_of_other_options(serial: Path, tmp_path: Path) -> None:
-    record_episodes(RecordSpec("oracle", "test", 5, 1, width=64, height=64, max_steps=8), tmp_path, progress=False)
-    record_episodes(_spec(n=1), tmp_path, progress=False, resume=True)
-    assert (tmp_path / "test-000005.mcap").read_bytes() == (serial / "test-000005.mcap").read_bytes()
+@pytest.mark.parametrize("other", [{"width": 64, "height": 64}, {"policy": "baseline:center"}, {"max_steps": 2},
+                                   {"renderer": "tiny"}], ids=["camera", "policy", "max_steps", "renderer"])
+def test_resume_redoes_a_log_of_other_options(serial: Path, tmp_path: Path, other: dict[str, object]) -> None:
+    with EpisodeReader(serial / "test-000005.mcap") as r:
+        used = r.episode.extra["renderer"]
+    opts = {**TINY, **other}
+    policy = str(opts.pop("policy", "oracle"))
+    if "renderer" in other:                  # recorded with the other renderer, resumed naming the first
+        opts["renderer"] = "egl" if used == "tiny" else "tiny"
+    # serial: the model is checked before the run; in a pool by the workers, which load it
+    for workers in (1, 2):
+        record_episodes(RecordSpec(policy, "test", 5, 2, **opts), tmp_path, progress=False,  # type: ignore[arg-type]
+                        overwrite=True)
+        with EpisodeReader(tmp_path / "test-000005.mcap") as r:
+            if r.episode.extra["renderer"] == used and "renderer" in other:
+                pytest.skip("the EGL renderer does not load here: both logs are TinyRenderer's")
+        record_episodes(replace(_spec(n=2), renderer=used if "renderer" in other else "auto"), tmp_path,
+                        progress=False, resume=True, workers=workers)
+        logs = {k: v for k, v in _files(tmp_path).items() if k.endswith(".mcap")}
+        assert logs == {k: v for k, v in _files(serial).items() if k in ("test-000005.mcap", "test-000006.mcap")}
+
+
+def test_resume_keeps_a_log_that_a_new_step_limit_leaves_the_same(tmp_path: Path) -> None:
+    def spec(limit: int) -> RecordSpec:
+        return RecordSpec("oracle", "test", 6, 1, width=96, height=96, max_steps=limit)
+    table = record_episodes(spec(30), tmp_path, progress=False)
+    (ep,) = table["episodes"]
+    assert ep["outcome"] == "success" and ep["steps"] < 30, "the test needs an episode that ends by itself"
+    log = tmp_path / ep["file"]
+    before = log.stat()
+    for limit in (ep["steps"], 40):                # the episode ends as it did: kept
+        record_episodes(spec(limit), tmp_path, progress=False, resume=True, workers=2)
+        after = log.stat()
+        assert (after.st_ino, after.st_mtime_ns) == (before.st_ino, before.st_mtime_ns)
+    table = record_episodes(spec(ep["steps"] - 1), tmp_path, progress=False, resume=True)   # cut short: redone
+    assert [(e["outcome"], e["steps"]) for e in table["episodes"]] == [("step_limit", ep["steps"] - 1)]
 
 
 def test_ray_local_writes_the_same_bytes(serial: Path, tmp_path: Path) -> None:

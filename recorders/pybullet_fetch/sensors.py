@@ -100,6 +100,15 @@ def _try_load_egl(client: int) -> bool:
     return pid >= 0
 
 
+def renderer_choice(renderer: str = "auto") -> str:
+    """The renderer asked for: ``OWMM_SIM_RENDERER`` when set, else `renderer`; one of
+    auto, tiny, egl (ValueError otherwise)."""
+    choice = (os.environ.get("OWMM_SIM_RENDERER") or renderer or "auto").lower()
+    if choice not in ("auto", "tiny", "egl"):
+        raise ValueError(f"renderer must be auto, tiny or egl, not {choice!r}")
+    return choice
+
+
 class HeadCamera:
     """Renders the view of an optical-frame pose with fixed intrinsics."""
 
@@ -111,9 +120,7 @@ class HeadCamera:
         self.near, self.far = float(near), float(far)
         self.shadows = bool(shadows)
         self._proj = projection_matrix(self.intrinsics, self.near, self.far).T.reshape(-1).tolist()
-        choice = (os.environ.get("OWMM_SIM_RENDERER") or renderer or "auto").lower()
-        if choice not in ("auto", "tiny", "egl"):
-            raise ValueError(f"renderer must be auto, tiny or egl, not {choice!r}")
+        choice = renderer_choice(renderer)
         use_egl = False
         # the EGL renderer only draws bodies loaded after the plugin: create the camera first
         empty = p.getNumBodies(physicsClientId=client) == 0
