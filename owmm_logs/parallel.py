@@ -1,8 +1,9 @@
 """What the worker pools and Ray runs of `owmm record` and `owmm replay` share.
 
-* `WorkerPids`: a pool's workers report their process ids as they start, so an
-  interrupted run can stop them at once (``ProcessPoolExecutor`` offers no public way to
-  stop workers that are busy before Python 3.14; `shutdown` waits for their tasks).
+* `worker_pool`: a process pool whose workers report their ids as they start (`WorkerPids`),
+  so an interrupted run stops them at once (``ProcessPoolExecutor`` offers no public way
+  to stop busy workers before Python 3.14; `shutdown` waits for their tasks), and whose
+  death is one clear error.
 * `ray_session`: joins a Ray cluster (``"local"`` starts one on this machine) for the
   length of a run, and shuts down only what it started.
 """
@@ -12,7 +13,9 @@ from __future__ import annotations
 import logging
 import os
 import signal
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from typing import Any
 
@@ -46,6 +49,32 @@ class WorkerPids:
                 os.kill(pid, signal.SIGTERM)
             except ProcessLookupError:
                 pass
+
+
+def _start_worker(pids: WorkerPids, initializer: Callable[..., None], initargs: tuple[Any, ...]) -> None:
+    pids.register()
+    initializer(*initargs)
+
+
+@contextmanager
+def worker_pool(workers: int, ctx: Any, initializer: Callable[..., None], initargs: tuple[Any, ...],
+                error: type[OwmmError], kept: str) -> Iterator[ProcessPoolExecutor]:
+    """A pool of `workers` processes of context `ctx`, each started with
+    `initializer(*initargs)`. Leaving it waits for the workers; an interruption (or any
+    other exception) stops them first; a worker that died is `error`, whose one line
+    says what is `kept` and to rerun with --resume."""
+    pids = WorkerPids(ctx)
+    pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_start_worker,
+                               initargs=(pids, initializer, initargs))
+    try:
+        yield pool
+    except BrokenProcessPool:
+        raise error(f"a worker process died (killed, or out of memory?); {kept}: rerun with --resume") from None
+    except BaseException:
+        pids.terminate()          # interrupted: stop the workers now, not after their tasks
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 @contextmanager

@@ -18,12 +18,11 @@ import multiprocessing as mp
 import os
 import signal
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
+from concurrent.futures import FIRST_COMPLETED, wait
 from typing import Any, TypeVar
 
 from owmm_logs.errors import OwmmError
-from owmm_logs.parallel import WorkerPids, ray_session
+from owmm_logs.parallel import ray_session, worker_pool
 from owmm_logs.procs import die_with_parent
 from owmm_logs.vlm import load_model
 from owmm_logs.vlm.base import Model
@@ -40,12 +39,11 @@ class EngineError(OwmmError):
 _WORKER: dict[str, Any] = {}
 
 
-def _init_worker(policy: str, options: dict[str, Any], pids: WorkerPids) -> None:
+def _init_worker(policy: str, options: dict[str, Any]) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)     # Ctrl-C is the parent's to handle
     # The worker's parent is the fork server, which exits with this run's process: a killed
     # run leaves no worker writing.
     die_with_parent(os.getppid())
-    pids.register()                                   # an interrupted run stops its workers
     _WORKER.clear()
     _WORKER["policy"] = policy
     _WORKER["options"] = options
@@ -93,23 +91,13 @@ def _pool(jobs: Sequence[J], fn: JobFn, policy: str, options: dict[str, Any], wo
     # (the EGL renderer and its threads) would leave a forked child holding locks of
     # threads it does not have, and hang it.
     ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
-    pids = WorkerPids(ctx)
-    pool = ProcessPoolExecutor(min(workers, len(jobs)), mp_context=ctx, initializer=_init_worker,
-                               initargs=(policy, options, pids))
-    try:
+    with worker_pool(min(workers, len(jobs)), ctx, _init_worker, (policy, options), EngineError,
+                     "finished episodes are kept") as pool:
         pending = {pool.submit(_pool_task, fn, job) for job in jobs}
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for f in done:
                 yield f.result()
-    except BrokenProcessPool:
-        raise EngineError("a worker process died (killed, or out of memory?); finished episodes are kept: "
-                          "rerun with --resume") from None
-    except BaseException:
-        pids.terminate()          # interrupted: stop the workers now, not after their episodes
-        raise
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _ray(jobs: Sequence[J], fn: JobFn, policy: str, options: dict[str, Any], workers: int,

@@ -262,3 +262,13 @@ def test_an_interrupted_pool_stops_its_busy_workers(tmp_path: Path) -> None:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def _die(job: int, model: object) -> None:
+    os.kill(os.getpid(), signal.SIGKILL)       # a worker killed from outside (the OOM killer, say)
+
+
+def test_a_worker_that_dies_is_one_clear_error() -> None:
+    from recorders.engines import EngineError, run_jobs
+    with pytest.raises(EngineError, match="a worker process died .*finished episodes are kept: rerun with --resume"):
+        list(run_jobs([1, 2], _die, "oracle", workers=2))

@@ -29,8 +29,6 @@ import signal
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
 from contextlib import ExitStack, nullcontext
 from dataclasses import dataclass, field
 from functools import partial
@@ -39,7 +37,7 @@ from typing import Any, ContextManager
 
 from owmm_logs.errors import FolderLockedError, OwmmError
 from owmm_logs.files import folder_lock, folder_locked
-from owmm_logs.parallel import WorkerPids, ray_session
+from owmm_logs.parallel import ray_session, worker_pool
 from owmm_logs.procs import die_with_parent
 from owmm_logs.vlm import Model, load_model
 from owmm_logs.vlm.spec import parse_spec
@@ -112,11 +110,9 @@ def _serial(jobs: Sequence[EpisodeJob], spec: str, options: Mapping[str, Any], l
 _WORKER: dict[str, Any] = {}
 
 
-def _init_worker(spec: str, options: dict[str, Any], limit: int, progress_queue: Any, parent_pid: int,
-                 pids: WorkerPids) -> None:
+def _init_worker(spec: str, options: dict[str, Any], limit: int, progress_queue: Any, parent_pid: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)     # Ctrl-C is the parent's to handle
     die_with_parent(parent_pid)                      # a killed parent leaves no worker writing parts/
-    pids.register()                                  # an interrupted run stops its workers
     _WORKER["queue"] = progress_queue
     try:
         _WORKER["model"] = CircuitBreaker(load_model(spec, **options), limit)
@@ -173,10 +169,8 @@ def _pool(jobs: Sequence[EpisodeJob], spec: str, options: Mapping[str, Any], lim
           progress: Progress, live: ContextManager[Any]) -> list[EpisodeOutcome]:
     ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
     q = ctx.Queue()
-    pids = WorkerPids(ctx)
-    pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
-                               initargs=(spec, dict(options), limit, q, os.getpid(), pids))
-    try:
+    with worker_pool(workers, ctx, _init_worker, (spec, dict(options), limit, q, os.getpid()), ReplayError,
+                     "finished steps are kept") as pool:
         # Longest episodes first: the pool ends on short ones and balances better.
         futures = [pool.submit(_pool_task, job) for job in sorted(jobs, key=lambda j: (-j.steps, j.key))]
         with live:
@@ -187,14 +181,6 @@ def _pool(jobs: Sequence[EpisodeJob], spec: str, options: Mapping[str, Any], lim
                         f.cancel()
             _drain(q, progress, None)
             return [f.result() for f in futures if not f.cancelled()]
-    except BrokenProcessPool:
-        raise ReplayError("a worker process died (killed, or out of memory?); finished steps are kept: "
-                          "rerun with --resume") from None
-    except BaseException:
-        pids.terminate()          # interrupted: stop the workers now, not after their episodes
-        raise
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _ray_task(job: EpisodeJob, spec: str, options: dict[str, Any], limit: int) -> EpisodeOutcome:
