@@ -59,11 +59,14 @@ def record_cmd(
                                               "cluster: 'local' starts one on this machine, HOST:PORT joins one "
                                               "(needs the 'ray' extra)."),
     resume: bool = typer.Option(False, "--resume", help="Keep the logs in OUTPUT that are complete and valid "
-                                "for these options (pass `owmm check`, have their result) and record the others "
-                                "(a killed run's .partial files are redone)."),
+                                "for these options (pass `owmm check`, have their result, were recorded by this "
+                                "policy's model with this camera, hop, renderer when named, and a step limit "
+                                "that ends them the same) and record the others (a killed run's .partial files "
+                                "are redone)."),
     renderer: str = typer.Option("auto", "--renderer", metavar="auto|tiny|egl", help="Head-camera renderer: auto "
-                                 "takes EGL where its plugin loads (faster here, also in software), else "
-                                 "TinyRenderer. The pixels differ; the log records which one drew them."),
+                                 "takes EGL (where its plugin loads) on a GPU render device or for frames of "
+                                 "320x320 or more, where it costs less CPU even in software, else TinyRenderer. "
+                                 "The pixels differ; the log records which one drew them."),
 ) -> int:
     """Record simulated episodes: the policy answers each step, our planners execute it,
     and every step is logged. Prints the episodic metrics table (strict and lenient) and
