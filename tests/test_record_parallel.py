@@ -150,7 +150,11 @@ def test_synth_killed_at_random_points_resumes_to_the_same_manifest(tmp_path: Pa
     rng = random.Random(7)
     for _ in range(3):                         # killed at random points, then resumed
         proc = _synth(spec, cut, "--workers", "2")
-        time.sleep(rng.uniform(0.5, 4.0))
+        # the point: after a random number of finished logs, while an episode is being written
+        target, deadline = rng.randint(0, 3), time.monotonic() + 180
+        while proc.poll() is None and time.monotonic() < deadline and not (
+                len(list(cut.rglob("*.mcap"))) >= target and any(cut.rglob("*.partial"))):
+            time.sleep(0.02)
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
         proc.communicate()
