@@ -58,18 +58,18 @@ def _start_worker(pids: WorkerPids, initializer: Callable[..., None], initargs: 
 
 @contextmanager
 def worker_pool(workers: int, ctx: Any, initializer: Callable[..., None], initargs: tuple[Any, ...],
-                error: type[OwmmError], kept: str) -> Iterator[ProcessPoolExecutor]:
+                error: type[OwmmError], after: str) -> Iterator[ProcessPoolExecutor]:
     """A pool of `workers` processes of context `ctx`, each started with
     `initializer(*initargs)`. Leaving it waits for the workers; an interruption (or any
     other exception) stops them first; a worker that died is `error`, whose one line
-    says what is `kept` and to rerun with --resume."""
+    ends with `after` (what is kept, what to do)."""
     pids = WorkerPids(ctx)
     pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_start_worker,
                                initargs=(pids, initializer, initargs))
     try:
         yield pool
     except BrokenProcessPool:
-        raise error(f"a worker process died (killed, or out of memory?); {kept}: rerun with --resume") from None
+        raise error(f"a worker process died (killed, or out of memory?); {after}") from None
     except BaseException:
         pids.terminate()          # interrupted: stop the workers now, not after their tasks
         raise

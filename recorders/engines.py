@@ -92,7 +92,7 @@ def _pool(jobs: Sequence[J], fn: JobFn, policy: str, options: dict[str, Any], wo
     # threads it does not have, and hang it.
     ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
     with worker_pool(min(workers, len(jobs)), ctx, _init_worker, (policy, options), EngineError,
-                     "finished episodes are kept") as pool:
+                     "finished episodes are kept: rerun with --resume") as pool:
         pending = {pool.submit(_pool_task, fn, job) for job in jobs}
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)

@@ -86,3 +86,24 @@ def test_memory_is_flat_in_the_length_of_a_log(tmp_path: Path) -> None:
 def _all_steps():
     from replayers.sft import Rules
     return Rules(all_steps=True)
+
+
+def test_a_dead_export_worker_is_one_error_and_writes_nothing(tmp_path: Path,
+                                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    import os
+    import signal
+    import sys
+
+    from replayers.sft import logs_to_dataset
+    from replayers.sft.logs_to_dataset import ExportError
+    if not sys.platform.startswith("linux"):
+        pytest.skip("the workers are forked (they see the patched function) on Linux only")
+    for i in (1, 2):
+        write_synthetic_episode(tmp_path / "logs" / f"e{i}.mcap", SyntheticSpec(episode_id=f"e-{i}", seed=i, steps=2,
+                                                                                width=32, height=32))
+    # the forked workers inherit the patch: each is killed as the OOM killer would
+    monkeypatch.setattr(logs_to_dataset, "export_log", lambda *a: os.kill(os.getpid(), signal.SIGKILL))
+    out = tmp_path / "out"
+    with pytest.raises(ExportError, match=f"a worker process died .*nothing was written to {out}"):
+        export_sft([tmp_path / "logs"], ExportOptions(output=out, workers=2))
+    assert not out.exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".out.")]

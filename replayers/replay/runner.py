@@ -170,7 +170,7 @@ def _pool(jobs: Sequence[EpisodeJob], spec: str, options: Mapping[str, Any], lim
     ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
     q = ctx.Queue()
     with worker_pool(workers, ctx, _init_worker, (spec, dict(options), limit, q, os.getpid()), ReplayError,
-                     "finished steps are kept") as pool:
+                     "finished steps are kept: rerun with --resume") as pool:
         # Longest episodes first: the pool ends on short ones and balances better.
         futures = [pool.submit(_pool_task, job) for job in sorted(jobs, key=lambda j: (-j.steps, j.key))]
         with live:

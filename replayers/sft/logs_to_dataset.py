@@ -16,10 +16,12 @@ from __future__ import annotations
 import collections
 import logging
 import multiprocessing as mp
+import os
 import posixpath
+import signal
 import sys
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures import Future
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -27,6 +29,8 @@ from typing import Any
 from owmm_logs.episode import EpisodeInfo
 from owmm_logs.errors import LogError, OwmmError
 from owmm_logs.files import atomic_folder, named_errors, write_atomic
+from owmm_logs.parallel import worker_pool
+from owmm_logs.procs import die_with_parent
 from owmm_logs.reader import EpisodeReader
 from replayers.replay.inputs import LogEntry, discover_logs, probe_logs
 from replayers.sft.dataset_writer import DatasetWriter, EpisodeLines, check_output, episode_lines, pretty_json
@@ -124,6 +128,11 @@ def export_log(log: str, root: Path, rules: Rules, shuffle_seed: int | None = No
     return LogOutput(lines, stats)
 
 
+def _init_worker(parent_pid: int) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)     # Ctrl-C is the parent's to handle
+    die_with_parent(parent_pid)                      # a killed export leaves no worker writing images
+
+
 def _export_task(args: tuple[str, Path, Rules, int | None]) -> LogOutput:
     return export_log(*args)
 
@@ -139,7 +148,8 @@ def _outputs(logs: Sequence[str], root: Path, options: "ExportOptions") -> Itera
         return
     ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
     window = 4 * options.workers
-    with ProcessPoolExecutor(min(options.workers, len(logs)), mp_context=ctx) as pool:
+    with worker_pool(min(options.workers, len(logs)), ctx, _init_worker, (os.getpid(),), ExportError,
+                     f"nothing was written to {options.output}") as pool:
         pending: collections.deque[Future[LogOutput]] = collections.deque()
         todo = iter(args)
         for a in todo:
