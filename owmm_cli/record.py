@@ -64,9 +64,9 @@ def record_cmd(
                                 "that ends them the same) and record the others (a killed run's .partial files "
                                 "are redone)."),
     renderer: str = typer.Option("auto", "--renderer", metavar="auto|tiny|egl", help="Head-camera renderer: auto "
-                                 "takes EGL (where its plugin loads) on a GPU render device or for frames of "
-                                 "320x320 or more, where it costs less CPU even in software, else TinyRenderer. "
-                                 "The pixels differ; the log records which one drew them."),
+                                 "takes EGL (where its plugin loads) on a GPU render device, else TinyRenderer; "
+                                 "egl on a CPU is Mesa's software path (less CPU at 512², episodes not yet "
+                                 "validated). The pixels differ; the log records which one drew them."),
 ) -> int:
     """Record simulated episodes: the policy answers each step, our planners execute it,
     and every step is logged. Prints the episodic metrics table (strict and lenient) and

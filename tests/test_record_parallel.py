@@ -199,7 +199,7 @@ SERIAL_THEN_POOL = """
 from pathlib import Path
 from recorders.record import RecordSpec, record_episodes
 def main():
-    spec = RecordSpec("oracle", "test", 5, 2, 4, 320, 320)
+    spec = RecordSpec("oracle", "test", 5, 2, 4, 320, 320, renderer="egl")
     a, b = Path(r"{a}"), Path(r"{b}")
     record_episodes(spec, a, progress=False)        # a simulator (EGL where it loads) ran in this process
     record_episodes(spec, b, progress=False, workers=2)
@@ -211,7 +211,7 @@ if __name__ == "__main__":
 
 def test_a_pool_after_a_simulator_ran_in_the_same_process(tmp_path: Path) -> None:
     """Workers never inherit a renderer's state: a pool started after an in-process
-    recording (EGL at 320²) finishes, and writes the same bytes."""
+    recording (EGL, where it loads) finishes, and writes the same bytes."""
     script = tmp_path / "run.py"
     script.write_text(SERIAL_THEN_POOL.format(a=tmp_path / "a", b=tmp_path / "b"))
     p = subprocess.run([sys.executable, str(script)], cwd=REPO, capture_output=True, text=True, timeout=240)

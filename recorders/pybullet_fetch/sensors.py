@@ -5,11 +5,12 @@ wall and CPU): PyBullet's EGL plugin (``eglRenderer``) on a GPU render device be
 TinyRenderer (``ER_TINY_RENDERER``) at every size. Without one, EGL runs on Mesa's software
 rasteriser (llvmpipe), whose cost per frame is mostly fixed: at 512² it takes less CPU than
 TinyRenderer (≈ 93 against 156 ms on this 2-core host, 41–45 against 59–62 ms wall when it
-was quiet) but at 160² more (≈ 44 against 18 ms); they cross near 300². So
-``renderer="auto"`` loads the EGL plugin on a GPU render device, or for frames of at least
-:data:`EGL_MIN_PIXELS`, and keeps TinyRenderer otherwise (and when bodies exist already, or
-the plugin does not load). CPU time, not wall time, decides: a synthesis run keeps every
-core busy with episodes, so llvmpipe's extra threads buy nothing there. Choose explicitly
+was quiet) but at 160² more (≈ 44 against 18 ms); they cross near 300². Speed is not the
+only measure, though: the benchmark-validity protocol (tests/test_benchmark_validity.py) is
+met on TinyRenderer's episodes, while on llvmpipe's the centre baseline's receptacle
+grounding came out 0.823 against its bar of 0.82. So ``renderer="auto"`` loads the EGL
+plugin only on a GPU render device, and keeps TinyRenderer otherwise (and when bodies exist
+already, or the plugin does not load); software EGL is there to ask for. Choose explicitly
 with ``renderer="tiny"`` / ``"egl"`` or the ``OWMM_SIM_RENDERER`` variable. The two give
 slightly different pixels (and so different episodes), so the one used is part of a log's
 provenance (the episode record's ``renderer``); one machine and one renderer always give
@@ -43,8 +44,6 @@ DEFAULT_HEIGHT = 512
 DEFAULT_HFOV_DEG = 90.0
 DEFAULT_NEAR = 0.05      # m
 DEFAULT_FAR = 20.0       # m
-EGL_MIN_PIXELS = 320 * 320
-"""Frames this large or larger take EGL (software) under renderer="auto": measured cheaper."""
 
 # OpenGL camera (x right, y up, z backward) in the ROS optical frame (x right, y down, z fwd).
 _T_OPTICAL_GL = np.diag([1.0, -1.0, -1.0, 1.0])
@@ -126,8 +125,7 @@ class HeadCamera:
         empty = p.getNumBodies(physicsClientId=client) == 0
         if choice == "egl" and not empty:
             raise ValueError("with renderer='egl' create the HeadCamera before loading any body")
-        big = self.intrinsics.width * self.intrinsics.height >= EGL_MIN_PIXELS
-        if choice == "egl" or (choice == "auto" and empty and (big or _gpu_render_device())):
+        if choice == "egl" or (choice == "auto" and empty and _gpu_render_device()):
             use_egl = _try_load_egl(client)
         self.renderer = "egl" if use_egl else "tiny"
         self._renderer_flag = p.ER_BULLET_HARDWARE_OPENGL if use_egl else p.ER_TINY_RENDERER
