@@ -28,6 +28,8 @@ from typing import IO, Any
 
 import orjson
 
+from owmm_logs.errors import OwmmError
+from owmm_logs.reader import EpisodeReader
 from owmm_logs.files import LOCK_NAME, json_line, named_errors, write_atomic  # noqa: F401  (re-exported)
 
 RUN_SCHEMA = "owmm.replay_run/1"
@@ -93,6 +95,21 @@ class RunDir:
 
     def layer(self, key: str) -> Path:
         return self.layers / f"{key}.mcap"
+
+    def find_layer(self, episode_id: str) -> Path | None:
+        """The replay layer of `episode_id`: the file under its key, else the one whose
+        record names it as its source episode (a layer renamed or copied); None without."""
+        path = self.layer(episode_key(episode_id))
+        if path.exists():
+            return path
+        for other in sorted(self.layers.glob("*.mcap")):
+            try:
+                with EpisodeReader(other) as r:
+                    if r.episode.extra.get("source_episode") == episode_id:
+                        return other
+            except OwmmError:
+                continue
+        return None
 
     def is_empty(self) -> bool:
         return not self.root.exists() or not any(p.name != LOCK_NAME for p in self.root.iterdir())

@@ -21,7 +21,6 @@ from typing import Any, BinaryIO, NamedTuple
 from mcap.reader import SeekingReader
 
 from owmm_logs import contract
-from owmm_logs.errors import OwmmError
 from owmm_logs.reader import EpisodeReader, open_mcap_checked
 from replayers.serve.errors import ServeError
 
@@ -83,23 +82,13 @@ def _open(path: Path, prefix: str = "") -> _File:
 
 
 def _layer_for(run: Path, log: Path) -> Path | None:
-    from replayers.replay.rundir import RunDir, episode_key
+    from replayers.replay.rundir import RunDir
     with EpisodeReader(log) as r:
         eid = r.episode.episode_id
-    layers = RunDir(run).layers
-    if not layers.is_dir():
+    rundir = RunDir(run)
+    if not rundir.layers.is_dir():
         raise ServeError(f"{run}: not a replay run directory (no replay/ folder of layers)")
-    path = RunDir(run).layer(episode_key(eid))
-    if path.exists():
-        return path
-    for other in sorted(layers.glob("*.mcap")):          # named otherwise: find it by its record
-        try:
-            with EpisodeReader(other) as r:
-                if r.episode.extra.get("source_episode") == eid:
-                    return other
-        except OwmmError:
-            continue
-    return None
+    return rundir.find_layer(eid)
 
 
 def _time(m: Message) -> int:

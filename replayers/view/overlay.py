@@ -14,8 +14,9 @@ from typing import Any
 
 from owmm_logs import contract, rosmsg
 from owmm_logs.episode import Step
-from owmm_logs.errors import MessageDecodeError, OwmmError
+from owmm_logs.errors import MessageDecodeError
 from owmm_logs.reader import EpisodeReader
+from replayers.replay.rundir import RunDir, episode_key
 from replayers.view.errors import ReplayMismatchError, ReplayNotFoundError
 
 
@@ -36,30 +37,14 @@ class ReplayLog:
     steps: dict[int, ReplayStep]
 
 
-def _file_key(episode_id: str) -> str:
-    """The file name `owmm replay` gives an episode's layer (its `rundir.episode_key`)."""
-    try:
-        from replayers.replay.rundir import episode_key
-    except ImportError:          # a checkout without the replayer: plain ids map to themselves
-        return episode_id
-    return episode_key(episode_id)
-
-
 def replay_path(run: Path, episode_id: str) -> Path:
-    """The replay file of `episode_id` in a run directory (or `run` itself if a file)."""
+    """The replay file of `episode_id` in a run directory (or `run` itself if a file);
+    the path it would have when there is none (for the error that says so)."""
     if run.is_file():
         return run
-    path = run / "replay" / f"{_file_key(episode_id)}.mcap"
-    if path.exists() or not (run / "replay").is_dir():
-        return path
-    for other in sorted((run / "replay").glob("*.mcap")):    # named otherwise: find it by its record
-        try:
-            with EpisodeReader(other) as r:
-                if r.episode.extra.get("source_episode") == episode_id:
-                    return other
-        except OwmmError:
-            continue
-    return path
+    rundir = RunDir(run)
+    found = rundir.find_layer(episode_id) if rundir.layers.is_dir() else None
+    return found or rundir.layer(episode_key(episode_id))
 
 
 def _decode(step: Step, topic: str) -> Any | None:
