@@ -29,3 +29,24 @@ def test_episode_keys_are_file_names() -> None:
     assert "/" not in odd and " " not in odd and odd.startswith("run_3_ep_7-")
     assert episode_key("run 3/ep:7") != episode_key("run_3/ep:7")
     assert not episode_key("../x").startswith(".")
+
+
+def test_find_layer_follows_a_renamed_layer_by_its_record(tmp_path: Path) -> None:
+    """The view's overlay and `owmm serve` find an episode's layer under its key, or, when
+    the file was renamed, by the source episode its record names."""
+    from replayers.replay import ReplayOptions, replay
+    from replayers.replay.rundir import RunDir, episode_key
+    from tests.replay_support import make_logs
+    logs = make_logs(tmp_path / "logs", n=2, steps=2)
+    replay(logs, ReplayOptions(model="oracle", run_dir=tmp_path / "run", progress=False))
+    run = RunDir(tmp_path / "run")
+    ids = sorted(p.stem for p in run.layers.glob("*.mcap"))
+    assert len(ids) == 2
+    from owmm_logs.reader import EpisodeReader
+    with EpisodeReader(run.layers / f"{ids[0]}.mcap") as r:
+        eid = r.episode.extra["source_episode"]
+    assert run.find_layer(eid) == run.layer(episode_key(eid))
+    moved = run.layers / "renamed.mcap"
+    run.layer(episode_key(eid)).rename(moved)
+    assert run.find_layer(eid) == moved
+    assert run.find_layer("no-such-episode") is None
