@@ -1,5 +1,6 @@
 """The simulator's speed: TinyRenderer against EGL per frame at 160², 320² and 512² (wall
-and CPU, the measurement `renderer="auto"` follows); one 512×512 head-camera frame (target
+and CPU; `renderer="auto"` also weighs the validity protocol, see
+recorders/pybullet_fetch/sensors.py); one 512×512 head-camera frame (target
 < 1 s a frame) and a scripted oracle episode at 512×512 — pre-mapping, then navigate, pick,
 navigate, place with a render per step, as `tests/test_sim_planners.py` runs it (target
 < 30 s). Wall times, best of a few runs."""
@@ -51,9 +52,9 @@ def renderer_costs(size: int, renderer: str, repeat: int = 7) -> tuple[float, fl
 
 
 def compare_renderers() -> list[dict[str, object]]:
-    """TinyRenderer against EGL at the test size and the paper's: the measurement behind
-    `renderer="auto"` (see recorders/pybullet_fetch/sensors.py). CPU time decides, since
-    a synthesis run keeps every core busy with episodes."""
+    """TinyRenderer against EGL at the test size and the paper's, in CPU time (a synthesis
+    run keeps every core busy with episodes). `renderer="auto"` weighs this against the
+    validity protocol (see recorders/pybullet_fetch/sensors.py)."""
     rows = []
     for size in (160, 320, 512):
         tw, tc, _ = renderer_costs(size, "tiny")
