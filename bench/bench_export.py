@@ -7,7 +7,8 @@ speed-up of 2 workers over 1.
   step with ground truth is exported (--all-steps), so the samples are as many as the steps;
 * peak RSS < 300 MB exporting EPISODES small episodes;
 * samples/s with --workers 2 ≥ 1.7× --workers 1 on the same logs (whole runs, pool start
-  included; on a 2-core machine the whole machine).
+  included; on a 2-core machine the whole machine; the two alternate for `--rounds` rounds
+  and the best round of each counts).
 
 Every export runs in a fresh process that reads its own peak (VmHWM in /proc/self/status)
 after the export: the figure is the measured process's, never a child's. Inputs are
@@ -91,6 +92,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     ap.add_argument("--gb", type=float, default=1.0, help="size of the big log (GB); the bar needs >= 1")
     ap.add_argument("--episodes", type=int, default=1000)
     ap.add_argument("--throughput-logs", type=int, default=32, help="512² logs of 30 steps for the speed-up")
+    ap.add_argument("--rounds", type=int, default=4, help="alternating rounds of the 1- and 2-worker exports")
     a = ap.parse_args(argv if argv is not None else [])
     ok = True
     res: dict[str, object] = {"bench": "export-sft scale"}
@@ -113,8 +115,13 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     folder = DATA / f"throughput_{a.throughput_logs}"
     for i in range(a.throughput_logs):
         _generate(folder / f"t{i:03d}.mcap", f"t-{i:03d}", 30, 512, False, seed=2000 + i)
-    one = min((export([folder], 1) for _ in range(2)), key=lambda x: x["wall_s"])
-    two = min((export([folder], 2) for _ in range(2)), key=lambda x: x["wall_s"])
+    # 1 and 2 workers alternate, round after round (the machine's drift reaches both alike);
+    # the best round of each counts.
+    runs: dict[int, list[dict[str, float]]] = {1: [], 2: []}
+    for r in range(a.rounds):
+        for n in ((1, 2) if r % 2 == 0 else (2, 1)):
+            runs[n].append(export([folder], n))
+    one, two = (min(runs[n], key=lambda x: x["wall_s"]) for n in (1, 2))
     speed = (two["samples"] / two["wall_s"]) / (one["samples"] / one["wall_s"])
     print(f"export-sft {one['samples']} samples of {a.throughput_logs} 512² logs: 1 worker "
           f"{one['samples'] / one['wall_s']:.1f} samples/s · 2 workers {two['samples'] / two['wall_s']:.1f} samples/s"

@@ -2,11 +2,18 @@
 and Ray (local), in one run; byte-identical logs across the three; and the projection of
 the paper's 21,046-episode synthesis from the measured per-episode cost.
 
-    python bench/bench_synth.py [--episodes 8] [--size 512] [--max-steps 30] [--cluster-cores 64]
+    python bench/bench_synth.py [--episodes 8] [--size 512] [--max-steps 30] [--rounds 2] [--cluster-cores 64]
 
 * speed-up of 2 workers over 1 — bar ≥ 1.8× (on a 2-core machine, the whole machine);
 * Ray local against the 2-worker pool — bar: within 10 % (pool wall / Ray wall ≥ 0.9);
 * the logs of the three runs are the same bytes (the run fails otherwise).
+
+The 1- and 2-worker runs alternate for `--rounds` rounds and the best of each counts, so
+that the machine's drift reaches both alike. Alongside, the machine's own ceiling for the
+speed-up: the same serial run started twice at once as two independent processes (no
+pool, no scheduling, the same work on each core); twice the serial rate over theirs is
+the most any engine of two processes can get from this machine. It is printed, not held
+to the bar.
 
 Exit 0 when every bar is met, 1 otherwise. Figures from a machine that other work shares
 say little about the ratios: the run prints the cores other processes kept busy.
@@ -18,6 +25,7 @@ import argparse
 import os
 import resource
 import shutil
+import subprocess
 import sys
 import tempfile
 import time
@@ -58,6 +66,32 @@ def run(spec: RecordSpec, out: Path, **engine: object) -> tuple[float, float, di
     return wall, others, files, table
 
 
+SERIAL_CHILD = r"""
+import sys, time
+from pathlib import Path
+from recorders.record import RecordSpec, record_episodes
+episodes, steps, size, out = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), Path(sys.argv[4])
+t = time.perf_counter()
+record_episodes(RecordSpec("oracle", "train", 0, episodes, steps, size, size), out, progress=False)
+print(time.perf_counter() - t)
+"""
+
+
+def side_by_side(spec: RecordSpec, root: Path) -> float:
+    """The mean wall time of the serial run when two copies of it run at once, each an
+    independent process recording every episode (imports done before its clock starts)."""
+    procs = [subprocess.Popen([sys.executable, "-c", SERIAL_CHILD, str(spec.episodes), str(spec.max_steps),
+                               str(spec.width), str(root / f"copy{i}")], stdout=subprocess.PIPE, text=True,
+                              cwd=Path(__file__).resolve().parent.parent) for i in range(2)]
+    walls = []
+    for p in procs:
+        out, _ = p.communicate()
+        if p.returncode != 0:
+            raise RuntimeError("a side-by-side copy failed")
+        walls.append(float(out.strip().splitlines()[-1]))
+    return sum(walls) / len(walls)
+
+
 def _start_ray() -> float:
     """Start the local cluster and its two workers before the timed run, as a long
     synthesis on a running cluster (`--ray HOST:PORT`) finds them: start-up is paid once
@@ -87,6 +121,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     ap.add_argument("--size", type=int, default=512, help="head-camera width and height (px)")
     ap.add_argument("--max-steps", type=int, default=30)
     ap.add_argument("--cluster-cores", type=int, default=64, help="cores of the Ray cluster in the projection")
+    ap.add_argument("--rounds", type=int, default=2, help="alternating rounds of the 1- and 2-worker runs")
     ap.add_argument("--no-ray", action="store_true")
     a = ap.parse_args(argv if argv is not None else [])
     spec = RecordSpec("oracle", "train", 0, a.episodes, a.max_steps, a.size, a.size)
@@ -94,14 +129,28 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     ok = True
     res: dict[str, object] = {"bench": "synth record", "episodes": a.episodes, "size": a.size}
     try:
-        w1, o1, f1, table = run(spec, root / "w1")
-        w2, o2, f2, _ = run(spec, root / "w2", workers=2)
-        same = f1 == f2
-        print(f"record {a.episodes} episodes {a.size}²: 1 worker {w1:.1f} s · 2 workers {w2:.1f} s · speed-up "
-              f"{w1 / w2:.2f}× (bar ≥ 1.8×; {_cores()} cores; other processes kept {o1:.2f} / {o2:.2f} cores "
-              f"busy just before) · logs identical: {same}")
+        best = {1: (float("inf"), 0.0), 2: (float("inf"), 0.0)}     # workers → (wall, others busy)
+        files: dict[int, dict[str, bytes]] = {}
+        same = True
+        for r in range(max(1, a.rounds)):
+            for n in ((1, 2) if r % 2 == 0 else (2, 1)):
+                shutil.rmtree(root / f"w{n}", ignore_errors=True)
+                wall, others, files[n], table = run(spec, root / f"w{n}", workers=n)
+                best[n] = min(best[n], (wall, others))
+            same &= files[1] == files[2]
+        (w1, o1), (w2, o2) = best[1], best[2]
+        f1 = files[1]
+        ceiling_wall = side_by_side(spec, root / "ceiling")
+        ceiling = 2 * w1 / ceiling_wall
+        print(f"record {a.episodes} episodes {a.size}²: 1 worker {w1:.1f} s · 2 workers {w2:.1f} s (best of "
+              f"{max(1, a.rounds)} alternating rounds) · speed-up {w1 / w2:.2f}× (bar ≥ 1.8×; {_cores()} cores; other "
+              f"processes kept {o1:.2f} / {o2:.2f} cores busy just before) · logs identical: {same}")
+        print(f"this machine's ceiling: two copies of the serial run side by side took {ceiling_wall:.1f} s each, "
+              f"{ceiling_wall / w1:.2f}× the run alone: at most {ceiling:.2f}× for any 2 processes; the pool "
+              f"reached {w1 / w2 / ceiling:.0%} of it")
         ok &= same and w1 / w2 >= 1.8
-        res.update(w1_s=w1, w2_s=w2, speedup=w1 / w2, identical=same, target="≥ 1.8×; ray within 10 %")
+        res.update(w1_s=w1, w2_s=w2, speedup=w1 / w2, identical=same, ceiling=ceiling,
+                   target="≥ 1.8×; ray within 10 %")
         if not a.no_ray:
             start = _start_ray()
             wr, orr, fr, _ = run(spec, root / "ray", ray="local", workers=2)

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import typer
 
+from owmm_cli.loading import libraries
 from owmm_cli.output import print_report
 from owmm_logs.printable import printable
 
@@ -60,7 +61,8 @@ def convert_cmd(
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace OUT.mcap if it exists."),
 ) -> int:
     """Convert bags into one episode log (see HELP)."""
-    from recorders.rosbag import ConvertOptions, convert
+    with libraries():
+        from recorders.rosbag import ConvertOptions, convert
 
     report = convert(list(inputs), output, ConvertOptions(
         profile=profile, topic_map=topic_map, steps=steps, scene_frames=scene_frames, labels=labels,

@@ -9,6 +9,7 @@ from typing import Any, Optional
 
 import typer
 
+from owmm_cli.loading import libraries
 from owmm_logs.printable import printable
 
 
@@ -83,7 +84,8 @@ def export_sft_cmd(
     """
     from rich.console import Console
 
-    from replayers.sft import ExportOptions, Rules, export_sft
+    with libraries():
+        from replayers.sft import ExportOptions, Rules, export_sft
     from replayers.sft.stats import print_tables
 
     from owmm_logs.errors import OwmmError

@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING, Optional
 
 import typer
 
+from owmm_cli.loading import libraries
 from recorders.hops import MAX_HOP_M, MIN_HOP_M
 
 
@@ -82,7 +83,8 @@ def record_cmd(
         raise OwmmError(f"{output}: exists and is not a folder")
     if renderer not in ("auto", "tiny", "egl"):
         raise OwmmError(f"--renderer must be auto, tiny or egl, not {renderer!r}")
-    from recorders.record import EPISODIC_JSON, RecordSpec, record_episodes   # loads the simulator
+    with libraries():
+        from recorders.record import EPISODIC_JSON, RecordSpec, record_episodes   # loads the simulator
     spec = RecordSpec(policy, split, scene_seed, episodes, max_steps, width, height, hfov, max_hop, renderer=renderer,
                       model_options=options)
     table = record_episodes(spec, output, overwrite=overwrite, workers=workers, ray=ray_address, resume=resume)

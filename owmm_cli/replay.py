@@ -9,6 +9,7 @@ from typing import Optional
 
 import typer
 
+from owmm_cli.loading import libraries
 from owmm_logs.errors import OwmmError
 from owmm_logs.printable import printable
 
@@ -73,7 +74,8 @@ def replay_cmd(
     """
     from rich.console import Console
 
-    from replayers.replay import ReplayOptions, parse_tolerances, replay
+    with libraries():
+        from replayers.replay import ReplayOptions, parse_tolerances, replay
 
     from owmm_logs.vlm import parse_model_options
 

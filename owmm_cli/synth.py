@@ -8,6 +8,8 @@ from typing import Any, Optional
 
 import typer
 
+from owmm_cli.loading import libraries
+
 
 def synth_cmd(
     spec_file: Path = typer.Argument(..., metavar="SPEC.toml", help="The run spec: splits and seed ranges, "
@@ -34,7 +36,8 @@ def synth_cmd(
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-    from recorders.synth import load_spec, synthesize   # loads the simulator
+    with libraries():
+        from recorders.synth import load_spec, synthesize   # loads the simulator
     spec = load_spec(spec_file)
     console = Console(stderr=True)
     bar = Progress(TextColumn("[bold]synth[/bold]"), BarColumn(), MofNCompleteColumn(),

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 
 import typer
 
+from owmm_cli.loading import libraries
 from owmm_logs.printable import printable
 
 if TYPE_CHECKING:   # replayers.view (and rerun) load only when the command runs
@@ -52,8 +53,9 @@ def view_cmd(
         help="Kept for older scripts: every saved recording carries rerun's footer."),
 ) -> int:
     """`owmm view` (its help is `HELP`): pick the sink, export, report."""
-    from replayers.view import FileSink, SpawnSink, ViewOptions, WebSink, default_output
-    from replayers.view.errors import ViewError
+    with libraries():
+        from replayers.view import FileSink, SpawnSink, ViewOptions, WebSink, default_output
+        from replayers.view.errors import ViewError
 
     if sum((save is not None, serve_web, spawn)) > 1:
         raise ViewError("choose one of --save, --serve-web, --spawn")

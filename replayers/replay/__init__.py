@@ -15,12 +15,37 @@ and, given a baseline run, fail on regressions. Modules, one job each:
     result = replay(["logs/"], ReplayOptions(model="oracle", run_dir=Path("runs/oracle")))
 """
 
-from replayers.replay.inputs import ReplayInputError
-from replayers.replay.regress import (DEFAULT_BOX_THRESHOLD, DEFAULT_TOLERANCES, BaselineError, ToleranceError,
-                                      compare_runs, load_baseline, parse_tolerances)
-from replayers.replay.runner import ReplayError, ReplayOptions, ReplayResult, replay
-from replayers.replay.step import replay_step
+from __future__ import annotations
 
-__all__ = ["BaselineError", "DEFAULT_BOX_THRESHOLD", "DEFAULT_TOLERANCES", "ReplayError", "ReplayInputError",
-           "ReplayOptions", "ReplayResult", "ToleranceError", "compare_runs", "load_baseline",
-           "parse_tolerances", "replay", "replay_step"]
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from replayers.replay.inputs import ReplayInputError
+    from replayers.replay.regress import (DEFAULT_BOX_THRESHOLD, DEFAULT_TOLERANCES, BaselineError, ToleranceError,
+                                          compare_runs, load_baseline, parse_tolerances)
+    from replayers.replay.runner import ReplayError, ReplayOptions, ReplayResult, replay
+    from replayers.replay.step import replay_step
+
+# The package's names load with their module on first use (PEP 562): a consumer that needs
+# one module (the view's overlay reads only `rundir`) does not load the runner, the
+# scoring and the engines with it.
+_HOME = {"ReplayInputError": "inputs", "DEFAULT_BOX_THRESHOLD": "regress", "DEFAULT_TOLERANCES": "regress",
+         "BaselineError": "regress", "ToleranceError": "regress", "compare_runs": "regress",
+         "load_baseline": "regress", "parse_tolerances": "regress", "ReplayError": "runner",
+         "ReplayOptions": "runner", "ReplayResult": "runner", "replay": "runner", "replay_step": "step"}
+
+__all__ = sorted(_HOME)
+
+
+def __getattr__(name: str) -> Any:
+    home = _HOME.get(name)
+    if home is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{home}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_HOME})
