@@ -60,7 +60,8 @@ def record_cmd(
                                               "(needs the 'ray' extra)."),
     resume: bool = typer.Option(False, "--resume", help="Keep the logs in OUTPUT that are complete and valid "
                                 "for these options (pass `owmm check`, have their result, were recorded by this "
-                                "policy's model with this camera, hop, renderer when named, and a step limit "
+                                "policy's model with these --model-option values, this camera, hop, renderer "
+                                "when named, and a step limit "
                                 "that ends them the same) and record the others (a killed run's .partial files "
                                 "are redone)."),
     renderer: str = typer.Option("auto", "--renderer", metavar="auto|tiny|egl", help="Head-camera renderer: auto "

@@ -20,7 +20,9 @@ def synth_cmd(
     ray_address: Optional[str] = typer.Option(None, "--ray", metavar="ADDRESS", help="Run on a Ray cluster: "
                                               "'local' or HOST:PORT (needs the 'ray' extra)."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Redo every episode, also when DIR holds a run of "
-                                   "another spec."),
+                                   "another spec, and remove what that run wrote that this spec does not make "
+                                   "(shards, logs), so DIR holds what its manifest lists; a DIR holding "
+                                   "anything else is refused, with nothing removed."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar on stderr."),
 ) -> int:
     """Synthesize episodes at scale. Every (split, seed) of the spec is an independent job

@@ -5,9 +5,9 @@ crash-safe writer (NAME.mcap.XXXX.partial, renamed when complete) and is checked
 was recorded; the parent only merges the rows into the episodic table, in seed order. The
 engine (this process, `workers` processes, or Ray) changes the wall time, never a byte of a
 log or of the table. `resume` keeps every log that is complete and valid for this spec
-(it passes `owmm check`, has its result, and was recorded by the same model with the same
-camera, hop, scene variety, renderer when one is named, and a step limit that gives the
-same episode) and redoes the others.
+(it passes `owmm check`, has its result, and was recorded by the same model, loaded with
+the same backend options, with the same camera, hop, scene variety, renderer when one is
+named, and a step limit that gives the same episode) and redoes the others.
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ from owmm_logs.files import PARTIAL_SUFFIX, atomic_output, folder_lock, refuse_o
 from owmm_logs.metrics import (EPISODE_FACT_KEYS, EPISODIC_LABELS, EPISODIC_ORDER, EPISODIC_TOLERANCES,
                                 episodic_cell, episodic_rates)
 from owmm_logs.reader import EpisodeReader
+from owmm_logs.vlm import recorded_model_options
 from owmm_logs.vlm.base import Model
 
 from .engines import run_jobs
@@ -71,6 +72,8 @@ class EpisodeJob:
     variety: Variety
     renderer: str
     overwrite: bool
+    model_options: dict[str, Any] = field(default_factory=dict)
+    """The backend options of the model, as the log records them (`recorded_model_options`)."""
     kept: tuple[dict[str, Any], str] | None = None
     """Under resume: the row of the complete log already at `path`, and the model id that
     recorded it. The job keeps it when that is the id of its own model (known only where
@@ -90,7 +93,7 @@ def record_job(job: EpisodeJob, model: Model) -> tuple[dict[str, Any], str]:
     with atomic_output(job.path, overwrite=job.overwrite, keep_on_error=True) as tmp:
         r = record_episode(job.split, job.seed, model, tmp, max_steps=job.max_steps, width=job.width,
                            height=job.height, hfov=job.hfov, max_hop_m=job.max_hop_m, variety=job.variety,
-                           renderer=job.renderer)
+                           renderer=job.renderer, model_options=job.model_options)
     return _row(r.episode_id, job.path, r.outcome, r.reason, r.steps, r.metrics), model.model_id
 
 
@@ -101,7 +104,9 @@ def _same_spec(extra: dict[str, Any], job: EpisodeJob) -> bool:
             and abs(float(cam.get("hfov_deg", -1)) - job.hfov) < 1e-6
             and extra.get("max_hop_m") == job.max_hop_m
             and extra.get("variety", DEFAULT_VARIETY.to_json()) == job.variety.to_json()
-            and (renderer == "auto" or extra.get("renderer") == renderer))
+            and (renderer == "auto" or extra.get("renderer") == renderer)
+            # a log without the field was recorded without options
+            and extra.get("model_options", {}) == job.model_options)
 
 
 def _same_length(outcome: Any, steps: int, max_steps: int) -> bool:
@@ -113,8 +118,8 @@ def _same_length(outcome: Any, steps: int, max_steps: int) -> bool:
 
 def finished_row(job: EpisodeJob) -> tuple[dict[str, Any], str] | None:
     """The row of `job`'s log and the model id that recorded it, when the log is complete
-    and valid for this job (it passes the check, has its result, matches the spec and the
-    step limit), else None: the episode must be redone. Whether its model is the job's is
+    and valid for this job (it passes the check, has its result, matches the spec, the
+    model options and the step limit), else None: the episode must be redone. Whether its model is the job's is
     for `record_job` to see."""
     if not job.path.is_file():
         return None
@@ -168,10 +173,11 @@ def plan_jobs(spec: RecordSpec, out_dir: Path, overwrite: bool, resume: bool, mo
     recorded it), and the rows of those kept from an earlier run (by `model`, when given)."""
     todo: list[EpisodeJob] = []
     kept: list[tuple[dict[str, Any], str]] = []
+    options = recorded_model_options(spec.policy, spec.model_options)
     for seed in spec.seeds:
         path = out_dir / f"{episode_id(spec.split, seed)}.mcap"
         job = EpisodeJob(spec.split, seed, path, spec.max_steps, spec.width, spec.height, spec.hfov,
-                         spec.max_hop_m, spec.variety, spec.renderer, overwrite)
+                         spec.max_hop_m, spec.variety, spec.renderer, overwrite, options)
         if resume:
             # What a killed run left of this episode (the folder is locked: no writer is
             # live) is either the complete log already or reproduced exactly by the job.

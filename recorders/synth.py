@@ -28,13 +28,18 @@ DIR/manifest.json lists every shard with its counts and a digest over its logs' 
 and the export rules. Every episode is a job keyed by (split, seed), run by one engine
 (processes or Ray) across all shards; a rerun of the same spec on the same DIR keeps what
 is complete and valid and redoes the rest, so an interrupted run resumes to the same
-manifest. The manifest is written last: its presence marks a complete run.
+manifest. The manifest is written last: its presence marks a complete run. An
+`overwrite` run leaves DIR holding exactly what its manifest lists: it removes what an
+earlier run wrote that this spec does not make (shards it has no shard for, logs of seeds
+its shards do not hold, .partial and temporary files), and refuses, removing nothing, a
+DIR that holds anything else.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import re
 import tomllib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -42,13 +47,14 @@ from pathlib import Path
 from typing import Any
 
 from owmm_logs.errors import OwmmError
-from owmm_logs.files import folder_lock, write_atomic
+from owmm_logs.files import LOCK_NAME, PARTIAL_SUFFIX, folder_lock, write_atomic
 from owmm_logs.manifest import MANIFEST, MANIFEST_SCHEMA, file_sha256
 
 from .engines import run_jobs
 from .hops import MAX_HOP_M, MIN_HOP_M
+from .pybullet_fetch.agent_loop import episode_id
 from .pybullet_fetch.scenes import DEFAULT_VARIETY, Variety, VarietyError
-from .record import EpisodeJob, RecordSpec, plan_jobs, record_job, write_episodic
+from .record import EPISODIC_JSON, EpisodeJob, RecordSpec, plan_jobs, record_job, write_episodic
 
 SPEC_COPY = "spec.json"
 SHARD_PREFIX = "shard-"
@@ -58,6 +64,11 @@ EXPORT_KEYS = {"split": str, "all_steps": bool, "nav_per_phase": int, "depth_tol
 
 class SynthSpecError(OwmmError):
     """A synthesis spec that cannot be run as written (names the file and the key)."""
+
+
+class RunFolderError(OwmmError):
+    """A run folder to redo holds something a synthesis run did not write (named): it is
+    left as it is, and so is the rest of the folder."""
 
 
 @dataclass(frozen=True)
@@ -182,15 +193,62 @@ def shard_name(i: int) -> str:
     return f"{SHARD_PREFIX}{i:05d}"
 
 
+_SHARD = re.compile(re.escape(SHARD_PREFIX) + r"\d{5,}")
+_LOG = r"(?:train|test)-\d{6,}\.mcap"             # an episode log (`episode_id`.mcap)
+_SHARD_FILE = re.compile(rf"{_LOG}|{_LOG}\..+{re.escape(PARTIAL_SUFFIX)}|{re.escape(EPISODIC_JSON)}"
+                         rf"|\.{re.escape(EPISODIC_JSON)}\..+\.tmp")   # and the remains of killed writers
+_TOP_FILE = re.compile(rf"{re.escape(SPEC_COPY)}|{re.escape(MANIFEST)}|{re.escape(LOCK_NAME)}"
+                       rf"|\.(?:{re.escape(SPEC_COPY)}|{re.escape(MANIFEST)})\..+\.tmp")
+
+
+def _plain(path: Path, pattern: re.Pattern[str], is_dir: bool) -> bool:
+    """Whether `path` is one of ours: named so, and a plain file or folder (not a link)."""
+    return (pattern.fullmatch(path.name) is not None and not path.is_symlink()
+            and (path.is_dir() if is_dir else path.is_file()))
+
+
+def leftovers(out_dir: Path, shards: list[RecordSpec]) -> tuple[list[Path], list[Path]]:
+    """The files and then the shard folders of an earlier run in `out_dir` that a run of
+    `shards` does not make (shard folders past its last, logs of seeds its shards do not
+    hold, .partial and temporary files), sorted. Nothing but what a run writes may be
+    there: anything else is a `RunFolderError` naming it (and nothing is removed)."""
+    want = {shard_name(i): {f"{episode_id(rs.split, seed)}.mcap" for seed in rs.seeds} | {EPISODIC_JSON}
+            for i, rs in enumerate(shards)}
+    files: list[Path] = []
+    folders: list[Path] = []
+    for entry in sorted(out_dir.iterdir()):
+        if _plain(entry, _TOP_FILE, is_dir=False):
+            if entry.name.endswith(".tmp"):
+                files.append(entry)
+            continue
+        if not _plain(entry, _SHARD, is_dir=True):
+            raise RunFolderError(f"{entry}: not written by `owmm synth`; --overwrite removes only what a run "
+                                 "wrote: move it out or choose a new folder")
+        keep = want.get(entry.name, set())
+        for f in sorted(entry.iterdir()):
+            if not _plain(f, _SHARD_FILE, is_dir=False):
+                raise RunFolderError(f"{f}: not written by `owmm synth`; --overwrite removes only what a run "
+                                     "wrote: move it out or choose a new folder")
+            if f.name not in keep:
+                files.append(f)
+        if entry.name not in want:
+            folders.append(entry)
+    return files, folders
+
 
 def synthesize(spec: SynthSpec, out_dir: Path, *, workers: int = 1, ray: str | None = None,
                overwrite: bool = False, tick: Callable[[int, int], Callable[[dict[str, Any]], None]] | None = None
                ) -> dict[str, Any]:
     """Run `spec` into `out_dir` (resuming what an earlier run of the same spec left) and
-    write the manifest. `tick(total, done)` is called once and returns the per-episode tick."""
+    write the manifest. `overwrite` redoes every episode and first removes the `leftovers`
+    of an earlier run (a `RunFolderError`, before anything changes, when the folder holds
+    what a run does not write). `tick(total, done)` is called once and returns the
+    per-episode tick."""
     with folder_lock(out_dir):
         copy = out_dir / SPEC_COPY
         want = spec.to_json()
+        shards = spec.shards()
+        stale: tuple[list[Path], list[Path]] = leftovers(out_dir, shards) if overwrite else ([], [])
         if copy.is_file() and not overwrite:
             try:
                 have = json.loads(copy.read_text(encoding="utf-8"))
@@ -200,9 +258,12 @@ def synthesize(spec: SynthSpec, out_dir: Path, *, workers: int = 1, ray: str | N
                 # (new export rules alone leave the logs as they are)
                 raise SynthSpecError(f"{out_dir}: holds a run of another spec ({copy}); choose a new folder or "
                                      "pass --overwrite to redo it with this one")
-        write_atomic(copy, (json.dumps(want, indent=2, sort_keys=True) + "\n").encode())
         (out_dir / MANIFEST).unlink(missing_ok=True)          # complete again only when this run is
-        shards = spec.shards()
+        for f in stale[0]:
+            f.unlink()
+        for d in stale[1]:
+            d.rmdir()
+        write_atomic(copy, (json.dumps(want, indent=2, sort_keys=True) + "\n").encode())
         todo: list[EpisodeJob] = []
         rows: dict[int, list[dict[str, Any]]] = {}
         policies: list[str] = []
@@ -244,4 +305,4 @@ def synthesize(spec: SynthSpec, out_dir: Path, *, workers: int = 1, ray: str | N
         return manifest
 
 
-__all__ = ["SynthSpec", "SynthSpecError", "load_spec", "parse_spec", "synthesize"]
+__all__ = ["RunFolderError", "SynthSpec", "SynthSpecError", "leftovers", "load_spec", "parse_spec", "synthesize"]

@@ -102,6 +102,35 @@ def test_resume_keeps_a_log_that_a_new_step_limit_leaves_the_same(tmp_path: Path
     assert [(e["outcome"], e["steps"]) for e in table["episodes"]] == [("step_limit", ep["steps"] - 1)]
 
 
+def test_resume_redoes_a_log_of_other_model_options(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The backend options are the log's (sorted, typed, never the key's variable) and a
+    resumed run keeps a log only when they are its own."""
+    from tests.chat_server import ChatServer
+    monkeypatch.setenv("OWMM_TEST_KEY", "sk-test-not-for-logs")
+    with ChatServer(expect_key="sk-test-not-for-logs") as srv:
+        def run(resume: bool = True, **options: object) -> Path:
+            spec = RecordSpec(f"openai:{srv.url}#owmm-vlm", "test", 5, 1, max_steps=2, width=64, height=64,
+                              model_options={"api_key_env": "OWMM_TEST_KEY", "retries": 0, **options})
+            record_episodes(spec, tmp_path, progress=False, resume=resume)
+            return tmp_path / "test-000005.mcap"
+
+        def recorded(log: Path) -> object:
+            with EpisodeReader(log) as r:
+                return r.episode.extra.get("model_options")
+
+        log = run(False, max_tokens=256)
+        assert recorded(log) == {"max_tokens": 256, "retries": 0}
+        assert b"OWMM_TEST_KEY" not in log.read_bytes() and b"sk-test" not in log.read_bytes()
+        before, asked = log.stat(), srv.chat_count
+        run(max_tokens=256.0)                                  # the same options, as Python gives them: kept
+        after = log.stat()
+        assert (after.st_ino, after.st_mtime_ns) == (before.st_ino, before.st_mtime_ns) and srv.chat_count == asked
+        run(max_tokens=512)                                    # other options: redone with them
+        assert recorded(log) == {"max_tokens": 512, "retries": 0}
+        assert srv.chat_count > asked and srv.requests[-1].body["max_tokens"] == 512
+        assert srv.errors == []
+
+
 def test_ray_local_writes_the_same_bytes(serial: Path, tmp_path: Path) -> None:
     pytest.importorskip("ray", reason="ray is an optional extra (pip install 'owmm-logs[ray]')")
     p = run_owmm("record", "--split", "test", "--scene-seed", "5", "--episodes", "3", "--width", "96",
@@ -177,6 +206,56 @@ def test_synth_killed_at_random_points_resumes_to_the_same_manifest(tmp_path: Pa
     stats = json.loads(p.stdout)
     assert stats["episodes"]["read"] == 4
     assert stats["steps"] == manifest["steps"] == stats["samples"] + sum(stats["dropped"].values())
+
+
+def test_synth_overwrite_leaves_exactly_the_new_manifests_shards(tmp_path: Path, serial: Path) -> None:
+    """A run of a spec with fewer shards over a folder of one with more, under --overwrite,
+    leaves what its manifest lists (the same manifest and files as a run into a new
+    folder); what a run does not write stops it, and nothing is removed."""
+    big, small = tmp_path / "big.toml", tmp_path / "small.toml"
+    big.write_text(SPEC.split("[[splits]]")[0] + '[[splits]]\nname = "test"\nseeds = [5, 7]\n')
+    small.write_text(big.read_text().replace("seeds = [5, 7]", "seeds = [5, 5]"))
+    run = tmp_path / "run"
+    for shard, names in (("shard-00000", ["test-000005.mcap", "test-000006.mcap"]),
+                         ("shard-00001", ["test-000007.mcap"])):
+        (run / shard).mkdir(parents=True)
+        for name in names:                       # the logs a run of `big` records (same bytes): resumed
+            (run / shard / name).write_bytes((serial / name).read_bytes())
+    p = run_owmm("synth", str(big), "-o", str(run), "--no-progress")
+    assert p.returncode in (0, 1), p.stderr
+    assert [s["name"] for s in json.loads((run / "manifest.json").read_text())["shards"]] == ["shard-00000",
+                                                                                             "shard-00001"]
+    (run / "shard-00001" / "test-000007.mcap.k1ll.partial").write_bytes(b"\x89MCAP0\r\n")   # a killed writer's
+
+    def tree(folder: Path) -> dict[str, bytes]:
+        return {str(f.relative_to(folder)): f.read_bytes() for f in sorted(folder.rglob("*"))
+                if f.is_file() and f.name != ".owmm.lock"}
+    before = tree(run)
+    p = run_owmm("synth", str(small), "-o", str(run), "--no-progress")            # no --overwrite: refused
+    assert p.returncode == 2 and "another spec" in p.stderr and tree(run) == before
+    for foreign, named in (("shard-00001/notes.txt", "shard-00001/notes.txt"), ("notes.txt", "notes.txt"),
+                           ("shard-00000/sub/x.mcap", "shard-00000/sub"), ("shard-9/a.mcap", "shard-9")):
+        (run / foreign).parent.mkdir(parents=True, exist_ok=True)
+        (run / foreign).write_text("mine")
+        p = run_owmm("synth", str(small), "-o", str(run), "--overwrite", "--no-progress")
+        assert p.returncode == 2 and "Traceback" not in p.stderr and len(p.stderr.strip().splitlines()) == 1
+        assert f"{run / named}: not written by `owmm synth`" in p.stderr
+        assert tree(run) == {**before, foreign: b"mine"}                           # nothing removed
+        (run / foreign).unlink()
+        if named != foreign:
+            (run / named).rmdir()
+
+    p = run_owmm("synth", str(small), "-o", str(run), "--overwrite", "--no-progress")
+    assert p.returncode in (0, 1), p.stderr
+    fresh = tmp_path / "fresh"
+    p = run_owmm("synth", str(small), "-o", str(fresh), "--no-progress")
+    assert p.returncode in (0, 1), p.stderr
+    manifest = json.loads((run / "manifest.json").read_text())
+    assert [s["name"] for s in manifest["shards"]] == ["shard-00000"]
+    assert manifest == json.loads((fresh / "manifest.json").read_text())
+    assert sorted(tree(run)) == ["manifest.json", "shard-00000/episodic.json", "shard-00000/test-000005.mcap",
+                                 "spec.json"]
+    assert tree(run) == tree(fresh)
 
 
 def test_synth_spec_mistakes_are_one_line_and_exit_2(tmp_path: Path) -> None:

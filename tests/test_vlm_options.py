@@ -57,6 +57,20 @@ def test_python_values_are_checked_too() -> None:
         load_model("openai:http://127.0.0.1:9/v1#m", max_tokens=1.5)
 
 
+def test_recorded_options_are_canonical_and_never_the_key() -> None:
+    from owmm_logs.vlm import recorded_model_options
+    got = recorded_model_options("openai:http://h:1/v1#m", {"retries": 1.0, "api_key_env": "sk-pasted-key",
+                                                           "layout": "interleaved", "read_timeout_s": 30})
+    assert got == {"layout": "interleaved", "read_timeout_s": 30.0, "retries": 1}
+    assert list(got) == sorted(got) and isinstance(got["retries"], int) and isinstance(got["read_timeout_s"], float)
+    assert recorded_model_options("hf:ckpt", {"device": None, "max_new_tokens": 8}) == {"max_new_tokens": 8}
+    assert recorded_model_options("cassette:c?mode=record-new&model=openai:http://h:1/v1#m",
+                                  {"api_key_env": "K", "seed": 3}) == {"seed": 3}
+    assert recorded_model_options("oracle", {}) == {}
+    with pytest.raises(ModelSpecError, match="max_tokens must be an integer"):
+        recorded_model_options("openai:http://h:1/v1#m", {"max_tokens": 1.5})
+
+
 @pytest.fixture(scope="module")
 def log(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return make_logs(tmp_path_factory.mktemp("opt_logs"), n=1, steps=2)[0]

@@ -36,11 +36,11 @@ from typing import Any
 
 from owmm_logs.errors import ModelSpecError
 from owmm_logs.vlm.base import Model, ModelAnswer, ModelRequest
-from owmm_logs.vlm.options import check_options, parse_option_items
+from owmm_logs.vlm.options import check_options, parse_option_items, recorded_options
 from owmm_logs.vlm.spec import CASSETTE_MODES, ModelSpec, parse_spec
 
 __all__ = ["Model", "ModelAnswer", "ModelRequest", "ModelSpec", "load_model", "options_kind",
-           "parse_model_options", "parse_spec"]
+           "parse_model_options", "parse_spec", "recorded_model_options"]
 
 def options_kind(spec: str) -> str:
     """The backend kind whose options a spec takes: a recording cassette's inner model's."""
@@ -59,6 +59,12 @@ def parse_model_options(spec: str, items: list[str]) -> dict[str, Any]:
         raise ModelSpecError("a replay-only cassette takes no --model-option "
                              "(options go to the inner model of mode=record-new or record-all)")
     return parse_option_items(kind, items)
+
+
+def recorded_model_options(spec: str, options: dict[str, Any]) -> dict[str, Any]:
+    """The backend options of the model `spec` names, as an episode log records them
+    (canonical, no secrets: see `options.recorded_options`)."""
+    return recorded_options(options_kind(spec), options)
 
 
 def load_model(spec: str, **options: Any) -> Model:

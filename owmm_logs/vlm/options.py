@@ -27,6 +27,7 @@ class Option:
     positive: bool = False          # strictly > 0
     choices: tuple[str, ...] = ()
     nullable: bool = False          # may be given as null / None (meaning: the default)
+    secret: bool = False            # may hold a credential (or a key pasted in place of a name): never recorded
 
     def describe(self) -> str:
         if self.choices:
@@ -110,7 +111,7 @@ def _show(value: Any) -> str:
 
 OPENAI_OPTIONS: tuple[Option, ...] = (
     Option("model", str, "the served model name (overrides #MODEL)"),
-    Option("api_key_env", str, "the environment variable that holds the API key"),
+    Option("api_key_env", str, "the environment variable that holds the API key", secret=True),
     Option("seed", int, "the sampling seed sent with every request", minimum=0),
     Option("max_tokens", int, "most tokens in an answer", minimum=1),
     Option("layout", str, "how the prompt's text and images are laid out",
@@ -172,4 +173,29 @@ def parse_option_items(kind: str, items: Iterable[str]) -> dict[str, Any]:
         if key in out:
             raise ModelSpecError(f"--model-option {key} given twice")
         out[key] = table[key].parse(value, "--model-option")
+    return out
+
+
+def recorded_options(kind: str, options: Mapping[str, Any]) -> dict[str, Any]:
+    """The options of a `kind` backend as an episode log records them: sorted by name,
+    typed as `check_options` makes them (``max_tokens=512.0`` is 512), without those given
+    as None (the default) and without secret ones. Two runs whose recorded options are
+    equal asked their model the same way. An option other than the kind's own (what a
+    cassette passes on from Python) is kept as it is when JSON holds it, as its model id
+    when it is a model object."""
+    table = _table(kind)
+    out: dict[str, Any] = {}
+    for name in sorted(options):
+        opt = table.get(name)
+        if opt is not None and opt.secret:
+            continue
+        value = opt.check(options[name], f"{kind} model") if opt is not None else options[name]
+        if value is None:
+            continue
+        if not isinstance(value, (str, int, float, bool)):
+            model_id = getattr(value, "model_id", None)
+            if not isinstance(model_id, str):
+                raise ModelSpecError(f"{kind} model: option {name} cannot be recorded ({type(value).__name__})")
+            value = model_id
+        out[name] = value
     return out

@@ -13,6 +13,7 @@ logged as invalid and the episode goes on, or ends with a stated reason.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -302,7 +303,8 @@ def _pose(p: Any) -> np.ndarray:
     return planar_pose(x, y, yaw)
 
 
-def episode_info(sim: Sim, eid: str, model_id: str, grasp_radius: float, max_hop_m: float = MAX_HOP_M) -> EpisodeInfo:
+def episode_info(sim: Sim, eid: str, model_id: str, grasp_radius: float, max_hop_m: float = MAX_HOP_M,
+                 model_options: Mapping[str, Any] | None = None) -> EpisodeInfo:
     ep = sim.scene.episode
     pm = sim.premap()
     k = sim.intrinsics
@@ -318,20 +320,25 @@ def episode_info(sim: Sim, eid: str, model_id: str, grasp_radius: float, max_hop
                "camera": {"width": k.width, "height": k.height, "hfov_deg": round(k.hfov_deg, 6)},
                "policy": model_id, "grasp_radius_m": grasp_radius, "renderer": sim.renderer,
                "head_tilt_rad": sim.head_tilt, "max_hop_m": max_hop_m,
-               # provenance of a non-default scene variety (default logs stay as they were)
-               **({} if sim.variety.is_default else {"variety": sim.variety.to_json()})})
+               # provenance of a non-default scene variety and of backend options the model
+               # was loaded with (default logs stay as they were)
+               **({} if sim.variety.is_default else {"variety": sim.variety.to_json()}),
+               **({"model_options": dict(model_options)} if model_options else {})})
 
 
 def record_episode(split: str, seed: int, model: Model, output: str | Path | None, *,
                    max_steps: int = 30, width: int = 512, height: int = 512, hfov: float = 90.0,
                    grasp_radius: float = STRICT_GRASP_RADIUS, renderer: str = "auto",
-                   max_hop_m: float = MAX_HOP_M, variety: Variety = DEFAULT_VARIETY) -> EpisodeResult:
+                   max_hop_m: float = MAX_HOP_M, variety: Variety = DEFAULT_VARIETY,
+                   model_options: Mapping[str, Any] | None = None) -> EpisodeResult:
     """Run one episode of scene `seed` of `split` with `model` and log it to `output`
     (None: run with a null sink, nothing written). The renderer that drew its frames is in
-    the episode record (`renderer`): the pixels depend on it."""
+    the episode record (`renderer`): the pixels depend on it. `model_options`, the backend
+    options `model` was loaded with in their recorded form (`recorded_model_options`), go
+    into the record as `model_options` when there are any."""
     eid = episode_id(split, seed)
     with Sim(split, seed, width, height, hfov, renderer=renderer, variety=variety) as sim:
-        info = episode_info(sim, eid, model.model_id, grasp_radius, max_hop_m)
+        info = episode_info(sim, eid, model.model_id, grasp_radius, max_hop_m, model_options)
         writer: EpisodeWriter | NullEpisodeWriter = (EpisodeWriter(output, info) if output is not None
                                                      else NullEpisodeWriter())
         with writer as w:
