@@ -129,36 +129,41 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     ok = True
     res: dict[str, object] = {"bench": "synth record", "episodes": a.episodes, "size": a.size}
     try:
-        best = {1: (float("inf"), 0.0), 2: (float("inf"), 0.0)}     # workers → (wall, others busy)
-        files: dict[int, dict[str, bytes]] = {}
+        engines: dict[str, dict[str, object]] = {"1 worker": {"workers": 1}, "2 workers": {"workers": 2}}
+        if not a.no_ray:
+            start = _start_ray()
+            engines["ray"] = {"ray": "local", "workers": 2}
+        best = {k: (float("inf"), 0.0) for k in engines}      # engine → (wall, others busy)
+        files: dict[str, dict[str, bytes]] = {}
         same = True
+        names = list(engines)
         for r in range(max(1, a.rounds)):
-            for n in ((1, 2) if r % 2 == 0 else (2, 1)):
-                shutil.rmtree(root / f"w{n}", ignore_errors=True)
-                wall, others, files[n], table = run(spec, root / f"w{n}", workers=n)
-                best[n] = min(best[n], (wall, others))
-            same &= files[1] == files[2]
-        (w1, o1), (w2, o2) = best[1], best[2]
-        f1 = files[1]
+            for k in names[r % len(names):] + names[:r % len(names)]:     # each round in another order
+                out = root / k.replace(" ", "_")
+                shutil.rmtree(out, ignore_errors=True)
+                wall, others, files[k], got = run(spec, out, **engines[k])
+                table = got           # the same table from every engine (the logs are)
+                best[k] = min(best[k], (wall, others))
+            same &= all(files[k] == files["1 worker"] for k in names)
+        (w1, o1), (w2, o2) = best["1 worker"], best["2 workers"]
         ceiling_wall = side_by_side(spec, root / "ceiling")
         ceiling = 2 * w1 / ceiling_wall
         print(f"record {a.episodes} episodes {a.size}²: 1 worker {w1:.1f} s · 2 workers {w2:.1f} s (best of "
-              f"{max(1, a.rounds)} alternating rounds) · speed-up {w1 / w2:.2f}× (bar ≥ 1.8×; {_cores()} cores; other "
-              f"processes kept {o1:.2f} / {o2:.2f} cores busy just before) · logs identical: {same}")
+              f"{max(1, a.rounds)} rounds, the engines in turn) · speed-up {w1 / w2:.2f}× (bar ≥ 1.8×; {_cores()} cores;"
+              f" other processes kept {o1:.2f} / {o2:.2f} cores busy just before) · logs identical across "
+              f"{', '.join(names)}: {same}")
         print(f"this machine's ceiling: two copies of the serial run side by side took {ceiling_wall:.1f} s each, "
               f"{ceiling_wall / w1:.2f}× the run alone: at most {ceiling:.2f}× for any 2 processes; the pool "
               f"reached {w1 / w2 / ceiling:.0%} of it")
         ok &= same and w1 / w2 >= 1.8
         res.update(w1_s=w1, w2_s=w2, speedup=w1 / w2, identical=same, ceiling=ceiling,
                    target="≥ 1.8×; ray within 10 %")
-        if not a.no_ray:
-            start = _start_ray()
-            wr, orr, fr, _ = run(spec, root / "ray", ray="local", workers=2)
-            same_r = fr == f1
+        if "ray" in best:
+            wr, orr = best["ray"]
             print(f"record --ray local (2 in flight, on a started cluster; starting it took {start:.1f} s): {wr:.1f} s"
-                  f" · pool/ray {w2 / wr:.2f} (bar ≥ 0.90; others kept {orr:.2f} cores busy just before) · logs identical: {same_r}")
-            ok &= same_r and w2 / wr >= 0.9
-            res.update(ray_s=wr, pool_over_ray=w2 / wr, ray_identical=same_r)
+                  f" · pool/ray {w2 / wr:.2f} (bar ≥ 0.90; others kept {orr:.2f} cores busy just before)")
+            ok &= w2 / wr >= 0.9
+            res.update(ray_s=wr, pool_over_ray=w2 / wr)
         steps = sum(e["steps"] for e in table["episodes"])
         per_ep = w1 / a.episodes
         print(f"measured: {per_ep:.2f} s per episode on one core ({steps / a.episodes:.1f} steps/episode, "

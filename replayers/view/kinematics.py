@@ -105,8 +105,20 @@ def matrices(t: np.ndarray, q: np.ndarray) -> np.ndarray:
     return m
 
 
+def _skew(a: np.ndarray) -> np.ndarray:
+    x, y, z = a
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
 class Chain:
-    """The serial chain from the URDF's root link to an end-effector link."""
+    """The serial chain from the URDF's root link to an end-effector link.
+
+    Posing it is a product of 4×4 matrices, one per joint, vectorised over the value sets:
+    a joint's transform is its origin times its motion, and a rotation about a unit axis is
+    I + sin(v)·K + (1 − cos(v))·K² (K the axis' cross-product matrix, Rodrigues) — a few
+    array operations per joint, whatever the number of values. Fixed joints are folded
+    into the origin of the next moving one beforehand.
+    """
 
     def __init__(self, joints: Sequence[JointModel], tip: str) -> None:
         by_child = {j.child: j for j in joints}
@@ -117,6 +129,24 @@ class Chain:
             link = by_child[link].parent
         self.tip = tip
         self.joints = chain[::-1]
+        # (name, origin 4×4 before the joint's motion, K, K² or the slide, kind) per moving
+        # joint, and the fixed transform after the last one.
+        self._moving: list[tuple[str, np.ndarray, np.ndarray, np.ndarray, bool]] = []
+        fixed = np.eye(4)
+        for j in self.joints:
+            origin = fixed @ matrices(j.origin_t[None, :], j.origin_q[None, :])[0]
+            if j.kind in ROTATING or j.kind in SLIDING:
+                k = np.zeros((4, 4))
+                if j.kind in ROTATING:
+                    k[:3, :3] = _skew(j.axis)
+                    self._moving.append((j.name, origin, k, k @ k, True))
+                else:
+                    k[:3, 3] = j.axis
+                    self._moving.append((j.name, origin, k, k, False))
+                fixed = np.eye(4)
+            else:
+                fixed = origin
+        self._tail = fixed
 
     @classmethod
     def to_end_effector(cls, joints: Sequence[JointModel], moving: Sequence[str]) -> Chain | None:
@@ -130,8 +160,14 @@ class Chain:
 
     def poses(self, values: Sequence[Mapping[str, float]]) -> np.ndarray:
         """T_root_tip (N×4×4) for N sets of joint values by name (missing joints at 0)."""
-        acc = np.repeat(np.eye(4)[None], len(values), axis=0)
-        for j in self.joints:
-            t, q = joint_transforms(j, [float(v.get(j.name, 0.0)) for v in values])
-            acc = acc @ matrices(t, q)
-        return acc
+        n = len(values)
+        acc = np.repeat(np.eye(4)[None], n, axis=0)
+        eye = np.eye(4)
+        for name, origin, k, k2, rotating in self._moving:
+            v = np.array([float(x.get(name, 0.0)) for x in values])
+            if rotating:
+                motion = eye + np.sin(v)[:, None, None] * k + (1.0 - np.cos(v))[:, None, None] * k2
+            else:
+                motion = eye + v[:, None, None] * k
+            acc = acc @ (origin @ motion)
+        return acc @ self._tail
