@@ -55,8 +55,11 @@ def synth_cmd(
             bar.update(task, advance=1, success=counts["success"])
         return one
 
-    with bar:
-        manifest = synthesize(spec, output, workers=workers, ray=ray_address, overwrite=overwrite, tick=tick)
+    try:      # the bar's refresh thread starts once the workers are forked
+        manifest = synthesize(spec, output, workers=workers, ray=ray_address, overwrite=overwrite, tick=tick,
+                              on_start=bar.start)
+    finally:
+        bar.stop()
     out = Console(highlight=False, width=None if sys.stdout.isatty() else 120)
     bad = sum(s["check_failures"] for s in manifest["shards"])
     out.print(f"{manifest['episodes']} episodes ({manifest['success']} success, {manifest['steps']} steps) in "

@@ -4,9 +4,9 @@ A job is one episode, keyed by (split, seed); its log depends only on the job an
 options, never on the worker that runs it or on what ran before it there, so every engine
 gives the same bytes. Each worker loads its own model once (from the policy spec) and
 reuses it for its jobs; the parent only collects the rows the jobs return, in completion
-order (the caller sorts them). Pool workers start from a fork server, so a script that
-calls `run_jobs` (or `record_episodes(..., workers=N)`) needs the usual
-``if __name__ == "__main__":`` guard.
+order (the caller sorts them). Pool workers are forks of this process where that is safe,
+else start from a fork server (`pool_context`), so a script that calls `run_jobs` (or
+`record_episodes(..., workers=N)`) needs the usual ``if __name__ == "__main__":`` guard.
 
     for row in run_jobs(jobs, run_one, policy, workers=2):    # or ray="local" / "HOST:PORT"
         ...
@@ -17,6 +17,8 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import signal
+import sys
+import threading
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, wait
 from typing import Any, TypeVar
@@ -41,8 +43,8 @@ _WORKER: dict[str, Any] = {}
 
 def _init_worker(policy: str, options: dict[str, Any]) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)     # Ctrl-C is the parent's to handle
-    # The worker's parent is the fork server, which exits with this run's process: a killed
-    # run leaves no worker writing.
+    # The worker's parent is this run's process, or the fork server, which exits with it: a
+    # killed run leaves no worker writing.
     die_with_parent(os.getppid())
     _WORKER.clear()
     _WORKER["policy"] = policy
@@ -67,15 +69,20 @@ def _ray_task(fn: JobFn, job: Any, policy: str, options: dict[str, Any]) -> Any:
 
 
 def run_jobs(jobs: Sequence[J], fn: JobFn, policy: str, *, workers: int = 1, ray: str | None = None,
-             model: Model | None = None, options: dict[str, Any] | None = None) -> Iterator[R]:
+             model: Model | None = None, options: dict[str, Any] | None = None,
+             on_start: Callable[[], None] | None = None) -> Iterator[R]:
     """Run `fn(job, model)` for every job; yield each result as it completes. `model`
-    (serial only) is used instead of loading `policy` with its backend `options`."""
+    (serial only) is used instead of loading `policy` with its backend `options`.
+    `on_start` is called once the workers exist, before the first result: a caller that
+    starts threads (a live progress bar) starts them there, after the pool has forked."""
     options = dict(options or {})
+    started = on_start if on_start is not None else (lambda: None)
     if ray is not None:
-        yield from _ray(jobs, fn, policy, options, workers, ray)
+        yield from _ray(jobs, fn, policy, options, workers, ray, started)
     elif workers <= 1 or len(jobs) <= 1:
         own = model is None
         m = model if model is not None else load_model(policy, **options)
+        started()
         try:
             for job in jobs:
                 yield fn(job, m)
@@ -83,17 +90,33 @@ def run_jobs(jobs: Sequence[J], fn: JobFn, policy: str, *, workers: int = 1, ray
             if own:
                 m.close()
     else:
-        yield from _pool(jobs, fn, policy, options, workers)
+        yield from _pool(jobs, fn, policy, options, workers, started)
 
 
-def _pool(jobs: Sequence[J], fn: JobFn, policy: str, options: dict[str, Any], workers: int) -> Iterator[R]:
-    # Workers come from a fork server, never from this process: a simulator that ran here
-    # (the EGL renderer and its threads) would leave a forked child holding locks of
-    # threads it does not have, and hang it.
-    ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
+def pool_context() -> Any:
+    """The multiprocessing context of the recording workers: a fork of this process when
+    that is safe — Linux, no Python thread but this one, and the EGL renderer never loaded
+    here — so that the workers start with the simulator and the model code imported
+    (~0.7 s each otherwise, 3 % of an 8-episode run on two cores); else a fork server (or
+    spawn). A thread of ours (a live progress bar: started after the fork, see `run_jobs`)
+    or EGL's would leave a forked child holding locks of threads it does not have, and
+    hang it. (The idle pools numpy, OpenCV and Arrow start at import are fork-aware, as
+    every fork-started pool on Linux relies on.)"""
+    from recorders.pybullet_fetch.sensors import egl_tried
+
+    if sys.platform.startswith("linux") and "fork" in mp.get_all_start_methods() \
+            and threading.active_count() == 1 and not egl_tried():
+        return mp.get_context("fork")
+    return mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
+
+
+def _pool(jobs: Sequence[J], fn: JobFn, policy: str, options: dict[str, Any], workers: int,
+          started: Callable[[], None]) -> Iterator[R]:
+    ctx = pool_context()
     with worker_pool(min(workers, len(jobs)), ctx, _init_worker, (policy, options), EngineError,
                      "finished episodes are kept: rerun with --resume") as pool:
-        pending = {pool.submit(_pool_task, fn, job) for job in jobs}
+        pending = {pool.submit(_pool_task, fn, job) for job in jobs}    # a fork pool forks its workers here
+        started()
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for f in done:
@@ -101,8 +124,9 @@ def _pool(jobs: Sequence[J], fn: JobFn, policy: str, options: dict[str, Any], wo
 
 
 def _ray(jobs: Sequence[J], fn: JobFn, policy: str, options: dict[str, Any], workers: int,
-         address: str) -> Iterator[R]:
+         address: str, started: Callable[[], None]) -> Iterator[R]:
     with ray_session(address, EngineError) as ray:
+        started()
         task = ray.remote(_ray_task)
         # At most `workers` in flight (default: the cluster's CPUs), so progress is live
         # and a cancelled run leaves few episodes half done.

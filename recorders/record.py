@@ -202,16 +202,19 @@ def _record_locked(spec: RecordSpec, out_dir: Path, model: Model | None, progres
     rows = [r for r, _ in kept]
     policies = [p for _, p in kept]
     successes = sum(r["outcome"] == "success" for r in rows)
-    with Progress(TextColumn("[bold]record[/bold] {task.description}"), BarColumn(), MofNCompleteColumn(),
-                  TextColumn("episodes · {task.fields[success]} success"), TimeElapsedColumn(),
-                  TextColumn("ETA"), TimeRemainingColumn(), disable=not progress, transient=True) as bar:
-        task = bar.add_task(spec.split, total=spec.episodes, completed=len(rows), success=successes)
+    bar = Progress(TextColumn("[bold]record[/bold] {task.description}"), BarColumn(), MofNCompleteColumn(),
+                   TextColumn("episodes · {task.fields[success]} success"), TimeElapsedColumn(),
+                   TextColumn("ETA"), TimeRemainingColumn(), disable=not progress, transient=True)
+    task = bar.add_task(spec.split, total=spec.episodes, completed=len(rows), success=successes)
+    try:      # the bar's refresh thread starts once the workers are forked (see run_jobs)
         for row, model_id in run_jobs(todo, record_job, spec.policy, workers=workers, ray=ray, model=model,
-                                        options=spec.model_options):
+                                      options=spec.model_options, on_start=bar.start):
             rows.append(row)
             policies.append(model_id)
             successes += row["outcome"] == "success"
             bar.update(task, advance=1, success=successes)
+    finally:
+        bar.stop()
     policy = model.model_id if model is not None else (policies[0] if policies else spec.policy)
     return write_episodic(out_dir, spec, rows, policy)
 

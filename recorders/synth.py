@@ -237,13 +237,14 @@ def leftovers(out_dir: Path, shards: list[RecordSpec]) -> tuple[list[Path], list
 
 
 def synthesize(spec: SynthSpec, out_dir: Path, *, workers: int = 1, ray: str | None = None,
-               overwrite: bool = False, tick: Callable[[int, int], Callable[[dict[str, Any]], None]] | None = None
-               ) -> dict[str, Any]:
+               overwrite: bool = False, tick: Callable[[int, int], Callable[[dict[str, Any]], None]] | None = None,
+               on_start: Callable[[], None] | None = None) -> dict[str, Any]:
     """Run `spec` into `out_dir` (resuming what an earlier run of the same spec left) and
     write the manifest. `overwrite` redoes every episode and first removes the `leftovers`
     of an earlier run (a `RunFolderError`, before anything changes, when the folder holds
     what a run does not write). `tick(total, done)` is called once and returns the
-    per-episode tick."""
+    per-episode tick; `on_start` once the workers exist (`run_jobs`: where a live progress
+    bar starts its thread)."""
     with folder_lock(out_dir):
         copy = out_dir / SPEC_COPY
         want = spec.to_json()
@@ -278,7 +279,7 @@ def synthesize(spec: SynthSpec, out_dir: Path, *, workers: int = 1, ray: str | N
                 shard_of[(j.split, j.seed)] = i
             todo += jobs
         step = tick(sum(rs.episodes for rs in shards), sum(len(r) for r in rows.values())) if tick else None
-        for row, model_id in run_jobs(todo, record_job, spec.policy, workers=workers, ray=ray):
+        for row, model_id in run_jobs(todo, record_job, spec.policy, workers=workers, ray=ray, on_start=on_start):
             split, seed = row["episode_id"].rsplit("-", 1)
             rows[shard_of[(split, int(seed))]].append(row)
             policies.append(model_id)

@@ -87,10 +87,21 @@ def _gpu_render_device() -> bool:
 
 
 
+_egl_tried = False
+
+
+def egl_tried() -> bool:
+    """Whether this process has tried to load the EGL renderer (its library, its threads
+    and its GL state may then live here: a forked child must not inherit them)."""
+    return _egl_tried
+
+
 def _try_load_egl(client: int) -> bool:
+    global _egl_tried
     spec = importlib.util.find_spec("eglRenderer")
     if spec is None or not spec.origin:
         return False
+    _egl_tried = True
     try:
         with quiet_fds():
             pid = p.loadPlugin(spec.origin, "_eglRendererPlugin", physicsClientId=client)
