@@ -22,6 +22,7 @@ say little about the ratios: the run prints the cores other processes kept busy.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import resource
 import shutil
@@ -32,7 +33,10 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from recorders.engines import pool_context  # noqa: E402
 from recorders.record import RecordSpec, record_episodes  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
 
 PAPER_EPISODES = 21_046
 
@@ -55,15 +59,39 @@ def _busy_cores(seconds: float = 2.0) -> float:
     return max(0.0, (_cpu_busy_s() - busy0) - (_own_cpu_s() - own0)) / seconds
 
 
-def run(spec: RecordSpec, out: Path, **engine: object) -> tuple[float, float, dict[str, bytes], dict]:
-    """(wall s, cores busy elsewhere just before, the files, the episodic table) of one run."""
+def run(spec: RecordSpec, out: Path, ray: str | None = None, **engine: object
+        ) -> tuple[float, float, dict[str, bytes], dict]:
+    """(wall s, cores busy elsewhere just before, the files, the episodic table) of one run:
+    in this process, or (`ray`: a cluster address) in a child connected to that cluster —
+    a Ray driver keeps threads, and this process must stay one a pool may fork from."""
     others = _busy_cores()
-    t = time.perf_counter()
-    table = record_episodes(spec, out, progress=False, **engine)   # type: ignore[arg-type]
-    wall = time.perf_counter() - t
+    if ray is None:
+        t = time.perf_counter()
+        record_episodes(spec, out, progress=False, **engine)   # type: ignore[arg-type]
+        wall = time.perf_counter() - t
+    else:
+        p = subprocess.run([sys.executable, "-c", RAY_CHILD, ray, str(spec.episodes), str(spec.max_steps),
+                            str(spec.width), str(out)], capture_output=True, text=True, cwd=ROOT)
+        if p.returncode != 0:
+            raise RuntimeError(f"the Ray run failed: {p.stderr.strip()[-300:]}")
+        wall = float(p.stdout.strip().splitlines()[-1])
     files = {p.name: p.read_bytes() for p in sorted(out.glob("*.mcap"))}
     files["episodic.json"] = (out / "episodic.json").read_bytes()
-    return wall, others, files, table
+    return wall, others, files, json.loads(files["episodic.json"])
+
+
+RAY_CHILD = r"""
+import logging, sys, time
+from pathlib import Path
+import ray
+from recorders.record import RecordSpec, record_episodes
+address, episodes, steps, size, out = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), Path(sys.argv[5])
+ray.init(address=address, log_to_driver=False, logging_level=logging.ERROR)
+t = time.perf_counter()
+record_episodes(RecordSpec("oracle", "train", 0, episodes, steps, size, size), out, progress=False, ray=address,
+                workers=2)
+print(time.perf_counter() - t)
+"""
 
 
 SERIAL_CHILD = r"""
@@ -82,7 +110,7 @@ def side_by_side(spec: RecordSpec, root: Path) -> float:
     independent process recording every episode (imports done before its clock starts)."""
     procs = [subprocess.Popen([sys.executable, "-c", SERIAL_CHILD, str(spec.episodes), str(spec.max_steps),
                                str(spec.width), str(root / f"copy{i}")], stdout=subprocess.PIPE, text=True,
-                              cwd=Path(__file__).resolve().parent.parent) for i in range(2)]
+                              cwd=ROOT) for i in range(2)]
     walls = []
     for p in procs:
         out, _ = p.communicate()
@@ -92,22 +120,37 @@ def side_by_side(spec: RecordSpec, root: Path) -> float:
     return sum(walls) / len(walls)
 
 
-def _start_ray() -> float:
-    """Start the local cluster and its two workers before the timed run, as a long
-    synthesis on a running cluster (`--ray HOST:PORT`) finds them: start-up is paid once
-    per cluster, not per run (the time is printed)."""
-    import logging
-
-    import ray
+def _start_ray() -> tuple[subprocess.Popen[bytes], str, float]:
+    """Start a local cluster (`ray start --head --block`, its own processes, stopped with
+    it) and warm its two workers before the timed runs, as a long synthesis on a running
+    cluster (`--ray HOST:PORT`) finds them: start-up is paid once per cluster, not per run.
+    Returns the head process, the address and the time it took (printed)."""
+    import socket
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
     t = time.perf_counter()
-    ray.init(include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR)
+    head = subprocess.Popen([str(Path(sys.executable).parent / "ray"), "start", "--head", "--block",
+                             "--node-ip-address", "127.0.0.1", "--port", str(port), "--num-cpus", str(_cores()),
+                             "--include-dashboard", "false", "--disable-usage-stats"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    address = f"127.0.0.1:{port}"
+    warm = r"""
+import logging, sys, time, ray
+ray.init(address=sys.argv[1], log_to_driver=False, logging_level=logging.ERROR)
+ray.get([ray.remote(lambda i: time.sleep(0.5) or i).remote(i) for i in range(2)])
+"""
+    subprocess.run([sys.executable, "-c", warm, address], check=True, capture_output=True, cwd=ROOT, timeout=120)
+    return head, address, time.perf_counter() - t
 
-    @ray.remote
-    def warm(i: int) -> int:
-        time.sleep(0.5)
-        return i
-    ray.get([warm.remote(i) for i in range(2)])
-    return time.perf_counter() - t
+
+def _stop_ray(head: subprocess.Popen[bytes]) -> None:
+    head.terminate()          # `--block`: the head stops the cluster's processes with it
+    try:
+        head.wait(timeout=60)
+    except subprocess.TimeoutExpired:
+        head.kill()
+        head.wait()
 
 
 def _cores() -> int:
@@ -128,11 +171,12 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     root = Path(tempfile.mkdtemp(prefix="bench_synth_"))
     ok = True
     res: dict[str, object] = {"bench": "synth record", "episodes": a.episodes, "size": a.size}
+    head = None
     try:
         engines: dict[str, dict[str, object]] = {"1 worker": {"workers": 1}, "2 workers": {"workers": 2}}
         if not a.no_ray:
-            start = _start_ray()
-            engines["ray"] = {"ray": "local", "workers": 2}
+            head, address, start = _start_ray()
+            engines["ray"] = {"ray": address}
         best = {k: (float("inf"), 0.0) for k in engines}      # engine → (wall, others busy)
         files: dict[str, dict[str, bytes]] = {}
         same = True
@@ -150,7 +194,8 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         ceiling = 2 * w1 / ceiling_wall
         print(f"record {a.episodes} episodes {a.size}²: 1 worker {w1:.1f} s · 2 workers {w2:.1f} s (best of "
               f"{max(1, a.rounds)} rounds, the engines in turn) · speed-up {w1 / w2:.2f}× (bar ≥ 1.8×; {_cores()} cores;"
-              f" other processes kept {o1:.2f} / {o2:.2f} cores busy just before) · logs identical across "
+              f" workers started by {pool_context().get_start_method()}; other processes kept {o1:.2f} / {o2:.2f} cores busy"
+              f" just before) · logs identical across "
               f"{', '.join(names)}: {same}")
         print(f"this machine's ceiling: two copies of the serial run side by side took {ceiling_wall:.1f} s each, "
               f"{ceiling_wall / w1:.2f}× the run alone: at most {ceiling:.2f}× for any 2 processes; the pool "
@@ -160,7 +205,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
                    target="≥ 1.8×; ray within 10 %")
         if "ray" in best:
             wr, orr = best["ray"]
-            print(f"record --ray local (2 in flight, on a started cluster; starting it took {start:.1f} s): {wr:.1f} s"
+            print(f"record --ray {address} (2 in flight, on a started local cluster; starting it took {start:.1f} s): {wr:.1f} s"
                   f" · pool/ray {w2 / wr:.2f} (bar ≥ 0.90; others kept {orr:.2f} cores busy just before)")
             ok &= w2 / wr >= 0.9
             res.update(ray_s=wr, pool_over_ray=w2 / wr)
@@ -182,8 +227,8 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         res["episode_s"] = per_ep
     finally:
         shutil.rmtree(root, ignore_errors=True)
-        if "ray" in sys.modules and sys.modules["ray"].is_initialized():
-            sys.modules["ray"].shutdown()
+        if head is not None:
+            _stop_ray(head)
     print("PASS" if ok else "FAIL: a bar is not met (see above)")
     res["pass"] = bool(ok)
     return res

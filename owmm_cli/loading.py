@@ -23,6 +23,7 @@ def libraries() -> Iterator[None]:
     try:
         yield
     finally:
+        gc.collect(0)     # the few cycles the imports left: freed now, not frozen for good
         gc.freeze()
         if enabled:
             gc.enable()

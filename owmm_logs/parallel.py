@@ -1,5 +1,6 @@
 """What the worker pools and Ray runs of `owmm record` and `owmm replay` share.
 
+* `fork_is_safe`: whether workers may be forks of this process (else a fork server).
 * `worker_pool`: a process pool whose workers report their ids as they start (`WorkerPids`),
   so an interrupted run stops them at once (``ProcessPoolExecutor`` offers no public way
   to stop busy workers before Python 3.14; `shutdown` waits for their tasks), and whose
@@ -13,6 +14,8 @@ from __future__ import annotations
 import logging
 import os
 import signal
+import sys
+import threading
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -20,6 +23,21 @@ from contextlib import contextmanager
 from typing import Any
 
 from owmm_logs.errors import OwmmError
+
+
+FORK_UNSAFE_MODULES = ("torch", "tensorflow", "jax", "ray")
+"""Libraries whose thread pools, device contexts or connections a forked child inherits
+but cannot use (CUDA refuses a forked child; an OpenMP pool hangs in one; a Ray driver's
+listener threads are gone): a process that loaded one starts workers another way."""
+
+
+def fork_is_safe() -> bool:
+    """Whether a pool's workers may be forks of this process: Linux, no Python thread but
+    this one (a thread of ours would leave the child holding locks of a thread it does not
+    have), and none of `FORK_UNSAFE_MODULES` loaded. The idle pools numpy, OpenCV and Arrow
+    start at import are fork-aware, as every fork-started pool on Linux relies on."""
+    return (sys.platform.startswith("linux") and threading.active_count() == 1
+            and not any(name in sys.modules for name in FORK_UNSAFE_MODULES))
 
 
 class WorkerPids:

@@ -17,14 +17,12 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import signal
-import sys
-import threading
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, wait
 from typing import Any, TypeVar
 
 from owmm_logs.errors import OwmmError
-from owmm_logs.parallel import ray_session, worker_pool
+from owmm_logs.parallel import fork_is_safe, ray_session, worker_pool
 from owmm_logs.procs import die_with_parent
 from owmm_logs.vlm import load_model
 from owmm_logs.vlm.base import Model
@@ -95,17 +93,13 @@ def run_jobs(jobs: Sequence[J], fn: JobFn, policy: str, *, workers: int = 1, ray
 
 def pool_context() -> Any:
     """The multiprocessing context of the recording workers: a fork of this process when
-    that is safe — Linux, no Python thread but this one, and the EGL renderer never loaded
-    here — so that the workers start with the simulator and the model code imported
-    (~0.7 s each otherwise, 3 % of an 8-episode run on two cores); else a fork server (or
-    spawn). A thread of ours (a live progress bar: started after the fork, see `run_jobs`)
-    or EGL's would leave a forked child holding locks of threads it does not have, and
-    hang it. (The idle pools numpy, OpenCV and Arrow start at import are fork-aware, as
-    every fork-started pool on Linux relies on.)"""
+    that is safe (`fork_is_safe`, and the EGL renderer never loaded here: its threads and
+    GL state would be the child's), so that the workers start with the simulator and the
+    model code imported; else a fork server (or spawn). The live progress bar starts its
+    thread after the fork (see `run_jobs`)."""
     from recorders.pybullet_fetch.sensors import egl_tried
 
-    if sys.platform.startswith("linux") and "fork" in mp.get_all_start_methods() \
-            and threading.active_count() == 1 and not egl_tried():
+    if "fork" in mp.get_all_start_methods() and fork_is_safe() and not egl_tried():
         return mp.get_context("fork")
     return mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
 

@@ -26,7 +26,7 @@ from owmm_logs.files import PARTIAL_SUFFIX, atomic_output, folder_lock, refuse_o
 from owmm_logs.metrics import (EPISODE_FACT_KEYS, EPISODIC_LABELS, EPISODIC_ORDER, EPISODIC_TOLERANCES,
                                 episodic_cell, episodic_rates)
 from owmm_logs.reader import EpisodeReader
-from owmm_logs.vlm import recorded_model_options
+from owmm_logs.vlm import answering_options, recorded_model_options
 from owmm_logs.vlm.base import Model
 
 from .engines import run_jobs
@@ -105,8 +105,9 @@ def _same_spec(extra: dict[str, Any], job: EpisodeJob) -> bool:
             and extra.get("max_hop_m") == job.max_hop_m
             and extra.get("variety", DEFAULT_VARIETY.to_json()) == job.variety.to_json()
             and (renderer == "auto" or extra.get("renderer") == renderer)
-            # a log without the field was recorded without options
-            and extra.get("model_options", {}) == job.model_options)
+            # a log without the field was recorded without options; timeouts, retries and
+            # concurrency may change between runs (a rerun after timeouts keeps its logs)
+            and answering_options(extra.get("model_options") or {}) == answering_options(job.model_options))
 
 
 def _same_length(outcome: Any, steps: int, max_steps: int) -> bool:

@@ -125,6 +125,9 @@ def test_resume_redoes_a_log_of_other_model_options(tmp_path: Path, monkeypatch:
         run(max_tokens=256.0)                                  # the same options, as Python gives them: kept
         after = log.stat()
         assert (after.st_ino, after.st_mtime_ns) == (before.st_ino, before.st_mtime_ns) and srv.chat_count == asked
+        run(max_tokens=256, retries=2, read_timeout_s=30)      # other timeouts and retries only: kept
+        after = log.stat()
+        assert (after.st_ino, after.st_mtime_ns) == (before.st_ino, before.st_mtime_ns) and srv.chat_count == asked
         run(max_tokens=512)                                    # other options: redone with them
         assert recorded(log) == {"max_tokens": 512, "retries": 0}
         assert srv.chat_count > asked and srv.requests[-1].body["max_tokens"] == 512
@@ -355,3 +358,27 @@ def test_a_worker_that_dies_is_one_clear_error() -> None:
     from recorders.engines import EngineError, run_jobs
     with pytest.raises(EngineError, match="a worker process died .*finished episodes are kept: rerun with --resume"):
         list(run_jobs([1, 2], _die, "oracle", workers=2))
+
+
+_START_METHODS = r"""
+import sys, threading, types
+import recorders.engines as engines, recorders.pybullet_fetch.sensors as sensors
+out = [engines.pool_context().get_start_method()]
+stop = threading.Event()
+t = threading.Thread(target=stop.wait); t.start()                 # a live thread of ours
+out.append(engines.pool_context().get_start_method()); stop.set(); t.join()
+sys.modules["torch"] = types.ModuleType("torch")                  # a library a fork cannot carry
+out.append(engines.pool_context().get_start_method()); del sys.modules["torch"]
+sensors._egl_tried = True                                          # the EGL renderer was loaded here
+out.append(engines.pool_context().get_start_method())
+print(" ".join(out))
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="workers fork on Linux only")
+def test_record_workers_fork_only_from_a_process_that_can_be_forked() -> None:
+    """Workers are forks of a plain process (they start with the simulator imported), and
+    come from a fork server once this process has another thread, torch or EGL."""
+    p = subprocess.run([sys.executable, "-c", _START_METHODS], capture_output=True, text=True, check=True,
+                       cwd=REPO)
+    assert p.stdout.split() == ["fork", "forkserver", "forkserver", "forkserver"]

@@ -67,6 +67,8 @@ def test_recorded_options_are_canonical_and_never_the_key() -> None:
     assert recorded_model_options("cassette:c?mode=record-new&model=openai:http://h:1/v1#m",
                                   {"api_key_env": "K", "seed": 3}) == {"seed": 3}
     assert recorded_model_options("oracle", {}) == {}
+    # a bare cassette (no backend table) passes Python options through, never a secret one
+    assert recorded_model_options("cassette:c", {"api_key_env": "sk-pasted", "seed": 3}) == {"seed": 3}
     with pytest.raises(ModelSpecError, match="max_tokens must be an integer"):
         recorded_model_options("openai:http://h:1/v1#m", {"max_tokens": 1.5})
 
@@ -105,3 +107,12 @@ def test_record_passes_its_options_to_the_policy_model(tmp_path: Path) -> None:
         request = log.step(0).request
     assert request["layout"] == "interleaved" and request["finish_reason"] == "stop"   # what was sent, logged
     assert request["decoding"]["max_tokens"] == 77
+
+
+def test_answering_options_leave_out_how_an_answer_is_fetched() -> None:
+    from owmm_logs.vlm import answering_options, recorded_model_options
+    got = recorded_model_options("openai:http://h:1/v1#m", {"max_tokens": 64, "seed": 1, "retries": 3,
+                                                           "read_timeout_s": 9, "max_inflight": 4})
+    assert answering_options(got) == {"max_tokens": 64, "seed": 1}
+    assert answering_options(recorded_model_options("hf:ckpt", {"dtype": "bfloat16", "max_new_tokens": 8})) == \
+        {"dtype": "bfloat16", "max_new_tokens": 8}

@@ -36,10 +36,10 @@ from typing import Any
 
 from owmm_logs.errors import ModelSpecError
 from owmm_logs.vlm.base import Model, ModelAnswer, ModelRequest
-from owmm_logs.vlm.options import check_options, parse_option_items, recorded_options
+from owmm_logs.vlm.options import answering_options, check_options, parse_option_items, recorded_options
 from owmm_logs.vlm.spec import CASSETTE_MODES, ModelSpec, parse_spec
 
-__all__ = ["Model", "ModelAnswer", "ModelRequest", "ModelSpec", "load_model", "options_kind",
+__all__ = ["Model", "ModelAnswer", "ModelRequest", "ModelSpec", "answering_options", "load_model", "options_kind",
            "parse_model_options", "parse_spec", "recorded_model_options"]
 
 def options_kind(spec: str) -> str:

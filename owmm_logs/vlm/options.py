@@ -28,6 +28,7 @@ class Option:
     choices: tuple[str, ...] = ()
     nullable: bool = False          # may be given as null / None (meaning: the default)
     secret: bool = False            # may hold a credential (or a key pasted in place of a name): never recorded
+    transport: bool = False         # how an answer is fetched (timeouts, retries, limits), not what it is
 
     def describe(self) -> str:
         if self.choices:
@@ -116,15 +117,15 @@ OPENAI_OPTIONS: tuple[Option, ...] = (
     Option("max_tokens", int, "most tokens in an answer", minimum=1),
     Option("layout", str, "how the prompt's text and images are laid out",
            choices=("auto", "interleaved", "placeholder")),
-    Option("connect_timeout_s", float, "seconds to connect", positive=True),
-    Option("read_timeout_s", float, "seconds between two received bytes", positive=True),
-    Option("total_timeout_s", float, "seconds one attempt may take in all", positive=True),
-    Option("max_response_bytes", int, "largest response body accepted", minimum=1),
-    Option("retries", int, "attempts after the first on 429, 5xx and connection errors", minimum=0),
-    Option("backoff_s", float, "first wait between attempts", minimum=0),
-    Option("max_backoff_s", float, "longest wait between attempts", minimum=0),
-    Option("max_retry_after_s", float, "longest Retry-After honoured", minimum=0),
-    Option("max_inflight", int, "most requests in flight at once", minimum=1),
+    Option("connect_timeout_s", float, "seconds to connect", positive=True, transport=True),
+    Option("read_timeout_s", float, "seconds between two received bytes", positive=True, transport=True),
+    Option("total_timeout_s", float, "seconds one attempt may take in all", positive=True, transport=True),
+    Option("max_response_bytes", int, "largest response body accepted", minimum=1, transport=True),
+    Option("retries", int, "attempts after the first on 429, 5xx and connection errors", minimum=0, transport=True),
+    Option("backoff_s", float, "first wait between attempts", minimum=0, transport=True),
+    Option("max_backoff_s", float, "longest wait between attempts", minimum=0, transport=True),
+    Option("max_retry_after_s", float, "longest Retry-After honoured", minimum=0, transport=True),
+    Option("max_inflight", int, "most requests in flight at once", minimum=1, transport=True),
 )
 
 HF_OPTIONS: tuple[Option, ...] = (
@@ -136,6 +137,19 @@ HF_OPTIONS: tuple[Option, ...] = (
 
 BY_KIND: Mapping[str, tuple[Option, ...]] = {"oracle": (), "baseline": (), "openai": OPENAI_OPTIONS,
                                              "hf": HF_OPTIONS, "modular": ()}
+
+
+SECRET_OPTIONS = frozenset(o.name for table in BY_KIND.values() for o in table if o.secret)
+"""Names never recorded, whichever backend (or Python caller) passes them."""
+TRANSPORT_OPTIONS = frozenset(o.name for table in BY_KIND.values() for o in table if o.transport)
+"""Names that change how an answer is fetched, not what it is: a resumed run may change them."""
+
+
+def answering_options(recorded: Mapping[str, Any]) -> dict[str, Any]:
+    """The part of recorded options (`recorded_options`) that decides what the model
+    answers: two runs with equal answering options asked their model the same question
+    the same way, whatever their timeouts, retries or concurrency."""
+    return {k: v for k, v in recorded.items() if k not in TRANSPORT_OPTIONS}
 
 
 def _table(kind: str) -> dict[str, Option]:
@@ -179,15 +193,15 @@ def parse_option_items(kind: str, items: Iterable[str]) -> dict[str, Any]:
 def recorded_options(kind: str, options: Mapping[str, Any]) -> dict[str, Any]:
     """The options of a `kind` backend as an episode log records them: sorted by name,
     typed as `check_options` makes them (``max_tokens=512.0`` is 512), without those given
-    as None (the default) and without secret ones. Two runs whose recorded options are
-    equal asked their model the same way. An option other than the kind's own (what a
-    cassette passes on from Python) is kept as it is when JSON holds it, as its model id
-    when it is a model object."""
+    as None (the default) and without secret ones (`SECRET_OPTIONS`, whichever backend).
+    Their `answering_options` say whether two runs asked their model the same way. An option
+    other than the kind's own (what a cassette passes on from Python) is kept as it is when
+    JSON holds it, as its model id when it is a model object."""
     table = _table(kind)
     out: dict[str, Any] = {}
     for name in sorted(options):
         opt = table.get(name)
-        if opt is not None and opt.secret:
+        if name in SECRET_OPTIONS or (opt is not None and opt.secret):
             continue
         value = opt.check(options[name], f"{kind} model") if opt is not None else options[name]
         if value is None:
