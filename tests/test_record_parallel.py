@@ -305,7 +305,8 @@ INTERRUPTED_POOL = """
 import sys, threading
 from recorders.engines import run_jobs
 def stuck(job, model):
-    print("worker", __import__("os").getpid(), flush=True)
+    import os                          # one write: two workers that start at once must not interleave
+    os.write(1, f"worker {os.getpid()}\\n".encode())
     threading.Event().wait()           # an episode that would never end by itself
 def main():
     try:
