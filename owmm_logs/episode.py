@@ -132,8 +132,9 @@ class Step:
     def outcome(self) -> str | None:
         return self.record.get("outcome")
 
-    @property
+    @cached_property
     def ground_truth(self) -> GroundTruth | None:
+        """Parsed once: the view's camera, world, text and score layers all read it."""
         return GroundTruth.from_json(self.record.get("ground_truth"))
 
     def topic_messages(self, topic: str) -> list[RawMessage]:

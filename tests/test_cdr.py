@@ -207,3 +207,14 @@ def test_joint_state_bytes_equal_the_type_store(stamp: int, joints: list, with_v
 @given(text=st.text(alphabet=st.characters(blacklist_categories=("Cs",), blacklist_characters="\x00"), max_size=300))
 def test_string_bytes_equal_the_type_store(text: str) -> None:
     assert cdr.encode_string(text) == bytes(rosmsg.serialize(rosmsg.string(text), "std_msgs/msg/String"))
+
+
+@given(first=st.lists(names, max_size=6), second=st.lists(names, max_size=6), frame=names)
+def test_repeated_joint_names_decode_like_fresh_ones(first: list, second: list, frame: str) -> None:
+    """Names reused from the previous message are the ones this message holds, whatever the
+    two share (a prefix, the count, the alignment the header's frame id leaves)."""
+    for joints in (first, first, second, first):
+        data = cdr.encode_joint_state(7, joints, np.zeros(len(joints)), None, None, frame_id=frame)
+        msg = cdr.decode(data, "sensor_msgs/msg/JointState")
+        assert msg.name == joints
+        msg.name.append("changed by the caller")        # the next decode does not see it

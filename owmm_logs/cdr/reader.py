@@ -24,6 +24,11 @@ itself, UnicodeDecodeError (a ValueError) for a bad string, IndexError and struc
 message cut short."""
 
 
+_last_strings: dict[int, tuple[bytes, tuple[str, ...]]] = {}
+"""Alignment phase of a string[] sequence → (its encoded bytes, its strings), the last one
+decoded: a sequence is self-delimiting, so the same bytes at the same phase decode alike."""
+
+
 class CdrReader:
     """A cursor over one CDR message. Raises `CdrError` on a string or array that runs past
     the message, and IndexError / struct.error / UnicodeDecodeError on other damage."""
@@ -42,10 +47,12 @@ class CdrReader:
         self.pos += 1
         return int(v)
 
+    # The 4-aligned reads below align inline (not through `align`): they are most of a
+    # log's decoding calls.
     def u32(self) -> int:
-        self.align(4)
-        (v,) = U32.unpack_from(self.buf, self.pos)
-        self.pos += 4
+        pos = self.pos + (-(self.pos - 4)) % 4
+        (v,) = U32.unpack_from(self.buf, pos)
+        self.pos = pos + 4
         return int(v)
 
     def f32(self) -> float:
@@ -55,21 +62,36 @@ class CdrReader:
         return float(v)
 
     def time(self) -> tuple[int, int]:
-        self.align(4)
-        sec, nsec = I32U32.unpack_from(self.buf, self.pos)
-        self.pos += 8
+        pos = self.pos + (-(self.pos - 4)) % 4
+        sec, nsec = I32U32.unpack_from(self.buf, pos)
+        self.pos = pos + 8
         return int(sec), int(nsec)
 
     def string(self) -> str:
-        n = self.u32()
-        if n == 0 or self.pos + n > len(self.buf):
-            raise CdrError("bad string", self.pos)
-        s = str(self.buf[self.pos:self.pos + n - 1], "utf-8")
-        self.pos += n
-        return s
+        buf = self.buf
+        pos = self.pos + (-(self.pos - 4)) % 4
+        (n,) = U32.unpack_from(buf, pos)
+        pos += 4
+        if n == 0 or pos + n > len(buf):
+            raise CdrError("bad string", pos)
+        self.pos = pos + n
+        return str(buf[pos:pos + n - 1], "utf-8")
 
     def strings(self) -> list[str]:
-        """A string[] sequence (inlined: joint-state names are most of a log's strings)."""
+        """A string[] sequence. A log's joint states name the same joints in every message:
+        when the bytes here repeat those of the last sequence read (at the same alignment),
+        its strings are reused rather than decoded again."""
+        start, phase = self.pos, (self.pos - 4) % 4
+        last = _last_strings.get(phase)
+        if last is not None and self.buf[start:start + len(last[0])] == last[0]:
+            self.pos = start + len(last[0])
+            return list(last[1])
+        out = self._decode_strings()
+        _last_strings[phase] = (bytes(self.buf[start:self.pos]), tuple(out))
+        return out
+
+    def _decode_strings(self) -> list[str]:
+        """A string[] sequence, decoded (inlined: joint-state names are most of a log's strings)."""
         count = self.u32()
         buf, pos, size, out = self.buf, self.pos, len(self.buf), []
         for _ in range(count):

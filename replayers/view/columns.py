@@ -51,6 +51,35 @@ def blob_array(items: Sequence[Any]) -> pa.Array:
     return pa.ListArray.from_arrays(pa.array(sizes), inner, type=BLOB_TYPE)
 
 
+def _strips_type() -> pa.DataType:
+    """The Arrow type of rerun's LineStrip3D component, as the SDK builds it."""
+    return rr.components.LineStrip3DBatch([[[0.0, 0.0, 0.0]]]).as_arrow_array().type
+
+
+STRIPS_TYPE = _strips_type()
+
+
+def strips_array(items: Sequence[Sequence[Sequence[float]]]) -> pa.Array:
+    """3D line strips (each a sequence of xyz points) as one Arrow array of `STRIPS_TYPE`,
+    in one conversion: the SDK's own converts each strip to its own array and joins them
+    (most of the cost of a few hundred strips). Points become float32, as the SDK makes them."""
+    sizes = np.zeros(len(items) + 1, dtype=np.int32)
+    np.cumsum([len(strip) for strip in items], out=sizes[1:])
+    points = np.asarray([p for strip in items for p in strip], dtype=np.float32).reshape(-1)
+    inner = pa.FixedSizeListArray.from_arrays(pa.array(points), type=STRIPS_TYPE.value_type)
+    return pa.ListArray.from_arrays(pa.array(sizes), inner, type=STRIPS_TYPE)
+
+
+def arrow_field(archetype: Archetype, name: str, values: list[Any]) -> Any:
+    """A field's values as `Archetype.columns` takes them: the bulky ones as ready Arrow
+    arrays of the component's type (which the SDK takes as they are), the rest as they are."""
+    if name in BLOB_FIELDS:
+        return blob_array(values)
+    if name == "strips" and archetype is rr.LineStrips3D:
+        return strips_array(values)
+    return values
+
+
 @dataclass(frozen=True)
 class Chunk:
     """One batch for the recording: `columns` on `indexes` (static rows when `indexes` is
@@ -146,8 +175,10 @@ class Series:
         self.lengths.append(n)
 
     def clear(self, step: int, t_ns: int) -> None:
-        """A row with no instances."""
-        self.add(step, t_ns, 0, **{name: [] for name in self.fields})
+        """A row with no instances (it adds no value to any field)."""
+        self.steps.append(step)
+        self.times.append(t_ns)
+        self.lengths.append(0)
 
     def drain(self, timelines: Timelines) -> Chunk | None:
         """The collected rows as one chunk (None when there are none); starts over."""
@@ -156,7 +187,7 @@ class Series:
             return None
         if any(len(v) != sum(self.lengths) for v in self.fields.values()):
             raise ValueError(f"{self.path}: a field was not given in every non-empty row")
-        fields: dict[str, Any] = {k: blob_array(v) if k in BLOB_FIELDS else v for k, v in self.fields.items()}
+        fields = {k: arrow_field(self.archetype, k, v) for k, v in self.fields.items()}
         columns = self.archetype.columns(**fields).partition(self.lengths)   # type: ignore[attr-defined]
         chunk = timelines.temporal(self.path, self.steps if self.with_step else None, self.times, columns)
         chunk = dataclasses.replace(chunk, nbytes=self.nbytes)

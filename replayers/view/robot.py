@@ -26,6 +26,7 @@ from rerun.urdf import UrdfTree
 
 from owmm_logs import contract
 from owmm_logs.data import FETCH_URDF
+from owmm_logs.episode import JointSample
 from replayers.view import entities as E
 from replayers.view.camera import pose_fields
 from replayers.view.columns import Chunk, Timelines
@@ -91,7 +92,8 @@ class RobotLayer(Layer):
         self.joints = [JointModel.of(j) for j in self.tree.joints()] if self.tree is not None else []
         self.movable = [j for j in self.joints if j.movable]
         self.index = {j.name: k for k, j in enumerate(self.movable)}
-        self.samples: list[tuple[int, int | None, dict[str, float]]] = []   # (t, step at the view, values)
+        self.samples: list[tuple[int, int | None, JointSample]] = []   # (t, step at the view, state)
+        self.columns: dict[tuple[tuple[str, ...], int], tuple[np.ndarray, np.ndarray]] = {}
         self.chains: dict[tuple[str, ...], Chain | None] = {}
         self.seen: set[str] = set()
         self.pending: list[Chunk] = []
@@ -137,10 +139,9 @@ class RobotLayer(Layer):
         if self.tree is None:
             return
         for k, js in enumerate(states):
-            values = js.as_dict()
-            self.samples.append((js.stamp_ns, None, values))
+            self.samples.append((js.stamp_ns, None, js))
             if k == 0:                      # the state the view was taken with
-                self.samples.append((view.view_ns, view.index, values))
+                self.samples.append((view.view_ns, view.index, js))
         self._arm_path(view)
 
     def _arm_path(self, view: StepView) -> None:
@@ -173,11 +174,9 @@ class RobotLayer(Layer):
             if not sel or not self.movable:
                 continue
             values = np.full((len(sel), len(self.movable)), np.nan)
-            for r, (_t, _step, named) in enumerate(sel):
-                for name, v in named.items():
-                    k = self.index.get(name)
-                    if k is not None:
-                        values[r, k] = v
+            for r, (_t, _step, js) in enumerate(sel):
+                src, dst = self._columns_of(js)
+                values[r, dst] = js.positions[src]
             rows = transform_rows(self.movable, values)
             if not rows.sample:
                 continue
@@ -186,6 +185,19 @@ class RobotLayer(Layer):
         self.samples = []
         yield from self.pending
         self.pending = []
+
+    def _columns_of(self, js: JointSample) -> tuple[np.ndarray, np.ndarray]:
+        """(positions to take, columns of `movable` they go to) for a state's names, as
+        `JointSample.as_dict` pairs them (a name given twice: its last value). Worked out
+        once per list of names: a log's joint states all name the same joints."""
+        key = (js.names, len(js.positions))
+        found = self.columns.get(key)
+        if found is None:
+            last = {name: j for j, name in enumerate(js.names[:len(js.positions)])}
+            pairs = [(j, self.index[name]) for name, j in last.items() if name in self.index]
+            found = self.columns[key] = (np.array([j for j, _ in pairs], dtype=np.intp),
+                                         np.array([k for _, k in pairs], dtype=np.intp))
+        return found
 
     def finish(self, ctx: ViewContext) -> None:
         if self.tree is None:
