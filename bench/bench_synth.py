@@ -144,13 +144,21 @@ ray.get([ray.remote(lambda i: time.sleep(0.5) or i).remote(i) for i in range(2)]
     return head, address, time.perf_counter() - t
 
 
-def _stop_ray(head: subprocess.Popen[bytes]) -> None:
+def _stop_ray(head: subprocess.Popen[bytes], address: str) -> None:
     head.terminate()          # `--block`: the head stops the cluster's processes with it
     try:
         head.wait(timeout=60)
     except subprocess.TimeoutExpired:
         head.kill()
         head.wait()
+    # `ray start` names its cluster in /tmp/ray/ray_current_cluster for later drivers to
+    # join, and a stopped head leaves the name: remove it when it is ours (what `ray stop` does).
+    current = Path(tempfile.gettempdir()) / "ray" / "ray_current_cluster"
+    try:
+        if current.read_text().strip().endswith(":" + address.rsplit(":", 1)[1]):
+            current.unlink()
+    except OSError:
+        pass
 
 
 def _cores() -> int:
@@ -228,7 +236,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     finally:
         shutil.rmtree(root, ignore_errors=True)
         if head is not None:
-            _stop_ray(head)
+            _stop_ray(head, address)
     print("PASS" if ok else "FAIL: a bar is not met (see above)")
     res["pass"] = bool(ok)
     return res

@@ -108,7 +108,9 @@ def ray_session(address: str, error: type[OwmmError]) -> Iterator[Any]:
     started = False
     if not ray.is_initialized():
         try:
-            ray.init(address=None if address in ("", "local") else address, include_dashboard=False,
+            # "local" is Ray's own word for a new one-machine cluster; address=None would
+            # join any cluster `ray start` left on this machine (a stale one hangs the run)
+            ray.init(address="local" if address in ("", "local") else address, include_dashboard=False,
                      log_to_driver=False, logging_level=logging.ERROR)
         except (ConnectionError, ValueError, RuntimeError) as exc:
             raise error(f"--ray {address}: cannot connect ({' '.join(str(exc).split())[:200]})") from None
