@@ -207,6 +207,11 @@ def _plain(path: Path, pattern: re.Pattern[str], is_dir: bool) -> bool:
             and (path.is_dir() if is_dir else path.is_file()))
 
 
+def _foreign(path: Path) -> RunFolderError:
+    return RunFolderError(f"{path}: not written by `owmm synth`; --overwrite removes only what a run wrote: "
+                          "move it out or choose a new folder")
+
+
 def leftovers(out_dir: Path, shards: list[RecordSpec]) -> tuple[list[Path], list[Path]]:
     """The files and then the shard folders of an earlier run in `out_dir` that a run of
     `shards` does not make (shard folders past its last, logs of seeds its shards do not
@@ -222,13 +227,11 @@ def leftovers(out_dir: Path, shards: list[RecordSpec]) -> tuple[list[Path], list
                 files.append(entry)
             continue
         if not _plain(entry, _SHARD, is_dir=True):
-            raise RunFolderError(f"{entry}: not written by `owmm synth`; --overwrite removes only what a run "
-                                 "wrote: move it out or choose a new folder")
+            raise _foreign(entry)
         keep = want.get(entry.name, set())
         for f in sorted(entry.iterdir()):
             if not _plain(f, _SHARD_FILE, is_dir=False):
-                raise RunFolderError(f"{f}: not written by `owmm synth`; --overwrite removes only what a run "
-                                     "wrote: move it out or choose a new folder")
+                raise _foreign(f)
             if f.name not in keep:
                 files.append(f)
         if entry.name not in want:
