@@ -11,9 +11,12 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 
-# The default install: no torch, no transformers.
+# The default install: no torch, no transformers. An editable install leaves our sources
+# uncompiled (a wheel's install compiles them): compileall does it once here, so that no
+# command compiles them again on every run where PYTHONDONTWRITEBYTECODE is set.
 $(BASE): $(BIN)/python pyproject.toml
 	$(BIN)/pip install -q -e .
+	$(BIN)/python -m compileall -q owmm_logs owmm_cli recorders replayers
 	touch $(BASE)
 
 # Tests also cover the `hf` backend and run a real `transformers serve` (extra `serving`):

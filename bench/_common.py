@@ -26,6 +26,21 @@ def synthetic_log(name: str, steps: int, noise: bool = False, width: int = 512, 
     return path
 
 
+PACKAGES = ("owmm_logs", "owmm_cli", "recorders", "replayers")
+"""Our packages (pyproject's ``packages.find``)."""
+
+
+def compile_packages() -> None:
+    """Compile our packages' bytecode, as installing a wheel does and as `make` does after
+    its editable install: a bench that times the `owmm` command then measures the command
+    as installed, not Python compiling the checkout's sources on every run (which it does
+    where the environment sets ``PYTHONDONTWRITEBYTECODE``: ~0.1 s of an `owmm view`)."""
+    import compileall
+    root = Path(__file__).resolve().parent.parent
+    for pkg in PACKAGES:
+        compileall.compile_dir(root / pkg, quiet=1)
+
+
 def best_of(fn: Callable[[], object], repeat: int = 3) -> float:
     """Best wall time of `repeat` runs (the least disturbed by the rest of the machine)."""
     best = float("inf")

@@ -16,7 +16,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
-from bench._common import OUT, best_of, report  # noqa: E402
+from bench._common import OUT, best_of, compile_packages, report  # noqa: E402
 from tests.bagmaker import BagSpec, write_bag  # noqa: E402
 
 SPEC = dict(seconds=10.0, fps=15.0, width=640, height=480, rgb="rgb8", depth="16UC1", noise=True)
@@ -53,6 +53,7 @@ def baseline(bag: Path) -> None:
 
 
 def main() -> list[dict[str, object]]:
+    compile_packages()
     results = []
     for fmt in ("ros1", "ros2-mcap"):
         bag = bench_bag(fmt)

@@ -12,6 +12,7 @@ frames (small PNGs), 200 steps of incompressible frames (157 MiB: bytes dominate
 with ``--big``, 1,300 steps of them (1 GB). Each is timed as the command a user types (a
 fresh process each, Python start-up included); the two commands alternate, round after
 round, so that the machine's drift reaches both alike, and the best round of each counts.
+Our packages' bytecode is compiled first, as an install leaves it (`compile_packages`).
 The 157 MiB log is also timed as a library call in a warm process (start-up excluded).
 """
 
@@ -28,7 +29,7 @@ from functools import partial
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from bench._common import report, synthetic_log  # noqa: E402
+from bench._common import compile_packages, report, synthetic_log  # noqa: E402
 
 BIN = Path(sys.executable).parent
 SAMPLE = Path(__file__).resolve().parent.parent / "sample_logs" / "demo_episode.mcap"
@@ -80,6 +81,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, object]]:
     ap.add_argument("--big", action="store_true", help="also the 1,300-step (1 GB) log")
     ap.add_argument("--rounds", type=int, default=7)
     args = ap.parse_args(argv if argv is not None else [])
+    compile_packages()
     cases = [("demo_episode", 0, False), ("read_200", 200, False), ("view_200_noise", 200, True)] + (
         [("big_1300_noise", 1300, True)] if args.big else [])
     results = []

@@ -42,13 +42,22 @@ BLOB_TYPE = _blob_type()
 def blob_array(items: Sequence[Any]) -> pa.Array:
     """Byte strings (or buffers) as one Arrow array of `BLOB_TYPE`, with one copy: the SDK
     takes an array of its component's type as it is, where its own conversion of a list of
-    buffers copies each one twice (a third of an image-heavy export)."""
+    buffers copies each one twice (a third of an image-heavy export). The bytes are copied
+    into a buffer of Arrow's memory pool, not a Python object: the pool hands freed memory
+    out again where fresh Python bytes fault every page in anew (half the copy's cost in a
+    fresh process), and the SDK's writer thread frees it without waiting for the GIL."""
     views = [x if isinstance(x, bytes) else memoryview(x).cast("B") for x in items]
-    sizes = np.zeros(len(views) + 1, dtype=np.int32)
-    np.cumsum([len(v) for v in views], out=sizes[1:])
-    joined = b"".join(views)
-    inner = pa.Array.from_buffers(pa.uint8(), len(joined), [None, pa.py_buffer(joined)])
-    return pa.ListArray.from_arrays(pa.array(sizes), inner, type=BLOB_TYPE)
+    offsets = [0]
+    total = 0
+    for v in views:
+        total += len(v)
+        offsets.append(total)
+    values = pa.allocate_buffer(total)
+    with memoryview(values).cast("B") as out:
+        for v, start, end in zip(views, offsets, offsets[1:]):
+            out[start:end] = v
+    inner = pa.Array.from_buffers(pa.uint8(), total, [None, values])
+    return pa.ListArray.from_arrays(pa.array(offsets, pa.int32()), inner, type=BLOB_TYPE)
 
 
 def _strips_type() -> pa.DataType:
