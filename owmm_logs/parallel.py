@@ -1,6 +1,7 @@
 """What the worker pools and Ray runs of `owmm record` and `owmm replay` share.
 
-* `fork_is_safe`: whether workers may be forks of this process (else a fork server).
+* `fork_is_safe`, `pool_context`: whether workers may be forks of this process, and the
+  multiprocessing context a pool starts them with (else a fork server).
 * `worker_pool`: a process pool whose workers report their ids as they start (`WorkerPids`),
   so an interrupted run stops them at once (``ProcessPoolExecutor`` offers no public way
   to stop busy workers before Python 3.14; `shutdown` waits for their tasks), and whose
@@ -38,6 +39,27 @@ def fork_is_safe() -> bool:
     start at import are fork-aware, as every fork-started pool on Linux relies on."""
     return (sys.platform.startswith("linux") and threading.active_count() == 1
             and not any(name in sys.modules for name in FORK_UNSAFE_MODULES))
+
+
+def pool_context(can_fork: bool = True) -> Any:
+    """The multiprocessing context of a worker pool: a fork of this process where that is
+    safe (`fork_is_safe`, and `can_fork`: the caller's own reasons, e.g. a renderer's
+    threads), so that workers start with this process's imports; else a fork server (or
+    spawn, where there is none)."""
+    import multiprocessing as mp
+
+    methods = mp.get_all_start_methods()
+    if can_fork and "fork" in methods and fork_is_safe():
+        return mp.get_context("fork")
+    return mp.get_context("forkserver" if "forkserver" in methods else "spawn")
+
+
+def worker_parent(ctx: Any) -> int | None:
+    """What a worker of `ctx` passes to `die_with_parent`: this process's id when the
+    workers are its forks (checked at once, for a parent that died before the worker
+    started), else None: the worker's parent is then the fork server, which exits with
+    this process."""
+    return os.getpid() if ctx.get_start_method() == "fork" else None
 
 
 class WorkerPids:

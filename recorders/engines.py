@@ -14,15 +14,13 @@ else start from a fork server (`pool_context`), so a script that calls `run_jobs
 
 from __future__ import annotations
 
-import multiprocessing as mp
-import os
 import signal
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, wait
 from typing import Any, TypeVar
 
 from owmm_logs.errors import OwmmError
-from owmm_logs.parallel import fork_is_safe, ray_session, worker_pool
+from owmm_logs.parallel import pool_context as parallel_pool_context, ray_session, worker_parent, worker_pool
 from owmm_logs.procs import die_with_parent
 from owmm_logs.vlm import load_model
 from owmm_logs.vlm.base import Model
@@ -39,11 +37,9 @@ class EngineError(OwmmError):
 _WORKER: dict[str, Any] = {}
 
 
-def _init_worker(policy: str, options: dict[str, Any]) -> None:
+def _init_worker(policy: str, options: dict[str, Any], parent_pid: int | None) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)     # Ctrl-C is the parent's to handle
-    # The worker's parent is this run's process, or the fork server, which exits with it: a
-    # killed run leaves no worker writing.
-    die_with_parent(os.getppid())
+    die_with_parent(parent_pid)                      # a killed run leaves no worker writing
     _WORKER.clear()
     _WORKER["policy"] = policy
     _WORKER["options"] = options
@@ -99,15 +95,13 @@ def pool_context() -> Any:
     thread after the fork (see `run_jobs`)."""
     from recorders.pybullet_fetch.sensors import egl_tried
 
-    if "fork" in mp.get_all_start_methods() and fork_is_safe() and not egl_tried():
-        return mp.get_context("fork")
-    return mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
+    return parallel_pool_context(can_fork=not egl_tried())
 
 
 def _pool(jobs: Sequence[J], fn: JobFn, policy: str, options: dict[str, Any], workers: int,
           started: Callable[[], None]) -> Iterator[R]:
     ctx = pool_context()
-    with worker_pool(min(workers, len(jobs)), ctx, _init_worker, (policy, options), EngineError,
+    with worker_pool(min(workers, len(jobs)), ctx, _init_worker, (policy, options, worker_parent(ctx)), EngineError,
                      "finished episodes are kept: rerun with --resume") as pool:
         pending = {pool.submit(_pool_task, fn, job) for job in jobs}    # a fork pool forks its workers here
         started()

@@ -101,7 +101,10 @@ def test_a_dead_export_worker_is_one_error_and_writes_nothing(tmp_path: Path,
     for i in (1, 2):
         write_synthetic_episode(tmp_path / "logs" / f"e{i}.mcap", SyntheticSpec(episode_id=f"e-{i}", seed=i, steps=2,
                                                                                 width=32, height=32))
-    # the forked workers inherit the patch: each is killed as the OOM killer would
+    # forked workers inherit the patch (forked whatever this test process has loaded): each
+    # is killed as the OOM killer would
+    import multiprocessing as mp
+    monkeypatch.setattr(logs_to_dataset, "pool_context", lambda: mp.get_context("fork"))
     monkeypatch.setattr(logs_to_dataset, "export_log", lambda *a: os.kill(os.getpid(), signal.SIGKILL))
     out = tmp_path / "out"
     with pytest.raises(ExportError, match=f"a worker process died .*nothing was written to {out}"):

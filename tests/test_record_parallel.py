@@ -372,6 +372,10 @@ sys.modules["torch"] = types.ModuleType("torch")                  # a library a 
 out.append(engines.pool_context().get_start_method()); del sys.modules["torch"]
 sensors._egl_tried = True                                          # the EGL renderer was loaded here
 out.append(engines.pool_context().get_start_method())
+from owmm_logs.parallel import pool_context                       # the replay and export pools' choice
+out.append(pool_context().get_start_method())                     # (no EGL here: a plain process)
+sys.modules["torch"] = types.ModuleType("torch")
+out.append(pool_context().get_start_method())
 print(" ".join(out))
 """
 
@@ -379,7 +383,8 @@ print(" ".join(out))
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="workers fork on Linux only")
 def test_record_workers_fork_only_from_a_process_that_can_be_forked() -> None:
     """Workers are forks of a plain process (they start with the simulator imported), and
-    come from a fork server once this process has another thread, torch or EGL."""
+    come from a fork server once this process has another thread, torch or EGL; replay's
+    and export's pools make the same choice (EGL aside, which only the recorder loads)."""
     p = subprocess.run([sys.executable, "-c", _START_METHODS], capture_output=True, text=True, check=True,
                        cwd=REPO)
-    assert p.stdout.split() == ["fork", "forkserver", "forkserver", "forkserver"]
+    assert p.stdout.split() == ["fork", "forkserver", "forkserver", "forkserver", "fork", "forkserver"]

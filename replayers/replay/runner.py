@@ -22,11 +22,8 @@ model's answers.
 from __future__ import annotations
 
 import json
-import multiprocessing as mp
-import os
 import queue as queue_mod
 import signal
-import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
 from contextlib import ExitStack, nullcontext
@@ -37,7 +34,7 @@ from typing import Any, ContextManager
 
 from owmm_logs.errors import FolderLockedError, OwmmError
 from owmm_logs.files import folder_lock, folder_locked
-from owmm_logs.parallel import ray_session, worker_pool
+from owmm_logs.parallel import pool_context, ray_session, worker_parent, worker_pool
 from owmm_logs.procs import die_with_parent
 from owmm_logs.vlm import Model, load_model
 from owmm_logs.vlm.spec import parse_spec
@@ -110,7 +107,7 @@ def _serial(jobs: Sequence[EpisodeJob], spec: str, options: Mapping[str, Any], l
 _WORKER: dict[str, Any] = {}
 
 
-def _init_worker(spec: str, options: dict[str, Any], limit: int, progress_queue: Any, parent_pid: int) -> None:
+def _init_worker(spec: str, options: dict[str, Any], limit: int, progress_queue: Any, parent_pid: int | None) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)     # Ctrl-C is the parent's to handle
     die_with_parent(parent_pid)                      # a killed parent leaves no worker writing parts/
     _WORKER["queue"] = progress_queue
@@ -167,9 +164,9 @@ def _stopped(f: Any) -> bool:
 
 def _pool(jobs: Sequence[EpisodeJob], spec: str, options: Mapping[str, Any], limit: int, workers: int,
           progress: Progress, live: ContextManager[Any]) -> list[EpisodeOutcome]:
-    ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+    ctx = pool_context()        # a fork server once this process loaded torch (an `hf` model) or has threads
     q = ctx.Queue()
-    with worker_pool(workers, ctx, _init_worker, (spec, dict(options), limit, q, os.getpid()), ReplayError,
+    with worker_pool(workers, ctx, _init_worker, (spec, dict(options), limit, q, worker_parent(ctx)), ReplayError,
                      "finished steps are kept: rerun with --resume") as pool:
         # Longest episodes first: the pool ends on short ones and balances better.
         futures = [pool.submit(_pool_task, job) for job in sorted(jobs, key=lambda j: (-j.steps, j.key))]

@@ -15,11 +15,8 @@ from __future__ import annotations
 
 import collections
 import logging
-import multiprocessing as mp
-import os
 import posixpath
 import signal
-import sys
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future
 from dataclasses import dataclass, field
@@ -29,7 +26,7 @@ from typing import Any
 from owmm_logs.episode import EpisodeInfo
 from owmm_logs.errors import LogError, OwmmError
 from owmm_logs.files import atomic_folder, named_errors, write_atomic
-from owmm_logs.parallel import worker_pool
+from owmm_logs.parallel import pool_context, worker_parent, worker_pool
 from owmm_logs.procs import die_with_parent
 from owmm_logs.reader import EpisodeReader
 from replayers.replay.inputs import LogEntry, discover_logs, probe_logs
@@ -128,7 +125,7 @@ def export_log(log: str, root: Path, rules: Rules, shuffle_seed: int | None = No
     return LogOutput(lines, stats)
 
 
-def _init_worker(parent_pid: int) -> None:
+def _init_worker(parent_pid: int | None) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)     # Ctrl-C is the parent's to handle
     die_with_parent(parent_pid)                      # a killed export leaves no worker writing images
 
@@ -146,9 +143,9 @@ def _outputs(logs: Sequence[str], root: Path, options: "ExportOptions") -> Itera
         for a in args:
             yield _export_task(a)
         return
-    ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+    ctx = pool_context()
     window = 4 * options.workers
-    with worker_pool(min(options.workers, len(logs)), ctx, _init_worker, (os.getpid(),), ExportError,
+    with worker_pool(min(options.workers, len(logs)), ctx, _init_worker, (worker_parent(ctx),), ExportError,
                      f"nothing was written to {options.output}") as pool:
         pending: collections.deque[Future[LogOutput]] = collections.deque()
         todo = iter(args)
