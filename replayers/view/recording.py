@@ -16,6 +16,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import pyarrow as pa
 import rerun as rr
 
 from owmm_logs import contract
@@ -184,6 +185,11 @@ class _Sender:
         except RuntimeError as e:
             raise _SinkFailed(e) from None
         self.pending = 0
+        # The images sent so far are written, and their buffers (`columns.blob_array`)
+        # back in Arrow's pool, which keeps freed memory for reuse: handing it back at each
+        # flush keeps the peak flat from run to run (233–238 MB on a 1 GB log, where it
+        # ranged 247–283 MB without), and the next batch still reuses most of it.
+        pa.default_memory_pool().release_unused()
 
 
 def default_output(log: Path) -> Path:
