@@ -54,14 +54,6 @@ def pool_context(can_fork: bool = True) -> Any:
     return mp.get_context("forkserver" if "forkserver" in methods else "spawn")
 
 
-def worker_parent(ctx: Any) -> int | None:
-    """What a worker of `ctx` passes to `die_with_parent`: this process's id when the
-    workers are its forks (checked at once, for a parent that died before the worker
-    started), else None: the worker's parent is then the fork server, which exits with
-    this process."""
-    return os.getpid() if ctx.get_start_method() == "fork" else None
-
-
 class WorkerPids:
     """The ids of a pool's live workers. Create it with the pool's multiprocessing context,
     pass it in the pool's ``initargs``, call `register` in the initializer and `terminate`

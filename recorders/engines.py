@@ -14,13 +14,14 @@ else start from a fork server (`pool_context`), so a script that calls `run_jobs
 
 from __future__ import annotations
 
+import os
 import signal
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, wait
 from typing import Any, TypeVar
 
 from owmm_logs.errors import OwmmError
-from owmm_logs.parallel import pool_context as parallel_pool_context, ray_session, worker_parent, worker_pool
+from owmm_logs.parallel import pool_context as parallel_pool_context, ray_session, worker_pool
 from owmm_logs.procs import die_with_parent
 from owmm_logs.vlm import load_model
 from owmm_logs.vlm.base import Model
@@ -37,7 +38,7 @@ class EngineError(OwmmError):
 _WORKER: dict[str, Any] = {}
 
 
-def _init_worker(policy: str, options: dict[str, Any], parent_pid: int | None) -> None:
+def _init_worker(policy: str, options: dict[str, Any], parent_pid: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)     # Ctrl-C is the parent's to handle
     die_with_parent(parent_pid)                      # a killed run leaves no worker writing
     _WORKER.clear()
@@ -101,7 +102,7 @@ def pool_context() -> Any:
 def _pool(jobs: Sequence[J], fn: JobFn, policy: str, options: dict[str, Any], workers: int,
           started: Callable[[], None]) -> Iterator[R]:
     ctx = pool_context()
-    with worker_pool(min(workers, len(jobs)), ctx, _init_worker, (policy, options, worker_parent(ctx)), EngineError,
+    with worker_pool(min(workers, len(jobs)), ctx, _init_worker, (policy, options, os.getpid()), EngineError,
                      "finished episodes are kept: rerun with --resume") as pool:
         pending = {pool.submit(_pool_task, fn, job) for job in jobs}    # a fork pool forks its workers here
         started()

@@ -50,6 +50,16 @@ def one_line_error(code: int, err: str, *needles: str, exit_code: int = 2) -> st
     return lines[0]
 
 
+def descendants(pid: int) -> list[int]:
+    """`pid`'s live children, their children, and so on."""
+    out, todo = [], [pid]
+    while todo:
+        kids = child_pids(todo.pop())
+        out += kids
+        todo += kids
+    return out
+
+
 def digest(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -227,9 +237,22 @@ def test_dataset_image_paths_outside_the_folder_are_never_read(log: Path, tmp_pa
 
 
 # --- 10. replay workers die with their parent; --resume refuses a held run folder ----------------
+_LOADED_TORCH = 'import sys, types; sys.modules.setdefault("torch", types.ModuleType("torch"))\n'
+"""A sitecustomize that makes a process look as if it loaded torch (an `hf` model): its
+pools then start their workers from a fork server, not as forks of it."""
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
-def test_a_killed_parallel_replay_takes_its_workers_along_and_resumes(tmp_path: Path) -> None:
+@pytest.mark.parametrize("start", ["fork", "forkserver"])
+def test_a_killed_parallel_replay_takes_its_workers_along_and_resumes(tmp_path: Path, start: str) -> None:
+    """Forked workers die with their parent (the kernel's parent-death signal); a fork
+    server's workers watch the run that asked for them, so none outlives it either."""
     from tests.chat_server import ChatServer, Reply
+    env = dict(os.environ)
+    if start == "forkserver":
+        (tmp_path / "site").mkdir()
+        (tmp_path / "site" / "sitecustomize.py").write_text(_LOADED_TORCH)
+        env["PYTHONPATH"] = os.pathsep.join([str(tmp_path / "site"), str(REPO), env.get("PYTHONPATH", "")])
     logs = tmp_path / "logs"
     for seed in (1, 2):
         write_synthetic_episode(logs / f"ep{seed}.mcap", SyntheticSpec(episode_id=f"synth-{seed}", seed=seed,
@@ -237,13 +260,13 @@ def test_a_killed_parallel_replay_takes_its_workers_along_and_resumes(tmp_path: 
     run = tmp_path / "run"
     with ChatServer(default=Reply(text='{"action": "pick"}', sleep=0.2)) as srv:
         args = [str(logs), "--model", f"openai:{srv.url}#owmm-vlm", "-o", str(run), "-j", "2", "--no-progress"]
-        proc = subprocess.Popen([*OWMM, "replay", *args], cwd=REPO,
+        proc = subprocess.Popen([*OWMM, "replay", *args], cwd=REPO, env=env,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and not any(
                 p.stat().st_size for p in (run / "parts").glob("*[!s].jsonl")):
             time.sleep(0.05)
-        workers = child_pids(proc.pid)
+        workers = descendants(proc.pid)      # a fork server's workers are its children, not the run's
         assert len(workers) >= 2
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
@@ -252,9 +275,9 @@ def test_a_killed_parallel_replay_takes_its_workers_along_and_resumes(tmp_path: 
             time.sleep(0.05)
         assert not any(is_alive(w) for w in workers)
         with folder_lock(run):                 # a live holder: --resume refuses the folder
-            p = run_owmm("replay", *args, "--resume")
+            p = run_owmm("replay", *args, "--resume", env=env)
         one_line_error(p.returncode, p.stderr, str(run), f"pid {os.getpid()}")
-        p = run_owmm("replay", *args, "--resume")
+        p = run_owmm("replay", *args, "--resume", env=env)
     assert p.returncode == 0, p.stderr
     assert len((run / "steps.jsonl").read_text().splitlines()) == 12
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import queue as queue_mod
+import os
 import signal
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -34,7 +35,7 @@ from typing import Any, ContextManager
 
 from owmm_logs.errors import FolderLockedError, OwmmError
 from owmm_logs.files import folder_lock, folder_locked
-from owmm_logs.parallel import pool_context, ray_session, worker_parent, worker_pool
+from owmm_logs.parallel import pool_context, ray_session, worker_pool
 from owmm_logs.procs import die_with_parent
 from owmm_logs.vlm import Model, load_model
 from owmm_logs.vlm.spec import parse_spec
@@ -107,7 +108,7 @@ def _serial(jobs: Sequence[EpisodeJob], spec: str, options: Mapping[str, Any], l
 _WORKER: dict[str, Any] = {}
 
 
-def _init_worker(spec: str, options: dict[str, Any], limit: int, progress_queue: Any, parent_pid: int | None) -> None:
+def _init_worker(spec: str, options: dict[str, Any], limit: int, progress_queue: Any, parent_pid: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)     # Ctrl-C is the parent's to handle
     die_with_parent(parent_pid)                      # a killed parent leaves no worker writing parts/
     _WORKER["queue"] = progress_queue
@@ -166,7 +167,7 @@ def _pool(jobs: Sequence[EpisodeJob], spec: str, options: Mapping[str, Any], lim
           progress: Progress, live: ContextManager[Any]) -> list[EpisodeOutcome]:
     ctx = pool_context()        # a fork server once this process loaded torch (an `hf` model) or has threads
     q = ctx.Queue()
-    with worker_pool(workers, ctx, _init_worker, (spec, dict(options), limit, q, worker_parent(ctx)), ReplayError,
+    with worker_pool(workers, ctx, _init_worker, (spec, dict(options), limit, q, os.getpid()), ReplayError,
                      "finished steps are kept: rerun with --resume") as pool:
         # Longest episodes first: the pool ends on short ones and balances better.
         futures = [pool.submit(_pool_task, job) for job in sorted(jobs, key=lambda j: (-j.steps, j.key))]

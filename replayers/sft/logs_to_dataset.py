@@ -16,6 +16,7 @@ from __future__ import annotations
 import collections
 import logging
 import posixpath
+import os
 import signal
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future
@@ -26,7 +27,7 @@ from typing import Any
 from owmm_logs.episode import EpisodeInfo
 from owmm_logs.errors import LogError, OwmmError
 from owmm_logs.files import atomic_folder, named_errors, write_atomic
-from owmm_logs.parallel import pool_context, worker_parent, worker_pool
+from owmm_logs.parallel import pool_context, worker_pool
 from owmm_logs.procs import die_with_parent
 from owmm_logs.reader import EpisodeReader
 from replayers.replay.inputs import LogEntry, discover_logs, probe_logs
@@ -125,7 +126,7 @@ def export_log(log: str, root: Path, rules: Rules, shuffle_seed: int | None = No
     return LogOutput(lines, stats)
 
 
-def _init_worker(parent_pid: int | None) -> None:
+def _init_worker(parent_pid: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)     # Ctrl-C is the parent's to handle
     die_with_parent(parent_pid)                      # a killed export leaves no worker writing images
 
@@ -145,7 +146,7 @@ def _outputs(logs: Sequence[str], root: Path, options: "ExportOptions") -> Itera
         return
     ctx = pool_context()
     window = 4 * options.workers
-    with worker_pool(min(options.workers, len(logs)), ctx, _init_worker, (worker_parent(ctx),), ExportError,
+    with worker_pool(min(options.workers, len(logs)), ctx, _init_worker, (os.getpid(),), ExportError,
                      f"nothing was written to {options.output}") as pool:
         pending: collections.deque[Future[LogOutput]] = collections.deque()
         todo = iter(args)
