@@ -122,7 +122,7 @@ def _export(log: Path, sink: Sink, options: ViewOptions, on_step: Callable[[int,
         rec = sink.open(rid, blueprint)
         ok, done, failure = False, 0, None
         try:
-            send = _Sender(rec, sink.written)
+            send = _Sender(rec)
             _properties(rec, ctx)
             for layer in layers:
                 send(layer.statics(ctx))
@@ -166,50 +166,28 @@ class _SinkFailed(Exception):
 
 
 class _Sender:
-    """Sends chunks to the recording and keeps the stream's backlog bounded. After each
-    `FLUSH_BYTES` of images it compares what went out with what the sink's output grew by
-    meanwhile (`Sink.written`): while the writer keeps up (backlog under `FLUSH_BYTES`) it
-    carries on, for waiting would only stall this thread (~0.1 s of a 157 MiB export);
-    behind, or where the sink cannot tell, it flushes (waits until the stream wrote
-    everything). Output smaller than its input (compressed by the stream) only counts as
-    more backlog, so the backlog never exceeds `FLUSH_BYTES` by more than a batch."""
+    """Sends chunks to the recording, flushing it after every `FLUSH_BYTES` of images."""
 
-    def __init__(self, rec: rr.RecordingStream, written: Callable[[], int | None] = lambda: None) -> None:
+    def __init__(self, rec: rr.RecordingStream) -> None:
         self.rec = rec
-        self.written = written
-        self.backlog = 0                  # image bytes sent, less the output's growth since `base`
-        self.base = written()             # the output's size when `backlog` was last worked out
+        self.pending = 0
 
     def __call__(self, chunks: Iterable[Chunk]) -> None:
         for chunk in chunks:
             chunk.send(self.rec)
-            self.backlog += chunk.nbytes
-        if self.backlog >= FLUSH_BYTES:
-            self._catch_up()
-
-    def _catch_up(self) -> None:
-        now = self.written()
-        if now is not None and self.base is not None:
-            backlog = self.backlog - (now - self.base)
-            if backlog < FLUSH_BYTES:         # the writer keeps up
-                self.backlog, self.base = max(backlog, 0), now
-                self._release()
-                return
-        self.flush()
+            self.pending += chunk.nbytes
+        if self.pending >= FLUSH_BYTES:
+            self.flush()
 
     def flush(self) -> None:
         try:
             self.rec.flush()
         except RuntimeError as e:
             raise _SinkFailed(e) from None
-        self.backlog, self.base = 0, self.written()
-        self._release()
-
-    @staticmethod
-    def _release() -> None:
-        # The images written so far have their buffers (`columns.blob_array`) back in
-        # Arrow's pool, which keeps freed memory for reuse: handing it back after each
-        # batch keeps the peak flat from run to run (233–238 MB on a 1 GB log, where it
+        self.pending = 0
+        # The images sent so far are written, and their buffers (`columns.blob_array`)
+        # back in Arrow's pool, which keeps freed memory for reuse: handing it back at each
+        # flush keeps the peak flat from run to run (233–238 MB on a 1 GB log, where it
         # ranged 247–283 MB without), and the next batch still reuses most of it.
         pa.default_memory_pool().release_unused()
 

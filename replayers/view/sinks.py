@@ -47,11 +47,6 @@ class Sink(Protocol):
 
     def close(self, rec: Recording, recording_id: str, ok: bool, failure: BaseException | None = None) -> None: ...
 
-    def written(self) -> int | None:
-        """Bytes the stream has put out so far, where the sink can tell (a file's size),
-        else None: the exporter then waits for the stream at every batch of images."""
-        ...
-
 
 @dataclass
 class FileSink:
@@ -78,12 +73,6 @@ class FileSink:
             self._drop()
             raise OutputError(f"{self.path}: cannot write ({_first_line(e)})") from None
         return rec
-
-    def written(self) -> int | None:
-        try:
-            return self.partial.stat().st_size if self.partial is not None else None
-        except OSError:
-            return None
 
     def _drop(self) -> None:
         if self.partial is not None:
@@ -220,9 +209,6 @@ class SpawnSink:
         rec.connect_grpc(f"rerun+http://127.0.0.1:{self.port}/proxy", default_blueprint=blueprint)
         return rec
 
-    def written(self) -> int | None:
-        return None
-
     def close(self, rec: Recording, recording_id: str, ok: bool, failure: BaseException | None = None) -> None:
         _live_failure(failure)
         _flush_live(rec)
@@ -283,9 +269,6 @@ class WebSink:
         rec.connect_grpc(uri, default_blueprint=blueprint)
         self.url = f"http://{self.host}:{self.web_port}/?url={urllib.parse.quote(uri, safe='')}"
         return rec
-
-    def written(self) -> int | None:
-        return None
 
     def close(self, rec: Recording, recording_id: str, ok: bool, failure: BaseException | None = None) -> None:
         if failure is not None:
