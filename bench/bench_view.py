@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import resource
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -50,15 +51,19 @@ def wall_and_cpu(fn: Callable[[], object]) -> tuple[float, float]:
     return t1 - t0, used
 
 
-def alternate(fns: dict[str, Callable[[], object]], rounds: int) -> dict[str, tuple[float, float]]:
+def alternate(fns: dict[str, Callable[[], object]], rounds: int,
+              walls: dict[str, list[float]] | None = None) -> dict[str, tuple[float, float]]:
     """Best wall and best CPU time of each function, running them in turn for `rounds` rounds
-    (each round in another order, so that none always runs first, after the other's writes)."""
+    (each round in another order, so that none always runs first, after the other's writes);
+    each round's wall times are appended to `walls` when given."""
     best = {k: (float("inf"), float("inf")) for k in fns}
     names = list(fns)
     for r in range(rounds):
         for k in names[r % len(names):] + names[:r % len(names)]:
             w, c = wall_and_cpu(fns[k])
             best[k] = (min(best[k][0], w), min(best[k][1], c))
+            if walls is not None:
+                walls.setdefault(k, []).append(w)
     return best
 
 
@@ -102,11 +107,17 @@ def main(argv: list[str] | None = None) -> list[dict[str, object]]:
                 in_process(log, a)      # warm: imports, the URDF, the page cache
                 fns["lib"] = partial(in_process, log, a)
             rounds = max(2, args.rounds // 3) if steps > 200 else args.rounds
-            best = alternate(fns, rounds)
+            walls: dict[str, list[float]] = {}
+            best = alternate(fns, rounds, walls)
             (w_ours, c_ours), (w_base, c_base) = best["ours"], best["base"]
+            paired = statistics.median(a / b for a, b in zip(walls["ours"], walls["base"]))
             large = log.stat().st_size >= LARGE_BYTES
             results.append(report(f"owmm view --save vs rerun mcap convert, {label}, wall",
                                   w_ours, w_base, RATIO_TARGET if large else "", w_ours / w_base))
+            # For information (the target is on the best rounds): the two commands of one
+            # round run back to back, so their ratio sees one state of the machine.
+            print(f"  the same, median of the {rounds} rounds' own ratios: {paired:.2f}×")
+            results[-1]["paired_median_ratio"] = paired
             results.append(report(f"owmm view --save vs rerun mcap convert, {label}, CPU",
                                   c_ours, c_base, "", c_ours / c_base))
             if name == "demo_episode":
