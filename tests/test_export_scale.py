@@ -4,6 +4,8 @@ the unsharded run's, image sizes from headers, and memory flat in the length of 
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import cv2
@@ -13,7 +15,7 @@ import pytest
 from recorders.synthetic import SyntheticSpec, write_synthetic_episode
 from replayers.sft import ExportOptions, export_sft, iter_dataset_steps
 from replayers.sft.extract import image_size
-from tests.conftest import run_owmm
+from tests.conftest import REPO, run_owmm
 from tests.export_support import expert_logs, tree_bytes
 
 
@@ -110,3 +112,31 @@ def test_a_dead_export_worker_is_one_error_and_writes_nothing(tmp_path: Path,
     with pytest.raises(ExportError, match=f"a worker process died .*nothing was written to {out}"):
         export_sft([tmp_path / "logs"], ExportOptions(output=out, workers=2))
     assert not out.exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".out.")]
+
+
+_FORK_SERVER_EXPORT = r"""
+import sys, types
+sys.modules["torch"] = types.ModuleType("torch")      # as after loading an `hf` model: no forks
+from pathlib import Path
+from owmm_logs.parallel import pool_context
+from replayers.sft import ExportOptions, export_sft
+assert pool_context().get_start_method() == "forkserver"
+logs, out = Path(sys.argv[1]), Path(sys.argv[2])
+export_sft([logs], ExportOptions(output=out / "w1", shard_size=2))
+for run in range(4):       # a pool a shard, 4 times over: a stuck pool shows up in a run or two
+    export_sft([logs], ExportOptions(output=out / f"w2-{run}", shard_size=2, workers=2))
+"""
+
+
+def test_a_fork_server_pool_exports_every_shard_the_same(tmp_path: Path) -> None:
+    """Workers from a fork server (a process that loaded torch), one pool a shard of short
+    logs (a second worker starts late): each pool ends cleanly, none waiting on a stopped
+    worker, and the bytes match one worker's."""
+    for i in range(5):
+        write_synthetic_episode(tmp_path / "logs" / f"e{i}.mcap",
+                                SyntheticSpec(episode_id=f"e-{i}", seed=i, steps=4, width=32, height=32))
+    p = subprocess.run([sys.executable, "-c", _FORK_SERVER_EXPORT, str(tmp_path / "logs"), str(tmp_path / "out")],
+                       cwd=REPO, capture_output=True, text=True, timeout=240)
+    assert p.returncode == 0, p.stderr[-2000:]
+    for run in range(4):
+        assert tree_bytes(tmp_path / "out" / f"w2-{run}") == tree_bytes(tmp_path / "out" / "w1")

@@ -193,7 +193,10 @@ def export_sft(inputs: Sequence[str | Path], options: ExportOptions,
             part = ExportStats()
             with DatasetWriter(root, o.name or dataset_name(o.split), o.root if o.shard_size is None
                                else _join(o.root, shard_folder(i)), o.shuffle_frames) as writer:
-                for entry, out in zip(group, _outputs([e.log for e in group], root, o)):
+                # strict: the outputs run to their end and leave their pool as finished work; a
+                # generator closed early counts as interrupted (its workers are stopped), and a
+                # stopped idle worker can take the pool queue's lock with it
+                for entry, out in zip(group, _outputs([e.log for e in group], root, o), strict=True):
                     tick(entry.steps)
                     if out.problem is not None:
                         if o.strict:
