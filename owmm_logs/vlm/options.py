@@ -201,7 +201,7 @@ def recorded_options(kind: str, options: Mapping[str, Any]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for name in sorted(options):
         opt = table.get(name)
-        if name in SECRET_OPTIONS or (opt is not None and opt.secret):
+        if name in SECRET_OPTIONS:
             continue
         value = opt.check(options[name], f"{kind} model") if opt is not None else options[name]
         if value is None:

@@ -22,8 +22,8 @@ model's answers.
 from __future__ import annotations
 
 import json
-import queue as queue_mod
 import os
+import queue as queue_mod
 import signal
 import time
 from collections.abc import Callable, Mapping, Sequence

@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import collections
 import logging
-import posixpath
 import os
+import posixpath
 import signal
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future

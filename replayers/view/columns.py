@@ -10,6 +10,7 @@ holds at most a batch of steps per entity, so memory does not grow with the log.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -47,11 +48,8 @@ def blob_array(items: Sequence[Any]) -> pa.Array:
     out again where fresh Python bytes fault every page in anew (half the copy's cost in a
     fresh process), and the SDK's writer thread frees it without waiting for the GIL."""
     views = [x if isinstance(x, bytes) else memoryview(x).cast("B") for x in items]
-    offsets = [0]
-    total = 0
-    for v in views:
-        total += len(v)
-        offsets.append(total)
+    offsets = list(itertools.accumulate((len(v) for v in views), initial=0))
+    total = offsets[-1]
     values = pa.allocate_buffer(total)
     with memoryview(values).cast("B") as out:
         for v, start, end in zip(views, offsets, offsets[1:]):
