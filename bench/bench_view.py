@@ -13,7 +13,9 @@ with ``--big``, 1,300 steps of them (1 GB). Each is timed as the command a user 
 fresh process each, Python start-up included); the two commands alternate, round after
 round, so that the machine's drift reaches both alike, and the best round of each counts.
 Our packages' bytecode is compiled first, as an install leaves it (`compile_packages`).
-The 157 MiB log is also timed as a library call in a warm process (start-up excluded).
+The 157 MiB log is also timed as a library call in a warm process (start-up excluded),
+and, for information, what rerun-sdk alone costs there: a fresh interpreter importing it,
+and writing the view's chunks (made beforehand) to an .rrd.
 """
 
 from __future__ import annotations
@@ -81,6 +83,38 @@ def in_process(log: Path, out: Path) -> None:
     export(log, FileSink(out))
 
 
+def import_rerun() -> None:
+    """A fresh interpreter that loads rerun-sdk and exits: the SDK's start-up, which our command pays first."""
+    subprocess.run([sys.executable, "-c", "import rerun"], check=True, capture_output=True)
+
+
+def sent_chunks(log: Path, out: Path) -> list[object]:
+    """The chunks `export` sends for `log`, collected instead of sent (the file gets the rest)."""
+    from replayers.view import FileSink, export
+    from replayers.view import columns
+
+    chunks: list[object] = []
+    send = columns.Chunk.send
+    columns.Chunk.send = lambda self, rec: chunks.append(self)  # type: ignore[method-assign]
+    try:
+        export(log, FileSink(out))
+    finally:
+        columns.Chunk.send = send  # type: ignore[method-assign]
+    return chunks
+
+
+def sdk_write(chunks: list[object], out: Path) -> None:
+    """The SDK writing an .rrd of ready chunks (rr.send_columns into a file sink, footer,
+    the old file replaced): what saving the view costs rerun-sdk alone."""
+    from replayers.view import FileSink, default_blueprint
+
+    sink = FileSink(out)
+    rec = sink.open("sdk-write", default_blueprint([]))
+    for chunk in chunks:
+        chunk.send(rec)     # type: ignore[attr-defined]
+    sink.close(rec, "sdk-write", True)
+
+
 def main(argv: list[str] | None = None) -> list[dict[str, object]]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--big", action="store_true", help="also the 1,300-step (1 GB) log")
@@ -106,6 +140,8 @@ def main(argv: list[str] | None = None) -> list[dict[str, object]]:
             if name == "view_200_noise":
                 in_process(log, a)      # warm: imports, the URDF, the page cache
                 fns["lib"] = partial(in_process, log, a)
+                fns["import"] = import_rerun
+                fns["write"] = partial(sdk_write, sent_chunks(log, a), a)
             rounds = max(2, args.rounds // 3) if steps > 200 else args.rounds
             walls: dict[str, list[float]] = {}
             best = alternate(fns, rounds, walls)
@@ -129,6 +165,14 @@ def main(argv: list[str] | None = None) -> list[dict[str, object]]:
                 w_lib, c_lib = best["lib"]
                 results.append(report(f"export() in a warm process vs rerun mcap convert, {label}, wall",
                                       w_lib, w_base, "", w_lib / w_base))
+                # What rerun-sdk alone costs the command, whatever our code does: loading it
+                # in a fresh interpreter, and writing the same chunks, ready-made, to a file.
+                w_imp, w_write = best["import"][0], best["write"][0]
+                print(f"  rerun-sdk alone, for information: import {w_imp * 1e3:.0f} ms + writing the view's chunks "
+                      f"{w_write * 1e3:.0f} ms = {(w_imp + w_write) * 1e3:.0f} ms, "
+                      f"{(w_imp + w_write) / w_base:.2f}× the converter; the rest of ours: "
+                      f"{(w_ours - w_imp - w_write) * 1e3:.0f} ms")
+                results[-1].update(sdk_import_s=w_imp, sdk_write_s=w_write)
     return results
 
 
