@@ -18,12 +18,14 @@ def compare_cmd(
 ) -> int:
     """Compare runs as the paper's Table 1: one row per replay run (decision-making,
     image retrieval, grounding object / receptacle / navigation, time per step), with
-    the trivial baselines' rows of a run replayed with --floor, and the episodic metrics
-    of `owmm record` runs side by side. Exit 0, 2 when a folder is not a finished run."""
+    the trivial baselines' rows of a run replayed with --floor (fitted ones name their
+    train set), then the metrics beside the paper's (n, 95% bootstrap intervals, hit rate,
+    IoU per grounding kind), and the episodic metrics of `owmm record` runs side by side.
+    Exit 0, 2 when a folder is not a finished run."""
     from owmm_logs.errors import OwmmError
     from owmm_logs.printable import for_console
-    from replayers.replay.compare import (SINGLE_HEADERS, build_comparison, episodic_rows, render_markdown,
-                                          single_step_rows)
+    from replayers.replay.compare import (DETAIL_TABLE_HEADERS, SINGLE_HEADERS, build_comparison,
+                                          detail_table_rows, episodic_rows, render_markdown, single_step_rows)
 
     if markdown and as_json:
         raise OwmmError("give --markdown or --json, not both")
@@ -43,6 +45,18 @@ def compare_cmd(
             t.add_column(h, justify="left" if i < 2 else "right")
         for row in single_step_rows(table):
             t.add_row(*(for_console(c) for c in row))
+        console.print(t)
+        t = Table(title="beyond the paper: n, 95% intervals, hit rate, IoU", show_edge=False, pad_edge=False)
+        for i, h in enumerate(DETAIL_TABLE_HEADERS):
+            t.add_column(h, justify="left" if i < 3 else "right")
+        last = None
+        for row in detail_table_rows(table):
+            key = (row[0], row[1])
+            if last is not None and key != last:
+                t.add_section()                  # one block of rows per run
+            cells = row if key != last else ["", "", *row[2:]]
+            last = key
+            t.add_row(*(for_console(c) for c in cells))
         console.print(t)
     if table["episodic"]:
         headers, rows = episodic_rows(table)

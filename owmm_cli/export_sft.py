@@ -54,11 +54,21 @@ def export_sft_cmd(
     root: Optional[str] = typer.Option(None, "--root", help="DATASET_DIR as the training job will see it, "
                                        "for meta.json's root and annotation (default: paths relative to "
                                        "DATASET_DIR)."),
-    shuffle_frames: Optional[int] = typer.Option(None, "--shuffle-frames", metavar="SEED", help="Give every "
-                                                 "sample of annotation.jsonl its own order of the 8 scene frames "
-                                                 "(the ground-truth frame and every Image-N reference follow), "
-                                                 "drawn from SEED, as the authors' training data; --split train "
-                                                 "only (evaluation keeps the logged order)."),
+    shuffle_frames: Optional[int] = typer.Option(None, "--shuffle-frames", min=0, metavar="SEED", help="The "
+                                                 "seed of every sample's own order of the 8 scene frames (the "
+                                                 "ground-truth frame and every Image-N reference follow), as the "
+                                                 "authors' data in every split (default: on, seed 0)."),
+    no_shuffle: bool = typer.Option(False, "--no-shuffle", help="Keep the logged scene-frame order in every "
+                                    "sample (for debugging: a model can then learn where a frame sits)."),
+    arm_workspace: bool = typer.Option(False, "--arm-workspace", help="The authors' second variant "
+                                       "(arm_workspace_rgb): the current view with the arm's reachable points drawn "
+                                       "green, their prompt paragraph, and their checks (an episode whose pick has "
+                                       "no point on the object, or whose place fewer than 13 on the goal, is left "
+                                       "out; a navigation frame with points on the target becomes its pick / place)."),
+    box_format: Optional[str] = typer.Option(None, "--box-format", metavar="xywh|xyxy", help="How the labels "
+                                             "write a box: xywh [[x, y, w, h]] as the authors' training labels "
+                                             "(default), or xyxy [[x1, y1, x2, y2]] as the prompt shows it; "
+                                             "0–1000 units either way, recorded in meta.json."),
     workers: int = typer.Option(1, "--workers", min=1, max=256, help="Read logs in N processes (the dataset is "
                                 "the same bytes for any N)."),
     shard_size: Optional[int] = typer.Option(None, "--shard-size", min=1, metavar="EPISODES", help="Write "
@@ -76,8 +86,9 @@ def export_sft_cmd(
     navigation waypoints where the receptacle and the waypoint are visible, the first
     three frames of each pick and place — and steps whose target is unreachable or not visible,
     and episodes whose source and goal receptacles coincide, are dropped. Each sample is
-    the exact prompt the model saw (9 images, each as an `<image>` placeholder) and the ground truth as the
-    paper's JSON answer. DATASET_DIR gets annotation.jsonl, meta.json (InternVL's meta
+    the exact prompt the model saw (9 images, each as an `<image>` placeholder; the 8 scene frames in an
+    order of the sample's own unless --no-shuffle) and the ground truth as the paper's JSON answer (its
+    box in --box-format). DATASET_DIR gets annotation.jsonl, meta.json (InternVL's meta
     file), samples.jsonl (what `owmm replay --dataset` needs), episodes.jsonl, stats.json (samples
     per action, dropped steps per reason) and images/ (the logged bytes, once each).
     The same logs give byte-identical files. Exit 0, 2 on bad input.
@@ -104,13 +115,22 @@ def export_sft_cmd(
         nav_per_phase = nav_per_phase if nav_per_phase is not None else rules_of_spec.get("nav_per_phase")
         if depth_tolerance == 0.25 and "depth_tolerance" in rules_of_spec:
             depth_tolerance = float(rules_of_spec["depth_tolerance"])
-        shuffle_frames = shuffle_frames if shuffle_frames is not None else rules_of_spec.get("shuffle_frames")
-    if shuffle_frames is not None and split != "train":
-        raise OwmmError("--shuffle-frames is for training sets: give --split train (a test set keeps the "
-                        "logged frame order)")
+        if shuffle_frames is None and not no_shuffle:
+            if rules_of_spec.get("shuffle") is False:
+                no_shuffle = True
+            else:
+                shuffle_frames = rules_of_spec.get("shuffle_frames")
+        box_format = box_format if box_format is not None else rules_of_spec.get("box_format")
+    if no_shuffle and shuffle_frames is not None:
+        raise OwmmError("--no-shuffle and --shuffle-frames SEED contradict each other: give one")
+    box_format = box_format if box_format is not None else "xywh"
+    if box_format not in ("xywh", "xyxy"):
+        raise OwmmError(f"--box-format must be xywh or xyxy, not {printable(box_format)!r}")
+    seed = None if no_shuffle else shuffle_frames if shuffle_frames is not None else 0
     rules = Rules(all_steps=all_steps, nav_per_phase=nav_per_phase, depth_tolerance_m=depth_tolerance)
     opts = ExportOptions(output=output, split=split, rules=rules, name=name, root=root, strict=strict,
-                         shuffle_frames=shuffle_frames, workers=workers, shard_size=shard_size)
+                         shuffle_frames=seed, box_format=box_format, workers=workers, shard_size=shard_size,
+                         arm_workspace=arm_workspace)
     bars, start = _progress(progress)
     try:
         result = export_sft(inputs, opts, progress=start)

@@ -47,8 +47,12 @@ def record_cmd(
     height: int = typer.Option(512, min=16, max=4096, help="Head-camera height (px)."),
     hfov: float = typer.Option(90.0, min=1.0, max=170.0, help="Head-camera horizontal field of view (degrees)."),
     max_hop: float = typer.Option(MAX_HOP_M, "--max-hop", min=MIN_HOP_M, max=10.0, metavar="METRES",
-                                  help="Longest navigation hop of the expert: each approach is asked at steps at "
-                                  f"most this far apart (hop lengths are drawn between {MIN_HOP_M} m and this)."),
+                                  help="Recorded with each log; the expert's approach no longer depends on it "
+                                  "(navigation samples lie 40 ± 3 Habitat frames apart along its trajectory, "
+                                  "as the authors')."),
+    arm_workspace: bool = typer.Option(False, "--arm-workspace", help="The authors' second image variant: the "
+                                       "model sees the arm's reachable points drawn green on its view, and the "
+                                       "prompt's paragraph about them (every log records the points anyway)."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace logs of the same episodes already in OUTPUT."),
     model_option: list[str] = typer.Option([], "--model-option", metavar="KEY=VALUE", help="Option of the policy's "
                                            "model backend, as for `owmm replay` (e.g. layout=interleaved, "
@@ -87,7 +91,7 @@ def record_cmd(
     with libraries():
         from recorders.record import EPISODIC_JSON, RecordSpec, record_episodes   # loads the simulator
     spec = RecordSpec(policy, split, scene_seed, episodes, max_steps, width, height, hfov, max_hop, renderer=renderer,
-                      model_options=options)
+                      model_options=options, arm_workspace=arm_workspace)
     table = record_episodes(spec, output, overwrite=overwrite, workers=workers, ray=ray_address, resume=resume)
     from rich.console import Console
     console = Console(highlight=False, width=None if __import__("sys").stdout.isatty() else 120)

@@ -20,7 +20,8 @@ def replay_cmd(
     dataset: Optional[Path] = typer.Option(None, "--dataset", metavar="DATASET_DIR", help="Score the samples "
                                            "of an `owmm export-sft` dataset instead of logs."),
     model: str = typer.Option(..., "--model", "-m", help="Model spec: oracle, baseline:center, "
-                              "baseline:random[?seed=N], openai:BASE_URL[#MODEL], hf:PATH, "
+                              "baseline:random[?seed=N], baseline:random-frame[?seed=N], baseline:blob, "
+                              "baseline:constant?fit=DIR, baseline:history?fit=DIR, openai:BASE_URL[#MODEL], hf:PATH, "
                               "cassette:DIR[?mode=…&model=SPEC]."),
     output: Path = typer.Option(..., "-o", "--output", help="Run folder (RUN_DIR) to write; must be new or "
                                 "empty unless --resume."),
@@ -44,14 +45,20 @@ def replay_cmd(
                                         "grounding.receptacle, grounding.navigation (drops, default 0.01), "
                                         "errors (default 0) or box (step box-centre move, default 50 units)."),
     model_option: list[str] = typer.Option([], "--model-option", metavar="KEY=VALUE", help="Backend option, "
-                                           "typed and checked before anything runs; openai: layout=auto|interleaved|"
+                                           "typed and checked before anything runs; every model: box_format=xywh|"
+                                           "xyxy, the convention its answers' boxes are parsed in (default: the "
+                                           "dataset's labels', a log's, else xyxy); openai: layout=auto|interleaved|"
                                            "placeholder, max_tokens, seed, connect_timeout_s, read_timeout_s, "
                                            "total_timeout_s, max_response_bytes, retries, backoff_s, max_backoff_s, "
                                            "max_retry_after_s, max_inflight, api_key_env, model; hf: max_new_tokens, "
                                            "device, dtype, name."),
     floor: bool = typer.Option(False, "--floor", help="Also replay the trivial baselines (baseline:center, "
-                               "baseline:random) on the same inputs and print their scores beside the "
-                               "model's (RUN_DIR/floor.json, RUN_DIR/floor/)."),
+                               "baseline:random, baseline:random-frame, baseline:blob) on the same inputs and "
+                               "print their scores beside the model's (RUN_DIR/floor.json, RUN_DIR/floor/, the "
+                               "'floor' section of summary.json)."),
+    floor_fit: Optional[Path] = typer.Option(None, "--floor-fit", metavar="TRAIN_DATASET", help="With --floor "
+                                             "(implied): also the floors fitted on this `owmm export-sft` train "
+                                             "set (baseline:constant, baseline:history ?fit=TRAIN_DATASET)."),
     max_consecutive_errors: int = typer.Option(5, "--max-consecutive-errors", min=0, metavar="K",
                                                help="Circuit breaker: end the run after K model errors in a "
                                                "row on a worker, with the reason (0: never); finished steps "
@@ -87,12 +94,17 @@ def replay_cmd(
                          allow_errors=allow_errors)
     if not logs and dataset is None:
         raise OwmmError("Missing argument 'LOGS...': give episode logs or folders, or --dataset DATASET_DIR")
+    floor = floor or floor_fit is not None
+    if floor_fit is not None:                   # a bad train set fails before the model runs
+        from replayers.replay.floor import check_fit
+        check_fit(floor_fit)
     floor_table = None
     try:
         result = replay(logs or [], opts)
         if floor:
             from replayers.replay.floor import replay_floor
-            floor_table = replay_floor(logs or [], opts, result.summary)
+            floor_table = replay_floor(logs or [], opts, result.summary, fit=floor_fit,
+                                       regression=result.regression)
     except KeyboardInterrupt:
         typer.echo(f"owmm: interrupted; finished steps are kept in {output} — rerun with --resume "
                    f"to continue", err=True)

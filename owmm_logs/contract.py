@@ -179,6 +179,11 @@ OUTCOME_OK = "ok"
 OUTCOME_IN_PROGRESS = "in_progress"
 """A step's outcome when it carried out a stage of a pick or place that later steps finish."""
 
+EXPERT_HISTORY = "expert_phase_sentences"
+"""The episode record's ``history`` when each step's history is the expert's phase sentence
+(the oracle's recordings, as the authors' samples) rather than the previous step's
+summarization: a replay then rebuilds each question with the history its request logged."""
+
 # Keys of the step record (owmm.step/1). `ground_truth` is null when unknown.
 STEP_RECORD_KEYS = ("schema", "index", "start_ns", "end_ns", "model", "latency_s", "outcome", "ground_truth")
 REQUEST_DIGEST_KEYS = ("input_fingerprint", "request_key")

@@ -15,6 +15,15 @@ Single step — what `owmm replay` reports, over steps with ground truth:
   both in 0–1000 units, and ``diag = 1000·√2``. Reported as mean ± standard deviation
   (population std, ddof = 0, so one step has std 0).
 
+Beside the paper's, metrics that separate models the paper's score may not (its
+``1 − d/diag`` gives a centred guess ~0.8): per grounding kind the **hit rate** (the
+predicted box centre lies inside the ground-truth box, edges included; 0 for a wrong
+action or an invalid box) and the **IoU** of the predicted and ground-truth boxes (0
+likewise), and a **95 % percentile-bootstrap interval** of the paper's score, of the hit
+rate and of the decision-making and retrieval rates (`BOOTSTRAP_RESAMPLES` resamples
+drawn by ``numpy.random.default_rng(BOOTSTRAP_SEED)``, so the same scores give the same
+bytes).
+
 Episodic — what the simulator reports over whole episodes: rates of task success,
 image retrieval per phase, closeness of the base, grasping, each at the strict and the
 lenient tolerance of `EPISODIC_TOLERANCES`, and the count of dead loops. The simulator
@@ -28,9 +37,11 @@ the output dicts have the same keys in the same order whatever the inputs.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
+
+import numpy as np
 
 from owmm_logs.agent.parse import Action
 from owmm_logs.agent.types import GroundTruth
@@ -45,6 +56,11 @@ GROUNDING_ORDER = ("object", "receptacle", "navigation")
 
 SEARCH = "search_scene_frame"
 
+BOOTSTRAP_RESAMPLES = 1000
+BOOTSTRAP_SEED = 0
+"""The 95 % intervals: percentile bootstrap, this many resamples, this seed (every interval
+draws from its own generator seeded so: an interval depends only on its own values)."""
+
 
 class MetricsError(OwmmError):
     """Facts handed to a metric are malformed (a missing key, a value of the wrong type)."""
@@ -56,18 +72,22 @@ class StepScore:
     """The scores of one predicted action against its ground truth.
 
     `retrieval` is None unless the ground truth is a frame search; `grounding`,
-    `grounding_kind` and `distance` are None unless the ground truth is a box action
-    with a box. `distance` is None too when the prediction has no usable box.
+    `grounding_kind`, `hit` and `iou` are None unless the ground truth is a box action
+    with a box (then `hit` is False and `iou` 0 for a wrong action or an invalid box).
+    `distance` is None too when the prediction has no usable box.
     """
     decision: bool
     retrieval: bool | None = None
     grounding: float | None = None
     grounding_kind: str | None = None
     distance: float | None = None
+    hit: bool | None = None
+    iou: float | None = None
 
     def to_json(self) -> dict[str, Any]:
         return {"decision": self.decision, "retrieval": self.retrieval, "grounding": self.grounding,
-                "grounding_kind": self.grounding_kind, "distance": self.distance}
+                "grounding_kind": self.grounding_kind, "distance": self.distance, "hit": self.hit,
+                "iou": self.iou}
 
 
 def box_center(box: Iterable[float]) -> tuple[float, float]:
@@ -80,6 +100,25 @@ def center_distance(a: Iterable[float], b: Iterable[float]) -> float:
     """Distance between the centres of two xyxy boxes, in 0–1000 units."""
     (ax, ay), (bx, by) = box_center(a), box_center(b)
     return math.hypot(ax - bx, ay - by)
+
+
+def box_contains(box: Sequence[float], point: Sequence[float]) -> bool:
+    """Whether an xyxy box holds a point, its edges included."""
+    x1, y1, x2, y2 = (float(v) for v in box)
+    x, y = float(point[0]), float(point[1])
+    return min(x1, x2) <= x <= max(x1, x2) and min(y1, y2) <= y <= max(y1, y2)
+
+
+def box_iou(a: Sequence[float], b: Sequence[float]) -> float:
+    """Intersection over union of two xyxy boxes (0 when they do not overlap, or both
+    have no area)."""
+    ax1, ay1, ax2, ay2 = (float(v) for v in a)
+    bx1, by1, bx2, by2 = (float(v) for v in b)
+    iw = min(ax2, bx2) - max(ax1, bx1)
+    ih = min(ay2, by2) - max(ay1, by1)
+    inter = iw * ih if iw > 0 and ih > 0 else 0.0
+    union = max(0.0, ax2 - ax1) * max(0.0, ay2 - ay1) + max(0.0, bx2 - bx1) * max(0.0, by2 - by1) - inter
+    return inter / union if union > 0 else 0.0
 
 
 def score_step(predicted: Action, truth: GroundTruth) -> StepScore:
@@ -95,13 +134,54 @@ def score_step(predicted: Action, truth: GroundTruth) -> StepScore:
     if kind is None or truth.box is None:
         return StepScore(decision=decision)
     if not (decision and predicted.valid and predicted.box is not None):
-        return StepScore(decision=decision, grounding=0.0, grounding_kind=kind)
+        return StepScore(decision=decision, grounding=0.0, grounding_kind=kind, hit=False, iou=0.0)
     d = center_distance(predicted.box, truth.box)
-    return StepScore(decision=decision, grounding=max(0.0, 1.0 - d / DIAG), grounding_kind=kind, distance=d)
+    return StepScore(decision=decision, grounding=max(0.0, 1.0 - d / DIAG), grounding_kind=kind, distance=d,
+                     hit=box_contains(truth.box, box_center(predicted.box)), iou=box_iou(predicted.box, truth.box))
+
+
+def _interval(lo: float, hi: float) -> list[float]:
+    return [float(lo), float(hi)]
+
+
+def bootstrap_mean_ci(values: Sequence[float], resamples: int = BOOTSTRAP_RESAMPLES,
+                      seed: int = BOOTSTRAP_SEED) -> list[float] | None:
+    """The 95 % percentile-bootstrap interval ``[lo, hi]`` of the mean of `values` (None
+    for no values). Deterministic: the same values give the same interval."""
+    x = np.asarray(values, dtype=float)
+    n = len(x)
+    if n == 0:
+        return None
+    if np.all(x == x[0]):
+        return _interval(x[0], x[0])
+    rng = np.random.default_rng(seed)
+    means = np.empty(resamples)
+    batch = max(1, min(resamples, 4_000_000 // n))     # bounded memory whatever n
+    for start in range(0, resamples, batch):
+        rows = min(batch, resamples - start)
+        means[start:start + rows] = x[rng.integers(0, n, size=(rows, n))].mean(axis=1)
+    lo, hi = np.percentile(means, [2.5, 97.5])
+    return _interval(lo, hi)
+
+
+def bootstrap_rate_ci(correct: int, count: int, resamples: int = BOOTSTRAP_RESAMPLES,
+                      seed: int = BOOTSTRAP_SEED) -> list[float] | None:
+    """The 95 % percentile-bootstrap interval of a rate `correct / count` (None for no
+    count). A resample of n yes/no outcomes has a binomial number of yeses, so it is
+    drawn as one: the same interval as resampling the outcomes, from their counts alone."""
+    if count <= 0:
+        return None
+    if correct in (0, count):
+        return _interval(correct / count, correct / count)
+    rng = np.random.default_rng(seed)
+    rates = rng.binomial(count, correct / count, size=resamples) / count
+    lo, hi = np.percentile(rates, [2.5, 97.5])
+    return _interval(lo, hi)
 
 
 def _rate(correct: int, count: int) -> dict[str, Any]:
-    return {"correct": correct, "count": count, "rate": (correct / count) if count else None}
+    return {"correct": correct, "count": count, "rate": (correct / count) if count else None,
+            "ci95": bootstrap_rate_ci(correct, count)}
 
 
 def mean_std(values: list[float]) -> dict[str, Any]:
@@ -125,6 +205,8 @@ class SingleStepAccumulator:
         self._decision = [0, 0]
         self._retrieval = [0, 0]
         self._grounding: dict[str, list[float]] = {k: [] for k in GROUNDING_ORDER}
+        self._hits: dict[str, list[int]] = {k: [0, 0] for k in GROUNDING_ORDER}   # [hits, counted]
+        self._iou: dict[str, list[float]] = {k: [] for k in GROUNDING_ORDER}
 
     def add(self, score: StepScore | Mapping[str, Any]) -> None:
         s = score.to_json() if isinstance(score, StepScore) else score
@@ -138,18 +220,36 @@ class SingleStepAccumulator:
             if kind not in self._grounding:
                 raise MetricsError(f"unknown grounding kind {kind!r} (known: {', '.join(GROUNDING_ORDER)})")
             self._grounding[kind].append(float(s["grounding"]))
+            # (scores written before hit and IoU existed have neither: they count in the
+            # paper's score only)
+            if s.get("hit") is not None:
+                self._hits[kind][1] += 1
+                self._hits[kind][0] += bool(s["hit"])
+            if s.get("iou") is not None:
+                self._iou[kind].append(float(s["iou"]))
 
     @property
     def count(self) -> int:
         return self._decision[1]
 
     def result(self) -> dict[str, Any]:
-        """``{"decision_making": {correct, count, rate}, "image_retrieval": {…},
-        "grounding": {"object" | "receptacle" | "navigation": {count, mean, std}}}``;
-        a rate or mean is None where nothing was counted."""
+        """``{"decision_making": {correct, count, rate, ci95}, "image_retrieval": {…},
+        "grounding": {"object" | "receptacle" | "navigation": {count, mean, std, ci95,
+        hit_count, hit_rate, hit_ci95, iou_count, iou_mean, iou_std}}}``: `count`, `mean`
+        and `std` are the paper's score, `ci95` its interval ``[lo, hi]``, `hit_*` the hit
+        rate over `hit_count` steps, `iou_*` the IoU over `iou_count` steps. A rate, mean,
+        std or interval is None where nothing was counted."""
         return {"decision_making": _rate(*self._decision),
                 "image_retrieval": _rate(*self._retrieval),
-                "grounding": {k: mean_std(self._grounding[k]) for k in GROUNDING_ORDER}}
+                "grounding": {k: self._kind(k) for k in GROUNDING_ORDER}}
+
+    def _kind(self, kind: str) -> dict[str, Any]:
+        hits, counted = self._hits[kind]
+        iou = mean_std(self._iou[kind])
+        return {**mean_std(self._grounding[kind]), "ci95": bootstrap_mean_ci(self._grounding[kind]),
+                "hit_count": counted, "hit_rate": hits / counted if counted else None,
+                "hit_ci95": bootstrap_rate_ci(hits, counted),
+                "iou_count": iou["count"], "iou_mean": iou["mean"], "iou_std": iou["std"]}
 
 
 def single_step_metrics(scores: Iterable[StepScore | Mapping[str, Any]]) -> dict[str, Any]:

@@ -31,7 +31,7 @@ from owmm_logs.vlm.base import Model
 
 from .engines import run_jobs
 from .pybullet_fetch.agent_loop import episode_id, record_episode
-from .pybullet_fetch.expert import MAX_HOP_M
+from .hops import MAX_HOP_M
 from .pybullet_fetch.scenes import DEFAULT_VARIETY, Variety
 from .pybullet_fetch.sensors import renderer_choice
 
@@ -52,6 +52,7 @@ class RecordSpec:
     variety: Variety = DEFAULT_VARIETY
     renderer: str = "auto"
     model_options: dict[str, Any] = field(default_factory=dict)   # backend options of the policy's model
+    arm_workspace: bool = False     # the model sees the arm's reachable points (the authors' second variant)
 
     @property
     def seeds(self) -> range:
@@ -78,6 +79,8 @@ class EpisodeJob:
     """Under resume: the row of the complete log already at `path`, and the model id that
     recorded it. The job keeps it when that is the id of its own model (known only where
     the model is loaded), and redoes the episode otherwise."""
+    arm_workspace: bool = False
+    """The model sees the arm's reachable points drawn on its view (`record_episode`)."""
 
 
 def _row(eid: str, path: Path, outcome: str, reason: str, steps: int, metrics: dict[str, Any]) -> dict[str, Any]:
@@ -93,7 +96,7 @@ def record_job(job: EpisodeJob, model: Model) -> tuple[dict[str, Any], str]:
     with atomic_output(job.path, overwrite=job.overwrite, keep_on_error=True) as tmp:
         r = record_episode(job.split, job.seed, model, tmp, max_steps=job.max_steps, width=job.width,
                            height=job.height, hfov=job.hfov, max_hop_m=job.max_hop_m, variety=job.variety,
-                           renderer=job.renderer, model_options=job.model_options)
+                           renderer=job.renderer, model_options=job.model_options, arm_workspace=job.arm_workspace)
     return _row(r.episode_id, job.path, r.outcome, r.reason, r.steps, r.metrics), model.model_id
 
 
@@ -103,6 +106,7 @@ def _same_spec(extra: dict[str, Any], job: EpisodeJob) -> bool:
     return (cam.get("width") == job.width and cam.get("height") == job.height
             and abs(float(cam.get("hfov_deg", -1)) - job.hfov) < 1e-6
             and extra.get("max_hop_m") == job.max_hop_m
+            and bool(extra.get("arm_workspace", False)) == job.arm_workspace
             and extra.get("variety", DEFAULT_VARIETY.to_json()) == job.variety.to_json()
             and (renderer == "auto" or extra.get("renderer") == renderer)
             # a log without the field was recorded without options; timeouts, retries and
@@ -178,7 +182,8 @@ def plan_jobs(spec: RecordSpec, out_dir: Path, overwrite: bool, resume: bool, mo
     for seed in spec.seeds:
         path = out_dir / f"{episode_id(spec.split, seed)}.mcap"
         job = EpisodeJob(spec.split, seed, path, spec.max_steps, spec.width, spec.height, spec.hfov,
-                         spec.max_hop_m, spec.variety, spec.renderer, overwrite, options)
+                         spec.max_hop_m, spec.variety, spec.renderer, overwrite, options,
+                         arm_workspace=spec.arm_workspace)
         if resume:
             # What a killed run left of this episode (the folder is locked: no writer is
             # live) is either the complete log already or reproduced exactly by the job.
@@ -225,8 +230,12 @@ def write_episodic(folder: Path, spec: RecordSpec, rows: list[dict[str, Any]], p
     episodes = sorted(rows, key=lambda r: r["episode_id"])
     table = {"schema": "owmm.episodic/1", "policy": policy, "split": spec.split,
              "scene_seeds": [spec.scene_seed, spec.scene_seed + spec.episodes - 1],
-             "max_steps": spec.max_steps, "max_hop_m": spec.max_hop_m,
-             "rates": episodic_rates(e["facts"] for e in episodes), "episodes": episodes}
+             "max_steps": spec.max_steps, "max_hop_m": spec.max_hop_m, "arm_workspace": spec.arm_workspace,
+             "rates": episodic_rates(e["facts"] for e in episodes),
+             # each episode that did not succeed, and why it ended
+             "failures": [{"episode_id": e["episode_id"], "outcome": e["outcome"], "reason": e["reason"]}
+                          for e in episodes if e["outcome"] != "success"],
+             "episodes": episodes}
     if not spec.variety.is_default:
         table["variety"] = spec.variety.to_json()
     write_atomic(folder / EPISODIC_JSON, (json.dumps(json.loads(dumps(table)), indent=2) + "\n").encode())

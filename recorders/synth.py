@@ -59,7 +59,7 @@ from .record import EPISODIC_JSON, EpisodeJob, RecordSpec, plan_jobs, record_job
 SPEC_COPY = "spec.json"
 SHARD_PREFIX = "shard-"
 EXPORT_KEYS = {"split": str, "all_steps": bool, "nav_per_phase": int, "depth_tolerance": float,
-               "shuffle_frames": int}
+               "shuffle_frames": int, "shuffle": bool, "box_format": str}
 
 
 class SynthSpecError(OwmmError):
@@ -165,6 +165,10 @@ def parse_spec(data: Mapping[str, Any], where: str = "spec") -> SynthSpec:
         width=_take(cam, "width", int, "camera", 512), height=_take(cam, "height", int, "camera", 512),
         hfov=_take(cam, "hfov", float, "camera", 90.0), variety=variety,
         export={k: v for k, v in export.items() if v is not None})
+    if spec.export.get("box_format", "xywh") not in ("xywh", "xyxy"):
+        raise SynthSpecError(f"{where}: export.box_format must be xywh or xyxy, not {spec.export['box_format']!r}")
+    if spec.export.get("shuffle") is False and "shuffle_frames" in spec.export:
+        raise SynthSpecError(f"{where}: export.shuffle = false and export.shuffle_frames contradict each other")
     if spec.renderer not in ("auto", "tiny", "egl"):
         raise SynthSpecError(f"{where}: run.renderer must be auto, tiny or egl, not {spec.renderer!r}")
     if not 1 <= spec.shard_size <= 1_000_000 or not 1 <= spec.max_steps <= 1000:

@@ -26,12 +26,13 @@ def make_logs(folder: Path, n: int = 3, steps: int = 8, size: int = 96) -> list[
     return out
 
 
-def rewrite_log(src: Path, dst: Path, edit: Edit) -> Path:
+def rewrite_log(src: Path, dst: Path, edit: Edit, episode: Callable[[Any], Any] | None = None) -> Path:
     """Copy a log message by message, passing each request / action / step record
     through `edit(step, topic, record)` — to make logs whose inputs drifted, or that
-    lack ground truth. A step record keeps its time range."""
+    lack ground truth. A step record keeps its time range. `episode` may change the
+    episode record (an `EpisodeInfo` in, one out)."""
     _static = (contract.SCENE_IMAGES, contract.SCENE_POSES, contract.TF_STATIC)
-    with EpisodeReader(src) as r, EpisodeWriter(dst, r.episode) as w:
+    with EpisodeReader(src) as r, EpisodeWriter(dst, episode(r.episode) if episode else r.episode) as w:
         preamble: list[tuple[str, int, bytes]] | None = []
         buf: list[tuple[str, int, bytes]] = []
         step = 0

@@ -1,75 +1,113 @@
-"""The benchmark must measure something: trivial answers score far below the expert.
+"""The benchmark must measure something: the expert succeeds, its samples are the authors',
+and blind agents fitted on a train export score far below it on a test export.
 
-Oracle episodes of the test split are recorded, exported as a test set and replayed with
-the trivial baselines. The centre baseline — the right action and frame, the centre box —
-must stay below the grounding floor for every kind, the labels must spread across the
-view, navigation labels must lie on the floor, and an approach must be asked several
-times. A change that makes the data trivial again (targets centred, one navigation label
-at the target) fails here. The protocol (20 episodes at 512², a few minutes) is slow-marked;
-CI runs it (`make test-slow`). The floor's arithmetic is checked fast on hand-made labels.
+Slow-marked (CI runs it with `make test-slow`): oracle episodes at 512² are recorded on the
+four seed ranges of the issue that asked for it (test seeds 100 and 300, train seeds 0 and
+200, 20 episodes each), and on two ranges drawn once at random when this test was written
+(test 5887–5906, train 4063–4082: not ranges anything was tuned on). The random pair is
+exported and the floors are fitted on the train export and replayed on the test export.
+The validity stats' arithmetic is checked fast on hand-made labels.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 
 import pytest
 
+from owmm_logs.reader import EpisodeReader
 from owmm_logs.vlm import load_model
-from replayers.sft import ExportOptions, export_sft
 from replayers.replay import ReplayOptions, replay
+from replayers.sft import ExportOptions, export_sft
 
-CENTER_FLOOR = 0.82         # centre-baseline grounding at most, per kind
-MIN_SPREAD = 120.0          # label-centre standard deviation at least, both axes, per kind
-MIN_NAV_PER_EPISODE = 3.0
-MIN_FLOOR_SHARE = 0.95
+EPISODES = 20
+MIN_SUCCESS = 0.95
+FIXED_RANGES = (("test", 100), ("test", 300), ("train", 0), ("train", 200))
+RANDOM_TEST, RANDOM_TRAIN = ("test", 5887), ("train", 4063)     # drawn at random, once
+MAX_HISTORY_DECISION = 0.85
+MAX_CONSTANT_HIT = {"navigation": 0.10, "object": 0.25}
+MIN_UNIQUE_EGO = 0.95
 
 
-def _record_and_export(root: Path, seeds: range, size: int) -> tuple[Path, dict]:
+def _record(root: Path, split: str, first: int) -> tuple[Path, list]:
     from recorders.pybullet_fetch.agent_loop import record_episode
-    logs = root / "logs"
+    logs = root / f"{split}-{first}"
     logs.mkdir()
     oracle = load_model("oracle")
-    outcomes = [record_episode("test", s, oracle, logs / f"test-{s:06d}.mcap", width=size, height=size).outcome
-                for s in seeds]
-    dataset = root / "set"
-    stats = export_sft([logs], ExportOptions(output=dataset, split="test")).stats
-    return dataset, {"stats": stats, "outcomes": outcomes}
+    results = [record_episode(split, s, oracle, logs / f"{split}-{s:06d}.mcap") for s in range(first, first + EPISODES)]
+    return logs, results
 
 
-def _check(root: Path, dataset: Path, stats: dict, episodes: int) -> dict[str, dict]:
-    v = stats["validity"]
-    for action, lab in v["labels"].items():
-        assert lab["count"] > 0, action
-        assert lab["center_x"]["std"] >= MIN_SPREAD and lab["center_y"]["std"] >= MIN_SPREAD, (action, lab)
-    assert v["navigation_on_floor"] >= MIN_FLOOR_SHARE
-    assert stats["by_action"]["nav_to_point"] / episodes >= MIN_NAV_PER_EPISODE
-    scores = {}
-    for spec in ("oracle", "baseline:center", "baseline:random?seed=0"):
-        run = root / spec.replace(":", "_").replace("?", "_")
-        scores[spec] = replay([], ReplayOptions(model=spec, run_dir=run, dataset=dataset, progress=False)).summary
-    center = scores["baseline:center"]["metrics"]
-    rand = scores["baseline:random?seed=0"]["metrics"]
-    expert = scores["oracle"]["metrics"]
-    for kind, g in center["grounding"].items():
-        assert g["mean"] <= CENTER_FLOOR, (kind, g)
-        # what stats.json says of the floor is what a replay of the baseline scores
-        assert g["mean"] == pytest.approx(v["center_baseline_grounding"][kind]["mean"], abs=1e-3)
-        # (the expert's boxes are written with integer corners: its centres move by < 1 unit)
-        assert rand["grounding"][kind]["mean"] < g["mean"] < 0.999 < expert["grounding"][kind]["mean"]
-    assert center["decision_making"]["rate"] == 1.0 and center["image_retrieval"]["rate"] == 1.0
-    assert rand["decision_making"]["rate"] < 0.5 and rand["image_retrieval"]["rate"] < 0.5
-    return scores
+def _episode_shape(logs: Path) -> dict[str, float]:
+    counts = {"search_scene_frame": 0, "nav_to_point": 0, "pick": 0, "place": 0}
+    files = sorted(logs.glob("*.mcap"))
+    for f in files:
+        with EpisodeReader(f) as r:
+            for st in r:
+                counts[st.ground_truth.action] += 1
+    return {k: v / len(files) for k, v in counts.items()}
+
+
+def _check_expert(logs: Path, results: list) -> None:
+    ok = sum(r.outcome == "success" for r in results)
+    failed = [(r.episode_id, r.outcome, r.reason) for r in results if r.outcome != "success"]
+    assert ok / len(results) >= MIN_SUCCESS, failed
+    assert not any(r.metrics["dead_loop"] for r in results)
+    shape = _episode_shape(logs)
+    assert shape["search_scene_frame"] == 2.0          # exactly two searches per episode
+    assert shape["pick"] == pytest.approx(3.0, abs=0.2) and shape["place"] == pytest.approx(3.0, abs=0.2)
+    assert 2.0 <= shape["nav_to_point"] <= 4.0
 
 
 @pytest.mark.slow
-def test_the_full_validity_protocol(tmp_path: Path) -> None:
-    """20 test episodes (--scene-seed 100) at 512², as the benchmark is meant to be run."""
-    dataset, out = _record_and_export(tmp_path, range(100, 120), 512)
-    assert sum(o == "success" for o in out["outcomes"]) >= 18
-    scores = _check(tmp_path, dataset, out["stats"], 20)
-    (tmp_path / "scores.json").write_text(json.dumps({k: v["metrics"] for k, v in scores.items()}))
+@pytest.mark.parametrize("split, first", FIXED_RANGES)
+def test_the_expert_succeeds_on_the_fixed_ranges(tmp_path: Path, split: str, first: int) -> None:
+    logs, results = _record(tmp_path, split, first)
+    _check_expert(logs, results)
+
+
+@pytest.mark.slow
+def test_blind_agents_fitted_on_train_stay_far_below_the_expert_on_test(tmp_path: Path) -> None:
+    test_logs, test_results = _record(tmp_path, *RANDOM_TEST)
+    train_logs, train_results = _record(tmp_path, *RANDOM_TRAIN)
+    _check_expert(test_logs, test_results)
+    _check_expert(train_logs, train_results)
+    test_set, train_set = tmp_path / "test_set", tmp_path / "train_set"
+    stats = export_sft([test_logs], ExportOptions(output=test_set, split="test")).stats
+    export_sft([train_logs], ExportOptions(output=train_set, split="train"))
+    samples = [json.loads(line) for line in (test_set / "samples.jsonl").read_text().splitlines()]
+    # ≥ 95 % of the samples have an ego image no other sample has
+    egos = [s["images"][-1] for s in samples] if samples and "images" in samples[0] else None
+    if egos is None:
+        egos = [json.loads(line)["image"][-1] for line in (test_set / "annotation.jsonl").read_text().splitlines()]
+    digests = [hashlib.sha256((test_set / e).read_bytes()).hexdigest() for e in egos]
+    once = sum(digests.count(d) == 1 for d in digests)
+    assert once / len(digests) >= MIN_UNIQUE_EGO
+    scores = {}
+    for name, spec in (("oracle", "oracle"), ("center", "baseline:center"),
+                       ("constant", f"baseline:constant?fit={train_set}"),
+                       ("history", f"baseline:history?fit={train_set}"),
+                       ("history-masked", f"baseline:history-masked?fit={train_set}")):
+        run = tmp_path / f"run_{name}"
+        scores[name] = replay([], ReplayOptions(model=spec, run_dir=run, dataset=test_set, progress=False)).summary
+    expert = scores["oracle"]["metrics"]
+    assert expert["decision_making"]["rate"] == 1.0
+    # the bar is on the agent the issue names (most frequent action per history string); with
+    # the names masked the authors' fixed phase sentences give most decisions away — printed
+    # (and in README) rather than hidden, no bar: their samples are not ours to change
+    assert scores["history"]["metrics"]["decision_making"]["rate"] <= MAX_HISTORY_DECISION
+    constant = scores["constant"]["metrics"]["grounding"]
+    for kind, bar in MAX_CONSTANT_HIT.items():
+        assert constant[kind]["hit_rate"] <= bar, (kind, constant[kind])
+    for kind, g in expert["grounding"].items():
+        assert g["hit_rate"] == 1.0, kind
+    figures = {k: v["metrics"] for k, v in scores.items()}
+    (tmp_path / "scores.json").write_text(json.dumps({"figures": figures, "validity": stats.get("validity")}))
+    print(json.dumps({k: {"decision": v["decision_making"]["rate"],
+                          **{g: [round(x["mean"], 3), x.get("hit_rate")] for g, x in v["grounding"].items()}}
+                      for k, v in figures.items()}))
 
 
 def test_the_validity_stats_see_a_centred_benchmark_for_what_it_is() -> None:

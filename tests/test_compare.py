@@ -34,15 +34,17 @@ def test_json_rows_are_the_runs_summaries(runs: dict[str, Path]) -> None:
     table = json.loads(r.stdout)
     rows = table["single_step"]
     assert [(x["model"], x["floor"]) for x in rows] == [("oracle", False), ("baseline:center", True),
-                                                        ("baseline:random?seed=0", True), ("baseline:random?seed=3", True)]
-    for row, run in ((rows[0], runs["oracle"]), (rows[3], runs["random"])):
+                                                        ("baseline:random?seed=0", True),
+                                                        ("baseline:random-frame?seed=0", True), ("baseline:blob", True),
+                                                        ("baseline:random?seed=3", True)]
+    for row, run in ((rows[0], runs["oracle"]), (rows[5], runs["random"])):
         m = json.loads((run / "summary.json").read_text())["metrics"]
         assert row["decision_making"] == m["decision_making"]["rate"]
         assert row["image_retrieval"] == m["image_retrieval"]["rate"]
         assert row["grounding"]["navigation"]["mean"] == m["grounding"]["navigation"]["mean"]
     floor = json.loads((runs["oracle"] / "floor.json").read_text())["metrics"]
     assert rows[1]["grounding"]["object"]["mean"] == floor["baseline:center"]["grounding"]["object"]["mean"]
-    assert rows[0]["decision_making"] == 1.0 and rows[3]["decision_making"] < 1.0
+    assert rows[0]["decision_making"] == 1.0 and rows[5]["decision_making"] < 1.0
     assert all(x["time_per_step_s"] is None for x in rows)        # no model measured a latency here
     (ep,) = table["episodic"]
     rates = json.loads((runs["rec"] / "episodic.json").read_text())["rates"]
@@ -69,3 +71,25 @@ def test_a_folder_that_is_no_run_is_one_line_exit_2(tmp_path: Path, runs: dict[s
     for args in ([str(tmp_path / "empty")], [str(tmp_path / "nope")], [str(runs["oracle"]), "--json", "--markdown"]):
         r = run_owmm("compare", *args)
         assert r.returncode == 2 and r.stderr.startswith("owmm: error: ") and r.stderr.count("\n") == 1, r.stderr
+
+
+def test_compare_shows_n_intervals_hit_rate_and_iou(runs: dict[str, Path]) -> None:
+    r = run_owmm("compare", str(runs["oracle"]), str(runs["random"]), "--json")
+    assert r.returncode == 0, r.stderr
+    rows = json.loads(r.stdout)["single_step"]
+    m = json.loads((runs["random"] / "summary.json").read_text())["metrics"]
+    row = rows[-1]
+    assert row["fitted_on"] is None and row["decision_making_count"] == m["decision_making"]["count"]
+    assert row["decision_making_ci95"] == m["decision_making"]["ci95"]
+    assert row["image_retrieval_ci95"] == m["image_retrieval"]["ci95"]
+    for k in ("object", "receptacle", "navigation"):
+        for key in ("ci95", "hit_rate", "hit_ci95", "hit_count", "iou_mean", "iou_std"):
+            assert row["grounding"][k][key] == m["grounding"][k][key], (k, key)
+    assert rows[0]["grounding"]["navigation"]["hit_rate"] == 1.0        # the oracle hits every box
+    md = run_owmm("compare", str(runs["oracle"]), "--markdown").stdout.splitlines()
+    header = next(x for x in md if x.startswith("| Model | Run | Measure"))
+    assert all(h in header for h in ("| n |", "95% CI", "Hit rate", "Hit 95% CI", "IoU"))
+    assert any(x.startswith("| oracle | ") and "| grounding: navigation |" in x and "100.0%" in x for x in md)
+    assert any(x.startswith("| baseline:blob (floor) | ") and "| decision-making |" in x for x in md)
+    plain = run_owmm("compare", str(runs["oracle"]))
+    assert plain.returncode == 0 and "beyond the paper" in plain.stdout and "Hit rate" in plain.stdout

@@ -330,7 +330,7 @@ def test_converted_logs_open_in_the_viewer_and_replay_scores_real_frames(tmp_pat
     p = run_owmm("replay", str(log), "-m", "oracle", "-o", str(run), "--no-progress", "--json")
     assert p.returncode == 0, p.stderr
     metrics = json.loads((run / "summary.json").read_text())["by_scene"]["real"]["metrics"]
-    assert metrics["decision_making"] == {"correct": 3, "count": 3, "rate": 1.0}
+    assert metrics["decision_making"] == {"correct": 3, "count": 3, "rate": 1.0, "ci95": [1.0, 1.0]}
     assert metrics["image_retrieval"]["count"] == 1 and metrics["grounding"]["object"]["count"] == 1
 
 

@@ -5,7 +5,10 @@ through `replay`, the dataset through its episodes read as logs (`DatasetEpisode
 both through `owmm replay` (logs, or `--dataset`).
 Answers come from the oracle and from a cassette of an imperfect model recorded on the
 dataset's questions — which only answer the logs' requests too because the dataset's
-questions have the logged fingerprints.
+questions have the logged fingerprints (so these sets keep the logged frame order,
+``shuffle_frames=None``). The labels are the default xywh; the oracle answers in the
+convention it is parsed in, and the cassette's model answered xyxy, so it is replayed with
+``box_format=xyxy`` on the dataset and on the logs alike.
 """
 
 from __future__ import annotations
@@ -18,10 +21,17 @@ import pytest
 
 from owmm_logs.vlm import load_model
 from owmm_logs.vlm.base import Model, ModelRequest
-from replayers.sft import DatasetEpisode, ExportOptions, Rules, dataset_episodes, export_sft, iter_dataset_steps
 from replayers.replay import ReplayOptions, replay
 from replayers.replay.step import EpisodeContext, replay_step
 from replayers.replay.summary import summarize
+from replayers.sft import (
+    DatasetEpisode,
+    ExportOptions,
+    Rules,
+    dataset_episodes,
+    export_sft,
+    iter_dataset_steps,
+)
 from tests.export_support import NoisyModel, expert_logs, lines
 
 SCORE_KEYS = ("decision", "retrieval", "grounding", "grounding_kind", "distance")
@@ -35,14 +45,14 @@ def logs(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="module")
 def test_split(logs: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("sft") / "test"
-    export_sft([logs], ExportOptions(output=out, split="test", rules=Rules(all_steps=True)))
+    export_sft([logs], ExportOptions(output=out, split="test", rules=Rules(all_steps=True), shuffle_frames=None))
     return out
 
 
 @pytest.fixture(scope="module")
 def key_steps(logs: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("sft") / "train"
-    export_sft([logs], ExportOptions(output=out, split="train"))
+    export_sft([logs], ExportOptions(output=out, split="train", shuffle_frames=None))
     return out
 
 
@@ -62,15 +72,26 @@ def score_dataset(dataset: Path, model: Model) -> list[dict[str, Any]]:
     records = []
     for entry in dataset_episodes(dataset):
         with DatasetEpisode(dataset, entry.episode_id) as ep:
-            ctx = EpisodeContext.of(f"{dataset}#{entry.episode_id}", ep.episode, ep.scene_frames)
+            ctx = EpisodeContext.of(f"{dataset}#{entry.episode_id}", ep.episode, ep.scene_frames, ep.box_format)
             for step, history in ep.replay_steps():
                 records.append(replay_step(ctx, step, history, model)[0])
     return records
 
 
-def replay_logs(logs: list[Path], spec: str, run: Path) -> list[dict[str, Any]]:
-    replay([str(p) for p in logs], ReplayOptions(model=spec, run_dir=run, progress=False))
+def replay_logs(logs: list[Path], spec: str, run: Path, **options: Any) -> list[dict[str, Any]]:
+    replay([str(p) for p in logs], ReplayOptions(model=spec, run_dir=run, progress=False, model_options=options))
     return lines(run / "steps.jsonl")
+
+
+def _options(spec: str) -> dict[str, Any]:
+    """The cassette's model answered xyxy: its answers are read so on any input."""
+    return {} if spec == "oracle" else {"box_format": "xyxy"}
+
+
+def _action(rec: dict[str, Any]) -> dict[str, Any]:
+    """A step's parsed action (xyxy, whatever the answer's convention), without its 3D
+    target: a dataset holds no depth."""
+    return {k: v for k, v in rec["action"].items() if k != "target"}
 
 
 def _summary(records: list[dict[str, Any]]) -> dict[str, Any]:
@@ -81,8 +102,8 @@ def _summary(records: list[dict[str, Any]]) -> dict[str, Any]:
 def test_an_exported_test_split_scores_like_its_logs(spec: str, logs: Path, test_split: Path, cassette: Path,
                                                      tmp_path: Path) -> None:
     model_spec = "oracle" if spec == "oracle" else f"cassette:{cassette}"
-    from_logs = replay_logs(sorted(logs.glob("test-*.mcap")), model_spec, tmp_path / "run")
-    model = load_model(model_spec)
+    from_logs = replay_logs(sorted(logs.glob("test-*.mcap")), model_spec, tmp_path / "run", **_options(spec))
+    model = load_model(model_spec, **_options(spec))
     try:
         from_set = score_dataset(test_split, model)
     finally:
@@ -90,7 +111,12 @@ def test_an_exported_test_split_scores_like_its_logs(spec: str, logs: Path, test
     assert all(r["status"] == "ok" and r["fingerprint"]["drift"] == [] for r in from_set)
     assert [(r["episode_id"], r["step"]) for r in from_set] == [(r["episode_id"], r["step"]) for r in from_logs]
     for a, b in zip(from_set, from_logs):
-        assert a["answer"]["text"] == b["answer"]["text"]
+        assert _action(a) == _action(b)
+        if spec == "oracle":          # the labels' xywh on the dataset, the log's xyxy on the logs
+            assert (a["answer"]["box_format"], b["answer"]["box_format"]) == ("xywh", "xyxy")
+        else:
+            assert a["answer"]["text"] == b["answer"]["text"]
+            assert a["answer"]["box_format"] == b["answer"]["box_format"] == "xyxy"
         assert a["request_key"] == b["request_key"] and a["fingerprint"]["sent"] == b["fingerprint"]["logged"]
         assert {k: a["scores"][k] for k in SCORE_KEYS} == {k: b["scores"][k] for k in SCORE_KEYS}
         assert a["split"] == b["split"] == "test" and a["scene"] == b["scene"]
@@ -105,8 +131,9 @@ def test_an_exported_test_split_scores_like_its_logs(spec: str, logs: Path, test
 def test_key_step_samples_score_like_the_same_steps_of_the_logs(logs: Path, key_steps: Path, cassette: Path,
                                                                 tmp_path: Path) -> None:
     from_logs = {(r["episode_id"], r["step"]): r
-                 for r in replay_logs(sorted(logs.glob("train-*.mcap")), f"cassette:{cassette}", tmp_path / "run")}
-    model = load_model(f"cassette:{cassette}")
+                 for r in replay_logs(sorted(logs.glob("train-*.mcap")), f"cassette:{cassette}", tmp_path / "run",
+                                      box_format="xyxy")}
+    model = load_model(f"cassette:{cassette}", box_format="xyxy")
     try:
         from_set = score_dataset(key_steps, model)
     finally:
@@ -139,7 +166,7 @@ def test_owmm_replay_dataset_scores_the_exported_split(logs: Path, test_split: P
     from tests.conftest import run_owmm
     spec = f"cassette:{cassette}"
     r = run_owmm("replay", "--dataset", str(test_split), "--model", spec, "-o", str(tmp_path / "ds"), "-j", "2",
-                 "--no-progress")
+                 "--model-option", "box_format=xyxy", "--no-progress")
     assert r.returncode == 0, r.stderr
     s = run_owmm("replay", *[str(p) for p in sorted(logs.glob("test-*.mcap"))], "--model", spec,
                  "-o", str(tmp_path / "logs"), "--no-progress")
@@ -147,6 +174,13 @@ def test_owmm_replay_dataset_scores_the_exported_split(logs: Path, test_split: P
     ours = json.loads((tmp_path / "ds" / "summary.json").read_text())
     theirs = json.loads((tmp_path / "logs" / "summary.json").read_text())
     assert ours["metrics"] == theirs["metrics"] and ours["counts"]["drifted"] == ours["counts"]["errors"] == 0
+    assert ours["box_format"] == theirs["box_format"] == "xyxy"      # the option's; the logs' own
+    assert json.loads((tmp_path / "ds" / "run.json").read_text())["box_format"] == "xyxy"
+    # the same cassette read in the dataset's own convention misreads the model's boxes
+    t = run_owmm("replay", "--dataset", str(test_split), "--model", spec, "-o", str(tmp_path / "as_labels"),
+                 "--no-progress", "--json")
+    misread = json.loads(t.stdout)
+    assert misread["box_format"] == "xywh" and misread["metrics"] != ours["metrics"]
     assert ours["by_split"].keys() == theirs["by_split"].keys() == {"test"}
     assert ours["metrics"]["decision_making"]["rate"] < 1.0
 
@@ -168,8 +202,8 @@ def test_replay_layer_of_a_key_step_dataset_keeps_every_replayed_step(logs: Path
     """Key-step datasets skip steps; the replay layer must keep the source's indexes, gaps and all."""
     from owmm_logs.check import check_log
     from owmm_logs.reader import EpisodeReader
-    sampled = tmp_path / "sampled"        # one waypoint per phase: gaps between the kept steps
-    export_sft([logs], ExportOptions(output=sampled, split="train", rules=Rules(nav_per_phase=1)))
+    sampled = tmp_path / "sampled"        # one pick / place frame: gaps between the kept steps
+    export_sft([logs], ExportOptions(output=sampled, split="train", rules=Rules(nav_per_phase=1, manip_frames=1)))
     run = tmp_path / "run"
     replay([], ReplayOptions(model="oracle", run_dir=run, dataset=sampled, progress=False))
     by_episode: dict[str, list[int]] = {}

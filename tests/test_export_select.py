@@ -147,16 +147,16 @@ def test_logged_expert_steps_are_visible_with_the_logged_prompt(logged) -> None:
 
 
 @pytest.mark.parametrize("action", ["nav_to_point", "pick", "place"])
-def test_a_target_behind_the_view_or_hidden_is_not_visible(logged, action: str) -> None:
+def test_a_target_behind_the_view_is_not_visible_and_one_behind_furniture_is_kept(logged, action: str) -> None:
     ep, steps, reader = logged
     st = _box_step(steps, action)
     pose = st.camera_pose
     forward = pose[:3, 2]
     behind = (np.asarray(st.ground_truth.point) - 3.0 * forward).tolist()
     assert extract(ep, _with_gt(st, reader, point=behind), 0.25).facts.visibility == "not_visible"
-    farther = (np.asarray(st.ground_truth.point) + 1.0 * forward).tolist()   # behind what the depth sees
-    assert extract(ep, _with_gt(st, reader, point=farther), 0.25).facts.visibility == "not_visible"
-    assert extract(ep, _with_gt(st, reader, point=farther), 2.0).facts.visibility is None
+    # as the authors label: a point in the image counts whatever the depth sees there
+    farther = (np.asarray(st.ground_truth.point) + 1.0 * forward).tolist()
+    assert extract(ep, _with_gt(st, reader, point=farther), 0.25).facts.visibility is None
 
 
 def test_a_box_without_depth_is_an_invalid_backprojection(logged) -> None:
@@ -166,18 +166,8 @@ def test_a_box_without_depth_is_an_invalid_backprojection(logged) -> None:
     assert extract(ep, no_depth, 0.25).facts.visibility == "invalid_backprojection"
 
 
-def test_a_hidden_receptacle_drops_a_waypoint(logged) -> None:
-    ep, steps, _ = logged
-    st = _box_step(steps, "nav_to_point")
-    side = "object" if st.record["phase"] == "nav_source" else "goal"
-    pose = st.camera_pose
-    hidden = tuple((pose[:3, 3] - 2.0 * pose[:3, 2]).tolist())            # behind the camera
-    moved = replace(ep, receptacles={**ep.receptacles, side: hidden})
-    assert extract(moved, st, 0.25).facts.visibility == "not_visible"
-
-
 def test_an_edited_question_or_a_missing_label_is_a_problem(logged) -> None:
-    from owmm_logs import cdr, rosmsg
+    from owmm_logs import cdr
     from owmm_logs.contract import REQUEST
     from owmm_logs.digest import dumps
     from owmm_logs.episode import RawMessage

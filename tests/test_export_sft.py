@@ -35,8 +35,10 @@ def dataset(logs: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_annotation_is_internvl_multi_image_chat(dataset: Path) -> None:
     meta = json.loads((dataset / "meta.json").read_text())
     rows = lines(dataset / "annotation.jsonl")
+    # InternVL's keys, and how the samples were written: the authors' xywh labels, frames shuffled (seed 0)
     assert meta == {"owmm_sft_train": {"root": ".", "annotation": "annotation.jsonl", "data_augment": False,
-                                       "repeat_time": 1, "length": len(rows)}}
+                                       "repeat_time": 1, "length": len(rows), "box_format": "xywh",
+                                       "shuffle_frames": 0, "image_variant": "head_rgb"}}
     def order(sid: str) -> tuple[str, int]:
         episode, _, step = sid.rpartition(":")
         return episode, int(step)
@@ -51,30 +53,48 @@ def test_annotation_is_internvl_multi_image_chat(dataset: Path) -> None:
         assert all(f"Image-{i}:<image>" in human["value"] for i in range(1, 10))
         answer = json.loads(gpt["value"])
         assert list(answer) == ["reasoning", "action", "action_information", "summarization"]
-        assert parse_action(gpt["value"]).valid
+        assert parse_action(gpt["value"], box_format="xywh").valid
 
 
 def test_samples_are_the_logged_question_and_the_ground_truth_answer(dataset: Path, logs: Path) -> None:
+    """Each sample is the logged question with its scene frames in the sample's own order
+    (`scene_order`, every Image-N of the history following its frame), and the logged
+    ground truth, its frame renumbered likewise, as an xywh label."""
+    from dataclasses import replace
+
+    from owmm_logs.agent.prompt import build_prompt
+    from replayers.sft.shuffle import remap
     rows = {r["id"]: r for r in lines(dataset / "annotation.jsonl")}
     side = lines(dataset / "samples.jsonl")
     assert [s["id"] for s in side] == list(rows)
+    reordered = 0
     for s in side:
         with EpisodeReader(logs / f"{s['episode_id']}.mcap") as r:
             step = r.step(s["step"])
             scene = [PromptImage(f.data, f.format, "scene", f.index, SCENE_IMAGES, f.stamp_ns) for f in r.scene_frames]
         ego = PromptImage(step.rgb_bytes, "png", "ego", 9, RGB, step.rgb_stamp_ns or 0)
         logged = prompt_from_record(step.request, scene + [ego])
-        assert logged.fingerprint == step.request["input_fingerprint"]
+        assert logged.fingerprint == step.request["input_fingerprint"] == s["request"]["logged_input_fingerprint"]
+        order = s["scene_order"]
+        assert sorted(order) == list(range(1, 9)) and s["box_format"] == "xywh"
+        reordered += order != sorted(order)
+        new_index = {old: new for new, old in enumerate(order, start=1)}
+        by_index = {img.index: img for img in scene}
+        asked = build_prompt(step.request["task"], [replace(by_index[i], index=k) for k, i in enumerate(order, 1)],
+                             ego, remap(step.request["history"], new_index))
         row = rows[s["id"]]
-        assert row["conversations"][0]["value"] == logged.text
+        assert row["conversations"][0]["value"] == asked.text and s["request"]["input_fingerprint"] == asked.fingerprint
         gt = step.ground_truth
-        assert s["ground_truth"] == gt.to_json() and s["split"] == "train" and s["scene"] == s["episode_id"]
+        frame = new_index[gt.frame] if gt.frame is not None else None
+        assert s["ground_truth"]["frame"] == frame and s["ground_truth"]["box"] == (list(gt.box) if gt.box else None)
+        assert s["split"] == "train" and s["scene"] == s["episode_id"]
         assert row["conversations"][1]["value"] == format_answer(
-            gt.action, box=gt.box, frame=gt.frame, reasoning=gt.extra["reasoning"],
-            summarization=gt.extra["summarization"])
-        # every referenced image exists and holds the logged bytes
-        logged_bytes = [f.data for f in sorted(r.scene_frames, key=lambda f: f.index)] + [step.rgb_bytes]
+            gt.action, box=gt.box, frame=frame, reasoning=remap(gt.extra["reasoning"], new_index),
+            summarization=remap(gt.extra["summarization"], new_index), box_format="xywh")
+        # every referenced image exists and holds the logged bytes, in the sample's order
+        logged_bytes = [by_index[i].data for i in order] + [step.rgb_bytes]
         assert [(dataset / p).read_bytes() for p in row["image"]] == logged_bytes
+    assert reordered > len(side) // 2
 
 
 def test_images_are_stored_once_by_digest(dataset: Path) -> None:
@@ -96,6 +116,31 @@ def test_rebuilt_prompts_reproduce_the_logged_fingerprints(dataset: Path) -> Non
         assert s.prompt.fingerprint == s.logged_fingerprint
         assert s.prompt.text == row["conversations"][0]["value"] and s.answer == row["conversations"][1]["value"]
         assert s.split == "train" and s.ground_truth.action in ACTIONS
+
+
+@pytest.mark.parametrize("box_format", ["xywh", "xyxy"])
+def test_labels_are_written_and_read_back_in_either_box_format(box_format: str, logs: Path, tmp_path: Path) -> None:
+    """The authors' labels are [[x, y, w, h]] (the default), the prompt's format [[x1, y1, x2, y2]]:
+    either way the dataset says which (meta.json, each sample's and episode's record), and
+    its reader gives the ground truth's xyxy box back from the label."""
+    out = tmp_path / box_format
+    r = run_owmm("export-sft", str(logs), "-o", str(out), "--split", "train", "--box-format", box_format,
+                 "--no-progress")
+    assert r.returncode == 0, r.stderr
+    assert json.loads((out / "meta.json").read_text())["owmm_sft_train"]["box_format"] == box_format
+    assert {e["box_format"] for e in lines(out / "episodes.jsonl")} == {box_format}
+    boxes = 0
+    for s in iter_dataset_steps(out):
+        assert s.box_format == box_format
+        label = s.label
+        assert label.valid and label.kind == s.ground_truth.action and label.frame == s.ground_truth.frame
+        if s.ground_truth.box is not None:
+            boxes += 1
+            assert label.box == tuple(float(int(v + 0.5)) for v in s.ground_truth.box)     # integer corners
+            info = json.loads(json.loads(s.answer)["action_information"])[0]
+            x1, y1, x2, y2 = label.box
+            assert info == ([x1, y1, x2 - x1, y2 - y1] if box_format == "xywh" else [x1, y1, x2, y2])
+    assert boxes > 0
 
 
 def test_stats_count_every_logged_step_once(dataset: Path, logs: Path) -> None:

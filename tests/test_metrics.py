@@ -43,7 +43,8 @@ def test_wrong_action_scores_zero_grounding_and_wrong_decision() -> None:
 def test_unparseable_answer_is_wrong_everywhere() -> None:
     junk = parse_action("I think I should pick the apple")
     assert not junk.valid
-    assert score_step(junk, PICK_GT) == StepScore(decision=False, grounding=0.0, grounding_kind="object")
+    assert score_step(junk, PICK_GT) == StepScore(decision=False, grounding=0.0, grounding_kind="object",
+                                                  hit=False, iou=0.0)
     s = score_step(junk, GroundTruth("search_scene_frame", frame=3))
     assert (s.decision, s.retrieval) == (False, False)
 
@@ -72,13 +73,15 @@ def test_aggregate_counts_rates_and_population_std() -> None:
         score_step(parse_action("nonsense"), PICK_GT),                                       # s = 0
     ]
     m = single_step_metrics(scores)
-    assert m["decision_making"] == {"correct": 3, "count": 4, "rate": 0.75}
-    assert m["image_retrieval"] == {"correct": 1, "count": 2, "rate": 0.5}
-    assert m["grounding"]["object"] == {"count": 2, "mean": 0.5, "std": 0.5}
-    assert m["grounding"]["receptacle"] == {"count": 0, "mean": None, "std": None}
+    paper = lambda d, keys: {k: d[k] for k in keys}      # the paper's keys, as before
+    assert paper(m["decision_making"], ("correct", "count", "rate")) == {"correct": 3, "count": 4, "rate": 0.75}
+    assert paper(m["image_retrieval"], ("correct", "count", "rate")) == {"correct": 1, "count": 2, "rate": 0.5}
+    assert paper(m["grounding"]["object"], ("count", "mean", "std")) == {"count": 2, "mean": 0.5, "std": 0.5}
+    assert paper(m["grounding"]["receptacle"], ("count", "mean", "std")) == {"count": 0, "mean": None, "std": None}
     # the JSON form of the scores (what steps.jsonl keeps) gives the same result
     assert single_step_metrics([s.to_json() for s in scores]) == m
-    assert single_step_metrics([]) ["decision_making"] == {"correct": 0, "count": 0, "rate": None}
+    assert paper(single_step_metrics([])["decision_making"], ("correct", "count", "rate")) == \
+        {"correct": 0, "count": 0, "rate": None}
 
 
 def facts(i: int, **kw: object) -> dict[str, object]:
@@ -126,3 +129,71 @@ def test_episodic_rates_of_nothing_and_bad_facts() -> None:
         episodic_rates([facts(1, retrieved_object_frame="yes")])
     with pytest.raises(MetricsError, match="unknown tolerance"):
         episode_passes(facts(0), "loose")
+
+
+# --- beyond the paper: hit rate, IoU, bootstrap intervals -----------------------------------
+def test_hit_is_the_predicted_centre_inside_the_truth_box_and_iou_the_overlap() -> None:
+    from owmm_logs.metrics import box_contains, box_iou
+    gt = GroundTruth("pick", box=(5, 0, 15, 10))
+    s = score_step(box_action("pick", (0, 0, 10, 10)), gt)      # centre (5, 5): on the left edge
+    assert s.hit is True
+    assert s.iou == pytest.approx(50 / 150)                    # 5×10 of 100 + 100 − 50
+    far = score_step(box_action("pick", (100, 100, 110, 110)), gt)
+    assert (far.hit, far.iou) == (False, 0.0)
+    wrong = score_step(box_action("place", (5, 0, 15, 10)), gt)   # the very box, the wrong action
+    assert (wrong.hit, wrong.iou, wrong.grounding) == (False, 0.0, 0.0)
+    search = score_step(parse_action(format_answer("search_scene_frame", frame=1)), GroundTruth("search_scene_frame", frame=1))
+    assert (search.hit, search.iou) == (None, None)
+    assert box_contains((0, 0, 10, 10), (10, 10)) and not box_contains((0, 0, 10, 10), (10.5, 5))
+    assert box_iou((0, 0, 10, 10), (0, 0, 10, 10)) == 1.0 and box_iou((0, 0, 0, 0), (0, 0, 0, 0)) == 0.0
+    assert box_iou((0, 0, 10, 10), (10, 0, 20, 10)) == 0.0      # touching is no overlap
+
+
+def test_hit_rate_iou_and_intervals_per_kind() -> None:
+    gt = GroundTruth("pick", box=(5, 0, 15, 10))                # centre (10, 5)
+    scores = [score_step(box_action("pick", (0, 0, 10, 10)), gt),      # d = 5, hit, IoU 1/3
+              score_step(box_action("place", (5, 0, 15, 10)), gt),     # wrong action: 0, miss, IoU 0
+              score_step(box_action("pick", (5, 0, 15, 10)), gt),      # exact: 1, hit, IoU 1
+              score_step(parse_action("nonsense"), gt)]                # 0, miss, IoU 0
+    o = single_step_metrics(scores)["grounding"]["object"]
+    assert o["count"] == o["hit_count"] == o["iou_count"] == 4
+    assert o["hit_rate"] == 0.5
+    assert o["iou_mean"] == pytest.approx((1 / 3 + 1) / 4)
+    mean_iou = (1 / 3 + 1) / 4
+    assert o["iou_std"] == pytest.approx(math.sqrt(((1 / 3 - mean_iou) ** 2 + (1 - mean_iou) ** 2
+                                                    + 2 * mean_iou ** 2) / 4))
+    assert o["mean"] == pytest.approx((1 - 5 / DIAG + 1) / 4)
+    lo, hi = o["ci95"]
+    assert 0.0 <= lo < o["mean"] < hi <= 1.0
+    hlo, hhi = o["hit_ci95"]
+    assert 0.0 <= hlo < 0.5 < hhi <= 1.0
+    # no step of a kind: None everywhere but the counts
+    r = single_step_metrics(scores)["grounding"]["receptacle"]
+    assert (r["ci95"], r["hit_rate"], r["hit_ci95"], r["iou_mean"], r["hit_count"]) == (None, None, None, None, 0)
+    # scores written before hit and IoU existed count in the paper's score only
+    old = [{k: v for k, v in s.to_json().items() if k not in ("hit", "iou")} for s in scores]
+    oo = single_step_metrics(old)["grounding"]["object"]
+    assert (oo["count"], oo["mean"], oo["hit_count"], oo["hit_rate"], oo["iou_mean"]) == (4, o["mean"], 0, None, None)
+
+
+def test_bootstrap_intervals_by_hand_and_deterministic() -> None:
+    from owmm_logs.metrics import bootstrap_mean_ci, bootstrap_rate_ci
+    assert bootstrap_mean_ci([]) is None and bootstrap_rate_ci(0, 0) is None
+    assert bootstrap_mean_ci([0.7]) == [0.7, 0.7]                       # one value, or all equal
+    assert bootstrap_mean_ci([0.25, 0.25, 0.25]) == [0.25, 0.25]
+    assert bootstrap_rate_ci(0, 9) == [0.0, 0.0] and bootstrap_rate_ci(9, 9) == [1.0, 1.0]
+    # two values 0 and 1: a resample's mean is 0, ½ or 1 (¼, ½, ¼), so of 1000 resamples the
+    # 2.5th percentile is 0 and the 97.5th is 1 — for the scores and, from counts, for a rate
+    assert bootstrap_mean_ci([0.0, 1.0]) == [0.0, 1.0]
+    assert bootstrap_rate_ci(1, 2) == [0.0, 1.0]
+    # the same values give the same interval; the interval narrows with n
+    assert bootstrap_mean_ci([0.1, 0.5, 0.9, 0.3]) == bootstrap_mean_ci([0.1, 0.5, 0.9, 0.3])
+    small, big = bootstrap_rate_ci(5, 10), bootstrap_rate_ci(500, 1000)
+    assert small is not None and big is not None
+    assert small[0] <= 0.5 <= small[1] and big[0] <= 0.5 <= big[1]
+    assert big[1] - big[0] < (small[1] - small[0]) / 5
+    # the percentile bootstrap of a rate: about ±1.96·√(p(1−p)/n)
+    assert big[0] == pytest.approx(0.5 - 1.96 * math.sqrt(0.25 / 1000), abs=0.006)
+    m = single_step_metrics([score_step(box_action("pick", (100, 200, 300, 400)), PICK_GT),
+                             score_step(parse_action("nonsense"), PICK_GT)])
+    assert m["decision_making"]["ci95"] == [0.0, 1.0] and m["grounding"]["object"]["ci95"] == [0.0, 1.0]

@@ -75,8 +75,14 @@ def test_floor_replays_the_trivial_baselines_beside_the_model(synthetic_log: Pat
     assert r.returncode == 0, r.stderr
     assert "the floor" in r.stdout and "baseline:center" in r.stdout and "baseline:random?seed=0" in r.stdout
     floor = json.loads((run / "floor.json").read_text())
-    assert set(floor["metrics"]) == {"oracle", "baseline:center", "baseline:random?seed=0"}
+    assert set(floor["metrics"]) == {"oracle", "baseline:center", "baseline:random?seed=0",
+                                     "baseline:random-frame?seed=0", "baseline:blob"}    # no fitted one without a fit
+    assert [f["name"] for f in floor["floors"]] == ["center", "random", "random-frame", "blob"]
+    assert floor["fit"] is None and all(f["fitted_on"] is None for f in floor["floors"])
     assert floor["problems"] == []
+    # summary.json carries the floor, and report.md shows it
+    assert json.loads((run / "summary.json").read_text())["floor"] == floor
+    assert "## The floor" in (run / "report.md").read_text() and "baseline:blob (floor)" in (run / "report.md").read_text()
     center, rand = floor["metrics"]["baseline:center"], floor["metrics"]["baseline:random?seed=0"]
     assert center["decision_making"]["rate"] == 1.0 > rand["decision_making"]["rate"]
     # each baseline is an ordinary run folder, scored like any model

@@ -36,7 +36,7 @@ def oracle_run(logs: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_oracle_scores_full_marks_on_logs_with_ground_truth(oracle_run: Path) -> None:
     s = json.loads((oracle_run / "summary.json").read_text())
     m = s["metrics"]
-    assert m["decision_making"] == {"correct": 24, "count": 24, "rate": 1.0}
+    assert m["decision_making"] == {"correct": 24, "count": 24, "rate": 1.0, "ci95": [1.0, 1.0]}
     assert m["image_retrieval"]["rate"] == 1.0 and m["image_retrieval"]["count"] == 6
     for kind in ("object", "receptacle", "navigation"):
         assert m["grounding"][kind]["count"] > 0 and m["grounding"][kind]["mean"] >= 0.99

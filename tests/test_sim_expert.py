@@ -1,50 +1,153 @@
-"""The expert's episodes look like the paper's data: hops to floor waypoints, no re-aimed
-head, staged picks and places, ground-truth frames from touring poses, floor distractors."""
+"""The expert's episodes are the authors' samples: two searches, one driven approach per
+phase asked along its trajectory, pick / place asked at the last two approach frames and the
+arrival frame, their phase sentences as the history; ground-truth frames from touring poses,
+floor distractors."""
 
 from __future__ import annotations
 
+import hashlib
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from owmm_logs.agent.backproject import back_project
+from owmm_logs.agent.backproject import project
+from owmm_logs.agent.parse import Action
 from owmm_logs.reader import EpisodeReader
 from owmm_logs.vlm import load_model
-from recorders.pybullet_fetch.agent_loop import record_episode
-from recorders.pybullet_fetch.planning import MANIP_STAGES
+from recorders.pybullet_fetch.agent_loop import _LoopWatch, record_episode
+from recorders.pybullet_fetch.expert import HABITAT_FRAME_M, HABITAT_FRAME_RAD, habitat_frames
+from recorders.pybullet_fetch.planning import BaseState
 from recorders.pybullet_fetch.premap import gt_distance_range
 from recorders.pybullet_fetch.scenes import FLOOR, generate_layout
 from recorders.pybullet_fetch.sim import Sim
 
-MAX_HOP = 1.0
+SIZE = 192
 
 
 @pytest.fixture(scope="module")
 def episode(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("expert") / "test-000101.mcap"
-    res = record_episode("test", 101, load_model("oracle"), path, width=192, height=192, max_hop_m=MAX_HOP)
+    res = record_episode("test", 101, load_model("oracle"), path, width=SIZE, height=SIZE)
     assert res.outcome == "success", res.reason
     return path
 
 
-def test_navigation_hops_to_floor_waypoints_within_the_longest_hop(episode: Path) -> None:
+def test_the_steps_are_the_authors_samples(episode: Path) -> None:
     with EpisodeReader(episode) as r:
-        assert r.episode.extra["max_hop_m"] == MAX_HOP
-        navs = [s for s in r if s.ground_truth is not None and s.ground_truth.action == "nav_to_point"]
-    assert len(navs) >= 3                    # an approach is asked several times
+        steps = list(r)
+    kinds = [s.ground_truth.action for s in steps]
+    n = len(kinds)
+    # search, navigation…, pick × 3, search, navigation…, place × 3
+    assert kinds[0] == "search_scene_frame" and kinds.count("search_scene_frame") == 2
+    k = kinds.index("pick")
+    assert kinds[k:k + 4] == ["pick"] * 3 + ["search_scene_frame"] and kinds[n - 3:] == ["place"] * 3
+    assert set(kinds[1:k]) == {"nav_to_point"} and set(kinds[k + 4:n - 3]) == {"nav_to_point"}
+    # no arm moves in a sample frame: only the arrival frame's decision moves it
+    for i in list(range(k, k + 3)) + list(range(n - 3, n)):
+        assert (steps[i].arm_trajectory is not None) == (i in (k + 2, n - 1)), i
+    # every sample has an ego image of its own
+    digests = [hashlib.sha256(s.rgb_bytes).hexdigest() for s in steps]
+    assert len(set(digests)) == n
+
+
+def test_navigation_labels_mark_the_base_further_along_the_trajectory(episode: Path) -> None:
+    with EpisodeReader(episode) as r:
+        steps = list(r)
+    navs = [s for s in steps if s.ground_truth.action == "nav_to_point"]
+    assert navs
     for s in navs:
-        point = np.asarray(s.ground_truth.point)
-        assert abs(point[2]) < 1e-6          # on the floor, never the target itself
-        base = s.base_pose[:3, 3]
-        # a hop runs along the path, so its straight distance is at most its length
-        assert math.hypot(*(point[:2] - base[:2])) <= MAX_HOP + 1e-6
-        x1, y1, x2, y2 = s.ground_truth.box
+        gt = s.ground_truth
+        assert abs(gt.point[2]) < 1e-6                        # a base position, on the floor
+        x1, y1, x2, y2 = gt.box
         assert 0 <= x1 < x2 <= 1000 and 0 <= y1 < y2 <= 1000
-        # what the view shows at the label is the floor too (not a distractor or furniture)
-        hit = back_project(s.ground_truth.box, s.depth, s.intrinsics, s.camera_pose)
-        assert hit.valid and abs(hit.point[2]) < 0.05
+        assert x2 - x1 <= 20 / 512 * 1000 + 1 and y2 - y1 <= 20 / 512 * 1000 + 1      # a 20 px box
+        uv = project(gt.point, s.intrinsics, s.camera_pose)
+        assert uv is not None                                 # stepped back until in the image
+        cx, cy = (x1 + x2) / 2 * SIZE / 1000, (y1 + y2) / 2 * SIZE / 1000
+        if 10 * SIZE / 512 < uv[0] < SIZE - 10 * SIZE / 512 and 10 * SIZE / 512 < uv[1] < SIZE - 10 * SIZE / 512:
+            assert math.hypot(cx - uv[0], cy - uv[1]) < 1.5
+    # the robot reaches what the label marks: the next step starts where the point is
+    for s in navs:
+        nxt = steps[s.index + 1]
+        if nxt.ground_truth.action == "nav_to_point":
+            assert np.allclose(nxt.base_pose[:2, 3], s.ground_truth.point[:2], atol=1e-6)
+
+
+def test_pick_and_place_boxes_are_the_object_and_the_receptacle_facing_it(episode: Path) -> None:
+    with EpisodeReader(episode) as r:
+        info = r.episode.extra
+        steps = list(r)
+    for kind, where in (("pick", "object_position"), ("place", "goal_position")):
+        run = [s for s in steps if s.ground_truth.action == kind]
+        assert len(run) == 3
+        arrival = run[-1]
+        base = arrival.base_pose
+        target = np.asarray(info[where])
+        bearing = math.atan2(target[1] - base[1, 3], target[0] - base[0, 3])
+        yaw = math.atan2(base[1, 0], base[0, 0])
+        assert abs(math.atan2(math.sin(bearing - yaw), math.cos(bearing - yaw))) <= 0.5    # turned to face it
+        for s in run:
+            x1, y1, x2, y2 = s.ground_truth.box
+            if kind == "pick":         # the object's own box holds where the object is
+                u, v, _ = project(target, s.intrinsics, s.camera_pose)
+                assert x1 <= u * 1000 / SIZE <= x2 and y1 <= v * 1000 / SIZE <= y2
+            else:                      # the receptacle's visible box: large
+                assert (x2 - x1) * (y2 - y1) > 100 * 100
+
+
+def test_the_history_is_the_authors_phase_sentences(episode: Path) -> None:
+    with EpisodeReader(episode) as r:
+        steps = [(s.ground_truth.action, s.request["history"]) for s in r]
+    k = [a for a, _ in steps].index("pick")
+    # unchanged through the pick frames, and through the place frames
+    assert len({h for a, h in steps[k:k + 3]}) == 1 and len({h for a, h in steps[-3:]}) == 1
+    assert "getting closer" in steps[k][1] and "picked up" not in steps[k][1]
+    assert "picked up" in steps[k + 3][1]
+    # no sentence names the next action: "getting closer" comes before navigation and pick alike
+    with EpisodeReader(episode) as r:
+        gts = [s.ground_truth for s in r]
+    for gt in gts:    # the head-camera answers never speak of green points; the arm variant's do
+        assert "green point" not in gt.extra["reasoning"]
+        if gt.action in ("pick", "place"):
+            assert "green points" in gt.extra["reasoning_arm"]
+    for _, h in steps:
+        for word in ("pick it", "place it", "reached", "moved", "search"):
+            assert word not in h.lower()
+
+
+def test_habitat_frames_are_one_frame_of_motion_apart() -> None:
+    states = [BaseState(i, 0.01 * i, 0.0, 0.0, 0.2, 0.0) for i in range(100)]      # 0.99 m straight
+    states += [BaseState(100 + i, 0.99, 0.0, 0.02 * (i + 1), 0.0, 0.4) for i in range(25)]   # a 0.5 rad turn
+    states.append(BaseState(200, 0.99, 0.0, 0.5, 0.0, 0.0))                       # the stop: no motion
+    frames = habitat_frames(states)
+    assert frames[0] == 0 and frames[-1] == len(states) - 1
+    assert len(frames) == len(set(frames))
+    expected = 0.99 / HABITAT_FRAME_M + 0.5 / HABITAT_FRAME_RAD
+    assert abs(len(frames) - 1 - expected) <= 1.0
+    poses = {(states[i].x, states[i].yaw) for i in frames}
+    assert len(poses) == len(frames)                # never two frames of one pose
+
+
+def _act(kind: str, frame: int | None = None) -> Action:
+    return Action(valid=True, kind=kind, frame=frame, box=None if frame else (0.0, 0.0, 10.0, 10.0))
+
+
+def test_the_dead_loop_detector_sees_cycles_repeats_and_back_and_forth() -> None:
+    w = _LoopWatch()       # search → nav → search of the same frame: a cycle
+    assert w.see(_act("search_scene_frame", 3), (0, 0), False) is None
+    assert w.see(_act("nav_to_point"), (1, 0), False) is None
+    assert "cycle" in w.see(_act("search_scene_frame", 3), (0, 0), False)
+    w = _LoopWatch()       # the same place three times, standing still
+    assert w.see(_act("nav_to_point"), (1, 0), True) is None
+    assert w.see(_act("place"), (1, 0), True) is None and w.see(_act("place"), (1, 0), True) is None
+    assert "without the robot getting anywhere" in w.see(_act("place"), (1, 0), True)
+    w = _LoopWatch()       # back and forth between two poses
+    out = [w.see(_act("nav_to_point"), ((i % 2) * 2.0, 0.0), False) for i in range(6)]
+    assert out[:5] == [None] * 5 and "back and forth" in out[5]
+    w = _LoopWatch()       # an approach making progress is no loop
+    assert all(w.see(_act("nav_to_point"), (0.5 * i, 0.0), False) is None for i in range(8))
 
 
 def test_the_head_keeps_the_driving_tilt(episode: Path) -> None:
@@ -55,33 +158,6 @@ def test_the_head_keeps_the_driving_tilt(episode: Path) -> None:
     for js in heads:
         assert js["head_pan_joint"] == pytest.approx(0.0, abs=1e-6)
         assert js["head_tilt_joint"] == pytest.approx(tilt, abs=1e-6)
-
-
-def test_picks_and_places_span_three_steps_and_targets_are_not_centred(episode: Path) -> None:
-    with EpisodeReader(episode) as r:
-        steps = [(s.ground_truth.action, s.outcome, s.ground_truth.box) for s in r]
-    for kind in ("pick", "place"):
-        run = [(out, box) for a, out, box in steps if a == kind]
-        assert [out for out, _ in run] == ["in_progress"] * (MANIP_STAGES - 1) + ["ok"]
-    centres = [((b[0] + b[2]) / 2, (b[1] + b[3]) / 2) for a, _, b in steps if a in ("pick", "place")]
-    # where it stood, not aimed: on average far from the centre
-    assert sum(math.hypot(x - 500, y - 500) for x, y in centres) / len(centres) > 100
-
-
-def test_another_answer_mid_pick_stows_the_arm() -> None:
-    with Sim("test", 101, width=96, height=96) as sim:
-        obj = sim.object_position()
-        plan = sim.plan_base_to(obj)
-        sim.navigate(plan)
-        first = sim.pick_stage(obj)
-        assert first.ok and not first.complete and sim.manipulator.in_progress == "pick"
-        stowed = sim.stow_arm()
-        assert stowed is not None and sim.manipulator.in_progress is None and sim.held_object < 0
-        assert sim.stow_arm() is None
-        for _ in range(MANIP_STAGES - 1):
-            assert not sim.pick_stage(obj).complete
-        last = sim.pick_stage(obj)
-        assert last.complete and last.ok and sim.held_object == sim.scene.episode.target_object_id
 
 
 def test_ground_truth_frames_are_touring_poses_at_a_spread_of_distances() -> None:
@@ -109,44 +185,33 @@ def test_scenes_have_distractors_on_the_open_floor() -> None:
         assert on_floor and sim.scene.episode.target_object_id not in on_floor
 
 
-class InterruptingModel:
-    """The oracle, except that in the middle of its first pick it answers navigation once."""
+class LiteralOracle:
+    """The oracle's answers under another name: executed literally by the planners, not
+    driven as the expert."""
 
-    model_id = "interrupting"
+    model_id = "literal-oracle"
     decoding: dict = {}
 
     def __init__(self) -> None:
         from owmm_logs.vlm.oracle import OracleModel
-        self.oracle, self.picks, self.interrupted = OracleModel(), 0, False
+        self.oracle = OracleModel()
 
     def answer(self, request):
-        from owmm_logs.agent.parse import format_answer
-        from owmm_logs.vlm.base import ModelAnswer
-        gt = request.ground_truth
-        if gt.action == "pick":
-            self.picks += 1
-            if self.picks == 2 and not self.interrupted:
-                self.interrupted = True
-                return ModelAnswer(format_answer("nav_to_point", box=gt.box, reasoning="", summarization=""),
-                                   self.model_id)
         return self.oracle.answer(request)
 
     def close(self) -> None:
         pass
 
 
-def test_another_answer_mid_pick_stows_the_arm_and_the_pick_starts_again(tmp_path: Path) -> None:
-    path = tmp_path / "interrupted.mcap"
-    res = record_episode("test", 101, InterruptingModel(), path, width=128, height=128)
+def test_another_model_is_executed_literally_and_the_expert_replans(tmp_path: Path) -> None:
+    path = tmp_path / "literal.mcap"
+    res = record_episode("test", 101, LiteralOracle(), path, width=128, height=128)
     assert res.outcome == "success", res.reason
     with EpisodeReader(path) as r:
         steps = list(r)
-    kinds = [(s.action["kind"] if s.action and s.action["valid"] else None, s.outcome) for s in steps]
-    k = next(i for i, s in enumerate(steps) if s.ground_truth.action == "pick")
-    assert kinds[k] == ("pick", "in_progress") and kinds[k + 1][0] == "nav_to_point"
-    assert steps[k + 1].arm_trajectory is not None          # the arm went back before driving
-    picks = [out for kind, out in kinds[k + 2:] if kind == "pick"]
-    assert picks[:MANIP_STAGES] == ["in_progress"] * (MANIP_STAGES - 1) + ["ok"]     # a whole new pick
-    # the expert's history tells only what was done: the step that drove instead adds no reach
-    summary = steps[k + 2].ground_truth.extra["summarization"]
-    assert summary.count("reached towards") == 2           # step k's and this step's own
+    kinds = [s.ground_truth.action for s in steps]
+    # its first pick answer picks at once (no expert drive to the arrival frame)
+    k = kinds.index("pick")
+    assert steps[k].arm_trajectory is not None and kinds[k + 1] == "search_scene_frame"
+    # its history is its own summarization
+    assert steps[1].request["history"] == steps[0].ground_truth.extra["summarization"]

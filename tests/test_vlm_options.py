@@ -38,7 +38,9 @@ def test_command_line_values_are_typed_per_backend() -> None:
     ("openai:http://h:1/v1#m", "read_timout_s=3", "unknown option read_timout_s (known: model,"),
     ("openai:http://h:1/v1#m", "retries", "expected KEY=VALUE"),
     ("hf:x", "max_new_tokens=ten", "max_new_tokens must be an integer ≥ 1, not 'ten'"),
-    ("oracle", "retries=2", "oracle model: unknown option retries (known: none)"),
+    ("oracle", "retries=2", "oracle model: unknown option retries (known: box_format)"),
+    ("oracle", "box_format=cxcywh", "option box_format must be one of xywh, xyxy, not 'cxcywh'"),
+    ("hf:x", "box_format=XYWH", "option box_format must be one of xywh, xyxy"),
     ("cassette:c", "retries=2", "a replay-only cassette takes no --model-option"),
 ])
 def test_bad_values_are_one_error_naming_the_option(spec: str, item: str, message: str) -> None:

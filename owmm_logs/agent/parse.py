@@ -39,6 +39,11 @@ _NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
 _BOX_CHARS = frozenset("0123456789.,+-eE []()\t\r\n;")
 _FRAME_STR = re.compile(r"(?:image|frame)?[-_ #:]?(\d{1,6})", re.IGNORECASE)
 
+BOX_FORMATS = ("xyxy", "xywh")
+"""How an answer (or a training label) writes a box: ``xyxy`` is ``[[x1, y1, x2, y2]]`` (the
+prompt's format and our ground truth's), ``xywh`` is ``[[x, y, w, h]]`` (the authors'
+training labels). Both in 0–1000 units; a parsed `Action.box` is always xyxy."""
+
 
 @dataclass(frozen=True)
 class Action:
@@ -373,11 +378,12 @@ def parse_action(text: str, num_frames: int = 8, *, box_format: str = "xyxy") ->
     (``"<box>1,2,3,4</box>"`` too). For ``search_scene_frame`` it is a 1-based frame
     index: an int, an integral float, a digit string ("3") or "Image-3".
 
-    Box convention: **xyxy**, as the authors' evaluation code and our own answers use.
-    A box with x2 < x1 or y2 < y1 is *rejected* (invalid, with a reason), not guessed
-    to be the ``[x, y, w, h]`` form the authors' early training labels used — a guess
-    would silently misread every xywh box whose width happens to exceed its x. Answers
-    of a model known to emit xywh are parsed with ``box_format="xywh"``.
+    Box convention (`BOX_FORMATS`): by default **xyxy**, as the prompt shows the model
+    (``<box>[[x1, y1, x2, y2]]</box>``) and the authors' evaluation code reads it. A box
+    with x2 < x1 or y2 < y1 is *rejected* (invalid, with a reason), not guessed to be the
+    ``[x, y, w, h]`` form the authors' training labels use — a guess would silently misread
+    every xywh box whose width happens to exceed its x. Answers of a model trained on such
+    labels are parsed with ``box_format="xywh"``; the returned `Action.box` is xyxy either way.
 
     Invalid (``valid=False`` and a reason in ``error``): empty or over-long text, no
     object, truncated JSON, a missing or unknown action, a missing / short / long /
@@ -385,7 +391,7 @@ def parse_action(text: str, num_frames: int = 8, *, box_format: str = "xyxy") ->
     index outside 1…`num_frames`.
     """
     try:
-        if box_format not in ("xyxy", "xywh"):
+        if box_format not in BOX_FORMATS:
             return Action(valid=False, error=f"unknown box_format {box_format!r}")
         return _parse(text, int(num_frames), box_format)
     except Exception as e:  # noqa: BLE001 - the contract is: never raise
@@ -393,16 +399,22 @@ def parse_action(text: str, num_frames: int = 8, *, box_format: str = "xyxy") ->
 
 
 def format_answer(kind: str, box: tuple[float, float, float, float] | None = None,
-                  frame: int | None = None, reasoning: str = "", summarization: str = "") -> str:
+                  frame: int | None = None, reasoning: str = "", summarization: str = "", *,
+                  box_format: str = "xyxy") -> str:
     """The canonical answer text, in the paper's format.
 
     Keys in the prompt's order (reasoning, action, action_information, summarization).
-    A box is written as the string ``"[[x1, y1, x2, y2]]"`` with integer 0–1000
-    coordinates (rounded) — the authors' labels hold it as a string and their agent
-    decodes it with `json.loads` — and a frame as an int. Raises `ValueError` for an
-    unknown action or missing / out-of-range arguments: this builds training data and
-    oracle answers, where a bad action is a bug, not a model answer.
+    `box` is always given as (x1, y1, x2, y2) in 0–1000. It is written as a string —
+    ``"[[x1, y1, x2, y2]]"`` (`box_format` ``xyxy``) or ``"[[x, y, w, h]]"`` (``xywh``, the
+    authors' training labels) — of integer coordinates: the corners are rounded first
+    and the width and height are their differences, so `parse_action` with the same
+    `box_format` gives the same box either way. The authors' labels hold it as a string
+    and their agent decodes it with `json.loads`; a frame is an int. Raises `ValueError`
+    for an unknown action or box format, or missing / out-of-range arguments: this builds
+    training data and oracle answers, where a bad action is a bug, not a model answer.
     """
+    if box_format not in BOX_FORMATS:
+        raise ValueError(f"unknown box_format {box_format!r}; expected one of {', '.join(BOX_FORMATS)}")
     if kind not in ACTIONS:
         raise ValueError(f"unknown action {kind!r}; expected one of {', '.join(ACTIONS)}")
     info: Any
@@ -421,6 +433,8 @@ def format_answer(kind: str, box: tuple[float, float, float, float] | None = Non
             ints.append(min(1000, max(0, int(math.floor(f + 0.5)))))
         if ints[2] < ints[0] or ints[3] < ints[1]:
             raise ValueError(f"box {box!r} has x2 < x1 or y2 < y1")
+        if box_format == "xywh":
+            ints = [ints[0], ints[1], ints[2] - ints[0], ints[3] - ints[1]]
         info = json.dumps([ints])
     return json.dumps({"reasoning": reasoning, "action": kind, "action_information": info,
                        "summarization": summarization}, ensure_ascii=False)

@@ -1,8 +1,11 @@
 """The OWMM-VLM prompt: one user message of task, scene frames, current view and history.
 
 The template reproduces the prompt the OWMM-VLM authors trained and evaluated their
-model with (their public code, MIT licence: the head-camera variant without the
-arm-reach "green points" paragraph). A fine-tuned model is sensitive to its prompt, so
+model with (their public code, MIT licence: by default the head-camera variant without the
+arm-reach "green points" paragraph; ``build_prompt(..., arm_workspace=True)`` gives their
+``arm_workspace_rgb`` variant, whose current view has the arm's reachable points drawn
+green, with their paragraph about those points after the current view's sentence, and its
+own version `ARM_WORKSPACE_PROMPT_VERSION`). A fine-tuned model is sensitive to its prompt, so
 the wording, punctuation and spacing are kept as the authors wrote them, quirks
 included (no space after "Robot's Task: …." before the history, the output format shown
 as a Python dict). Only one thing is ours: the authors leave the history out on the
@@ -28,6 +31,17 @@ from owmm_logs import digest
 from owmm_logs.agent.types import Prompt, PromptImage
 
 PROMPT_VERSION = "owmm-vlm/1"
+#: The version of the arm-workspace variant (the same template plus `ARM_WORKSPACE_PARAGRAPH`).
+ARM_WORKSPACE_PROMPT_VERSION = "owmm-vlm-arm/1"
+
+#: The authors' paragraph of the arm-workspace variant, verbatim (spacing quirks included).
+ARM_WORKSPACE_PARAGRAPH = (
+    "In robot's current view, some green points may appear,indicating the positions that the "
+    "robot's arm can reach. When there are green points on the object that needs to be picked, "
+    "it means the robot's arm can pick up the object. When there are enough green points on the "
+    "goal container where the object needs to be placed, it means the robot's arm can place the "
+    "object into the goal container."
+)
 
 #: History text used when the previous step left no summarization (the first step).
 DEFAULT_HISTORY = "The task has just started and the robot has not taken any action yet."
@@ -69,7 +83,7 @@ _AFTER_FRAMES = (
 
 _AFTER_CURRENT = (
     ".If you can find the position that you should navigate to, pick or place,you should "
-    "output your action information.\n"
+    "output your action information.\n{arm_workspace}"
     "Besides,you need to explain why you choose this action in your output and summarize by "
     "combining your chosen action with historical information.\n"
     "Robot's Task: {task}{history}Your output format should be in pure JSON format as "
@@ -124,13 +138,17 @@ def fingerprint_of(version: str, parts: Sequence[Mapping[str, Any]],
 
 
 def build_prompt(task: str, scene_frames: Sequence[PromptImage], current: PromptImage,
-                 history: str) -> Prompt:
+                 history: str, *, arm_workspace: bool = False) -> Prompt:
     """Build the OWMM-VLM prompt for one step (a pure function of its arguments).
 
     `scene_frames` are the pre-mapped frames labelled Image-1 … Image-N in this order
     (N = 8 in the paper), each with ``role="scene"`` and ``index`` equal to its
     position; `current` is the head-camera view, ``role="ego"``, ``index=N+1``.
     `history` is the previous step's summarization ("" on the first step).
+    `arm_workspace` builds the authors' arm-workspace variant (version
+    `ARM_WORKSPACE_PROMPT_VERSION`): `ARM_WORKSPACE_PARAGRAPH` follows the current view's
+    sentence, on its own line; `current` should then be the view with the green points
+    drawn. Off, the prompt is the default one, byte for byte.
 
     Raises `ValueError` for inconsistent images or an empty task: those are bugs of the
     caller, and a prompt built from them would log misleading image labels.
@@ -152,10 +170,17 @@ def build_prompt(task: str, scene_frames: Sequence[PromptImage], current: Prompt
         parts.append({"type": "image", "image": i})
     parts.append(_text(f"{_AFTER_FRAMES}Image-{n + 1}:"))
     parts.append({"type": "image", "image": n})
-    parts.append(_text(_AFTER_CURRENT.format(task=task, history=render_history(history),
+    arm = f"{ARM_WORKSPACE_PARAGRAPH}\n" if arm_workspace else ""
+    parts.append(_text(_AFTER_CURRENT.format(arm_workspace=arm, task=task, history=render_history(history),
                                              format_info=_FORMAT_INFO)))
-    return Prompt(version=PROMPT_VERSION, task=task, history=history, parts=tuple(parts),
-                  images=images, fingerprint=fingerprint_of(PROMPT_VERSION, parts, images))
+    version = ARM_WORKSPACE_PROMPT_VERSION if arm_workspace else PROMPT_VERSION
+    return Prompt(version=version, task=task, history=history, parts=tuple(parts),
+                  images=images, fingerprint=fingerprint_of(version, parts, images))
+
+
+def is_arm_workspace_version(version: str | None) -> bool:
+    """Whether a logged ``prompt_version`` is the arm-workspace variant's."""
+    return version == ARM_WORKSPACE_PROMPT_VERSION
 
 
 def prompt_from_record(record: Mapping[str, Any], images: Sequence[PromptImage]) -> Prompt:
@@ -163,8 +188,9 @@ def prompt_from_record(record: Mapping[str, Any], images: Sequence[PromptImage])
 
     `record` is an ``owmm.request/1`` record (its ``task`` and ``history`` are used);
     `images` are the images read back from the log — the scene frames (``role="scene"``)
-    and the one current view (``role="ego"``), in any order. Compare the result with the
-    record through `records.check_request_drift`.
+    and the one current view (``role="ego"``), in any order. The record's
+    ``prompt_version`` picks the variant (arm workspace or not). Compare the result with
+    the record through `records.check_request_drift`.
     """
     scene = sorted((img for img in images if img.role == "scene"), key=lambda img: img.index)
     ego = [img for img in images if img.role == "ego"]
@@ -174,7 +200,8 @@ def prompt_from_record(record: Mapping[str, Any], images: Sequence[PromptImage])
     if not isinstance(task, str):
         raise ValueError("the request record has no task")
     history = record.get("history") or ""
-    return build_prompt(task, scene, ego[0], history)
+    return build_prompt(task, scene, ego[0], history,
+                        arm_workspace=is_arm_workspace_version(record.get("prompt_version")))
 
 
 def _mime(fmt: str) -> str:

@@ -18,7 +18,11 @@ from typing import Any
 from owmm_logs import digest
 from owmm_logs.agent.backproject import Target
 from owmm_logs.agent.parse import Action
-from owmm_logs.agent.prompt import build_prompt, fingerprint_of
+from owmm_logs.agent.prompt import (
+    build_prompt,
+    fingerprint_of,
+    is_arm_workspace_version,
+)
 from owmm_logs.agent.types import Prompt, PromptImage
 from owmm_logs.contract import ACTION_SCHEMA, REQUEST_SCHEMA
 
@@ -101,7 +105,8 @@ def check_request_drift(record: Mapping[str, Any], rebuilt: Prompt) -> list[str]
         # Rebuild with the logged task and history: what differs then is the template.
         try:
             probe = build_prompt(str(record.get("task") or "?"), rebuilt.images[:-1],
-                                 rebuilt.images[-1], record.get("history") or "")
+                                 rebuilt.images[-1], record.get("history") or "",
+                                 arm_workspace=is_arm_workspace_version(rebuilt.version))
             same = (probe.text_parts == logged_texts
                     and _layout(probe.parts) == _layout(record["parts"]))
         except (ValueError, IndexError):

@@ -3,6 +3,7 @@
     load_model("oracle")
     load_model("baseline:center")                                     # the trivial floors
     load_model("baseline:random?seed=3")
+    load_model("baseline:constant?fit=out/sft_train")                 # fitted on a train set
     load_model("openai:http://127.0.0.1:23333/v1#owmm-vlm", max_inflight=8)
     load_model("hf:checkpoints/owmm-vlm", max_new_tokens=512)
     load_model("cassette:cas/run1")                                   # replay only
@@ -12,17 +13,21 @@
 
 Keyword options by kind (anything else is a `ModelSpecError`):
 
-* oracle, baseline — none.
+* every kind — `box_format` (``xyxy`` | ``xywh`` | None): the box convention its answers
+  are parsed in; the loaded model carries it as its ``box_format`` attribute
+  (`base.model_box_format`; None, the default, means the input's convention). The oracle,
+  the baselines and a modular model write their boxes in it.
+* oracle, baseline — nothing else.
 * openai — `model` (served name; overrides ``#<model>``), `api_key_env`, `seed`,
   `max_tokens`, `layout`, `connect_timeout_s`, `read_timeout_s`, `total_timeout_s`,
   `max_response_bytes`, `retries`, `backoff_s`, `max_backoff_s`, `max_retry_after_s`,
   `max_inflight` (see `OpenAIModel`).
-* modular — none (its planner and grounder are loaded from their own specs).
+* modular — nothing else (its planner and grounder are loaded from their own specs).
 
 Options are typed and checked by `options.check_options` (``--model-option`` strings by
 `parse_model_options`): a wrong type or value is a one-line `ModelSpecError`.
 * hf — `max_new_tokens`, `device`, `dtype`, `name` (see `HFModel`).
-* cassette — `mode` (``replay`` | ``record-new`` | ``record-all``) and `model`: the inner
+* cassette — `box_format`, `mode` (``replay`` | ``record-new`` | ``record-all``) and `model`: the inner
   model as a spec string or a `Model` object; options given in the spec string and
   as keywords must not disagree. Any other keyword is passed on to the inner model
   when it is loaded from a spec string (e.g. `max_inflight`).
@@ -35,12 +40,13 @@ from __future__ import annotations
 from typing import Any
 
 from owmm_logs.errors import ModelSpecError
-from owmm_logs.vlm.base import Model, ModelAnswer, ModelRequest
-from owmm_logs.vlm.options import answering_options, check_options, parse_option_items, recorded_options
+from owmm_logs.vlm.base import Model, ModelAnswer, ModelRequest, model_box_format
+from owmm_logs.vlm.options import (BOX_FORMAT, answering_options, check_options, parse_option_items,
+                                   recorded_options)
 from owmm_logs.vlm.spec import CASSETTE_MODES, ModelSpec, parse_spec
 
-__all__ = ["Model", "ModelAnswer", "ModelRequest", "ModelSpec", "answering_options", "load_model", "options_kind",
-           "parse_model_options", "parse_spec", "recorded_model_options"]
+__all__ = ["Model", "ModelAnswer", "ModelRequest", "ModelSpec", "answering_options", "load_model",
+           "model_box_format", "options_kind", "parse_model_options", "parse_spec", "recorded_model_options"]
 
 def options_kind(spec: str) -> str:
     """The backend kind whose options a spec takes: a recording cassette's inner model's."""
@@ -55,9 +61,11 @@ def parse_model_options(spec: str, items: list[str]) -> dict[str, Any]:
     """``--model-option KEY=VALUE`` items as the typed options of the backend `spec` names;
     a bad key or value is one `ModelSpecError`, before anything is opened."""
     kind = options_kind(spec)
-    if kind == "cassette" and items:
-        raise ModelSpecError("a replay-only cassette takes no --model-option "
-                             "(options go to the inner model of mode=record-new or record-all)")
+    if kind == "cassette":
+        other = [i for i in items if i.partition("=")[0].strip() != BOX_FORMAT.name]
+        if other:
+            raise ModelSpecError(f"a replay-only cassette takes no --model-option but {BOX_FORMAT.name} "
+                                 "(options go to the inner model of mode=record-new or record-all)")
     return parse_option_items(kind, items)
 
 
@@ -69,6 +77,18 @@ def recorded_model_options(spec: str, options: dict[str, Any]) -> dict[str, Any]
 
 def load_model(spec: str, **options: Any) -> Model:
     """Open the model a spec string names; see the module docstring for options."""
+    box_format = BOX_FORMAT.check(options.pop(BOX_FORMAT.name, None), f"{parse_spec(spec).kind} model")
+    model = _load(spec, options)
+    try:
+        setattr(model, BOX_FORMAT.name, box_format)
+    except AttributeError:      # a backend that cannot take it (none of ours): the input's convention
+        if box_format is not None:
+            model.close()
+            raise ModelSpecError(f"{spec}: this model cannot take option box_format") from None
+    return model
+
+
+def _load(spec: str, options: dict[str, Any]) -> Model:
     parsed = parse_spec(spec)
     if parsed.kind == "oracle":
         check_options("oracle", options)
@@ -76,10 +96,21 @@ def load_model(spec: str, **options: Any) -> Model:
         return OracleModel()
     if parsed.kind == "baseline":
         check_options("baseline", options)
-        from owmm_logs.vlm.baseline import CenterBaseline, RandomBaseline
+        from owmm_logs.vlm import baseline as b
         if parsed.target == "center":
-            return CenterBaseline()
-        return RandomBaseline(int(parsed.options.get("seed", "0")))
+            return b.CenterBaseline()
+        if parsed.target == "blob":
+            return b.BlobBaseline()
+        if parsed.target == "constant":
+            return b.ConstantBaseline(parsed.options["fit"])
+        if parsed.target == "history":
+            return b.HistoryBaseline(parsed.options["fit"])
+        if parsed.target == "history-masked":
+            return b.MaskedHistoryBaseline(parsed.options["fit"])
+        if parsed.target == "random-frame":
+            return b.RandomFrameBaseline(int(parsed.options.get("seed", "0")))
+        from owmm_logs.vlm.boxes import RandomBaselineInFormat
+        return RandomBaselineInFormat(int(parsed.options.get("seed", "0")))
     if parsed.kind == "openai":
         options = check_options("openai", options)
         from owmm_logs.vlm.openai_compat import OpenAIModel

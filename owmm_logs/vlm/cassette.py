@@ -69,8 +69,11 @@ class CassetteModel:
 
     `inner` is the model to record from; it is required by the recording modes and
     refused by ``replay`` (a replay must not reach a model by accident). The cassette
-    takes ownership of `inner` and closes it on `close`.
+    takes ownership of `inner` and closes it on `close`. Its ``box_format`` (`load_model`'s
+    option) says how the answers it holds are parsed: a cassette keeps texts, not actions.
     """
+
+    box_format: str | None = None
 
     def __init__(self, directory: str | os.PathLike[str], mode: str = "replay",
                  inner: Model | None = None) -> None:

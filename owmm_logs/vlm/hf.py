@@ -115,6 +115,8 @@ class HFModel:
     model id's name (default: the directory name).
     """
 
+    box_format: str | None = None     # how its answers' boxes are parsed (`load_model`'s option; None: the input's)
+
     def __init__(self, path: str, *, max_new_tokens: int = DEFAULT_MAX_NEW_TOKENS,
                  device: str | None = None, dtype: str | None = None, name: str | None = None) -> None:
         if max_new_tokens < 1:

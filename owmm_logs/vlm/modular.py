@@ -15,12 +15,13 @@ and summarization; what each part said is kept in the answer's ``extra``.
 from __future__ import annotations
 
 import re
+from dataclasses import replace
 from typing import Any
 
 from owmm_logs.agent.parse import format_answer, parse_action
 from owmm_logs.agent.types import Prompt, PromptImage
 from owmm_logs.errors import ModelError
-from owmm_logs.vlm.base import ANSWER_META, Model, ModelAnswer, ModelRequest
+from owmm_logs.vlm.base import ANSWER_META, Model, ModelAnswer, ModelRequest, model_box_format
 from owmm_logs.vlm.grounders import PivotParams, ask_pivot, ask_robopoint
 
 GROUNDED = ("nav_to_point", "pick", "place")
@@ -62,7 +63,13 @@ def _current_view(prompt: Prompt) -> PromptImage:
 
 
 class ModularModel:
-    """`Model`: a planner and a grounder (``robopoint`` or ``pivot``); see the module."""
+    """`Model`: a planner and a grounder (``robopoint`` or ``pivot``); see the module.
+
+    Its answer's box is written in the convention it is parsed in (its ``box_format``, else
+    the request's), and the planner's answer is read in that convention too (the planner
+    is asked the same question)."""
+
+    box_format: str | None = None
 
     def __init__(self, planner: Model, grounder_kind: str, grounder: Model,
                  pivot: PivotParams = PivotParams()) -> None:
@@ -82,8 +89,11 @@ class ModularModel:
         return out
 
     def answer(self, request: ModelRequest) -> ModelAnswer:
+        fmt = model_box_format(self) or request.box_format
+        request = replace(request, box_format=fmt)
         plan = self.planner.answer(request)
-        action = parse_action(plan.text, num_frames=sum(1 for i in request.prompt.images if i.role == "scene") or 8)
+        n = sum(1 for i in request.prompt.images if i.role == "scene") or 8
+        action = parse_action(plan.text, num_frames=n, box_format=model_box_format(self.planner) or fmt)
         # the planner's own facts (how its answer ended, its attempts, layout, server) are the step's
         extra: dict[str, Any] = {**{k: plan.extra[k] for k in ANSWER_META if k in plan.extra}, "planner": plan.text}
         if not action.valid or action.kind not in GROUNDED:
@@ -111,7 +121,7 @@ class ModularModel:
             hy = min(POINT_HALF_BOX, cy, 1000.0 - cy)
             box = (cx - hx, cy - hy, cx + hx, cy + hy)
             text = format_answer(action.kind, box=box, reasoning=action.reasoning or "",
-                                 summarization=action.summarization or "")
+                                 summarization=action.summarization or "", box_format=fmt)
         return ModelAnswer(text, self.model_id, latency, plan.prompt_tokens, plan.completion_tokens, extra)
 
     def close(self) -> None:

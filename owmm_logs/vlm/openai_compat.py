@@ -182,6 +182,8 @@ class OpenAIModel:
     the stream passes it), so neither a hanging nor a flooding server holds a step.
     """
 
+    box_format: str | None = None     # how its answers' boxes are parsed (`load_model`'s option; None: the input's)
+
     def __init__(self, base_url: str, model: str | None = None, *,
                  api_key_env: str | None = None,
                  seed: int = 0, max_tokens: int = 1024, layout: str = "auto",

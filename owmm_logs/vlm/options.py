@@ -110,6 +110,11 @@ def _show(value: Any) -> str:
     return text if len(text) <= 40 else text[:40] + "…"
 
 
+BOX_FORMAT = Option("box_format", str, "the box convention the model's answers are parsed in (default: the "
+                    "input's: a dataset's labels, a log's record, else xyxy)", choices=("xywh", "xyxy"), nullable=True)
+"""Every backend takes it: ``xyxy`` ``[[x1, y1, x2, y2]]`` as the prompt shows, or ``xywh``
+``[[x, y, w, h]]`` as the authors' training labels (0–1000 units either way)."""
+
 OPENAI_OPTIONS: tuple[Option, ...] = (
     Option("model", str, "the served model name (overrides #MODEL)"),
     Option("api_key_env", str, "the environment variable that holds the API key", secret=True),
@@ -126,6 +131,7 @@ OPENAI_OPTIONS: tuple[Option, ...] = (
     Option("max_backoff_s", float, "longest wait between attempts", minimum=0, transport=True),
     Option("max_retry_after_s", float, "longest Retry-After honoured", minimum=0, transport=True),
     Option("max_inflight", int, "most requests in flight at once", minimum=1, transport=True),
+    BOX_FORMAT,
 )
 
 HF_OPTIONS: tuple[Option, ...] = (
@@ -133,10 +139,14 @@ HF_OPTIONS: tuple[Option, ...] = (
     Option("device", str, "torch device (default: cuda when available, else cpu)", nullable=True),
     Option("dtype", str, "torch dtype name, e.g. bfloat16 (default: the checkpoint's)", nullable=True),
     Option("name", str, "the name in the model id (default: folder name and digest)", nullable=True),
+    BOX_FORMAT,
 )
 
-BY_KIND: Mapping[str, tuple[Option, ...]] = {"oracle": (), "baseline": (), "openai": OPENAI_OPTIONS,
-                                             "hf": HF_OPTIONS, "modular": ()}
+BY_KIND: Mapping[str, tuple[Option, ...]] = {"oracle": (BOX_FORMAT,), "baseline": (BOX_FORMAT,),
+                                             "openai": OPENAI_OPTIONS, "hf": HF_OPTIONS,
+                                             "modular": (BOX_FORMAT,), "cassette": (BOX_FORMAT,)}
+"""The options of each backend kind; ``cassette`` is a replay-only cassette's (a recording
+one takes its inner model's)."""
 
 
 SECRET_OPTIONS = frozenset(o.name for table in BY_KIND.values() for o in table if o.secret)

@@ -3,11 +3,15 @@
 Grammar::
 
     oracle
-    baseline:center | baseline:random[?seed=<int>]
+    baseline:center | baseline:random[?seed=<int>] | baseline:random-frame[?seed=<int>] | baseline:blob
+    baseline:constant?fit=<dataset-dir> | baseline:history?fit=<dataset-dir> | baseline:history-masked?fit=<dataset-dir>
     openai:<base-url>[#<model>]        base-url includes the API root, e.g. http://127.0.0.1:23333/v1
     hf:<path>                          a local transformers checkpoint directory
     cassette:<dir>[?<key>=<value>[&<key>=<value>...]]
     modular:planner=<spec>,grounder=robopoint:<spec>|pivot:<spec>
+
+``fit=`` (a fitted floor's train dataset, an `owmm export-sft` folder) runs verbatim to
+the end of the string, so a path may hold ``?``, ``&`` and ``#``.
 
 A modular spec is the paper's modular baseline: a planner model and an affordance
 grounder (RoboPoint or PIVOT) behind it. ``grounder=`` comes last and runs verbatim to
@@ -37,7 +41,8 @@ Kind = Literal["oracle", "baseline", "openai", "hf", "cassette", "modular"]
 CASSETTE_MODES = ("replay", "record-new", "record-all")
 CASSETTE_OPTIONS = ("mode", "model")
 
-SPEC_FORMS = ("oracle, baseline:center, baseline:random[?seed=N], openai:<base-url>[#<model>], hf:<path>, "
+SPEC_FORMS = ("oracle, baseline:center, baseline:random[?seed=N], baseline:random-frame[?seed=N], baseline:blob, "
+              "baseline:constant?fit=DIR, baseline:history?fit=DIR, baseline:history-masked?fit=DIR, openai:<base-url>[#<model>], hf:<path>, "
               "cassette:<dir>[?mode=…&model=<spec>], modular:planner=<spec>,grounder=robopoint:<spec>|pivot:<spec>")
 GROUNDER_KINDS = ("robopoint", "pivot")
 
@@ -98,25 +103,33 @@ def parse_spec(spec: str) -> ModelSpec:
     raise _fail(spec, f"unknown kind {head!r}; expected one of {SPEC_FORMS}")
 
 
+_BASELINE_FORMS = ("baseline:center, baseline:random[?seed=N], baseline:random-frame[?seed=N], baseline:blob, "
+                   "baseline:constant?fit=DIR, baseline:history?fit=DIR or baseline:history-masked?fit=DIR")
+
+
 def _parse_baseline(spec: str, rest: str) -> ModelSpec:
     name, qsep, query = rest.strip().partition("?")
-    if name == "center":
+    if name in ("center", "blob"):
         if qsep:
-            raise _fail(spec, "baseline:center takes no options")
-        return ModelSpec("baseline", target="center")
-    if name != "random":
-        raise _fail(spec, "unknown baseline; expected baseline:center or baseline:random[?seed=N]")
+            raise _fail(spec, f"baseline:{name} takes no options")
+        return ModelSpec("baseline", target=name)
+    if name in ("constant", "history", "history-masked"):
+        if not query.startswith("fit=") or not query[len("fit="):].strip():
+            raise _fail(spec, f"baseline:{name} needs its train dataset: baseline:{name}?fit=DIR")
+        return ModelSpec("baseline", target=name, options=MappingProxyType({"fit": query[len("fit="):].strip()}))
+    if name not in ("random", "random-frame"):
+        raise _fail(spec, f"unknown baseline; expected {_BASELINE_FORMS}")
     options: dict[str, str] = {}
     for item in query.split("&") if qsep else ():
         key, eq, value = item.partition("=")
         if key != "seed" or not eq:
-            raise _fail(spec, f"baseline:random takes only seed=<int>, not {item!r}")
+            raise _fail(spec, f"baseline:{name} takes only seed=<int>, not {item!r}")
         if key in options:
             raise _fail(spec, "seed given twice")
         if not value.isdigit():
             raise _fail(spec, f"seed must be a non-negative integer, not {value!r}")
         options[key] = value
-    return ModelSpec("baseline", target="random", options=MappingProxyType(options))
+    return ModelSpec("baseline", target=name, options=MappingProxyType(options))
 
 
 def _parse_openai(spec: str, rest: str) -> ModelSpec:

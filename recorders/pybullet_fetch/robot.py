@@ -159,6 +159,20 @@ class JointState:
         return {n: float(q) for n, q in zip(self.names, self.positions)}
 
 
+def integrate_unicycle(b: "BasePose", v: float, w: float, dt: float) -> tuple[float, float, float]:
+    """The pose (x, y, yaw, yaw not wrapped) after driving (v, ω) for `dt` seconds from `b`:
+    one function for the robot and for a dry run of the follower (`planning.follow.GhostBase`),
+    so that both arrive at the same floats."""
+    if abs(w) < 1e-9:
+        x = b.x + v * dt * math.cos(b.yaw)
+        y = b.y + v * dt * math.sin(b.yaw)
+    else:   # exact arc
+        r = v / w
+        x = b.x + r * (math.sin(b.yaw + w * dt) - math.sin(b.yaw))
+        y = b.y - r * (math.cos(b.yaw + w * dt) - math.cos(b.yaw))
+    return x, y, b.yaw + w * dt
+
+
 @dataclass(frozen=True)
 class BasePose:
     x: float
@@ -284,15 +298,7 @@ class FetchRobot:
         """Integrate the unicycle (v, ω) — clamped to the limits — over `dt` seconds, reset
         the base there and turn the wheels to match. Returns the (v, ω) applied."""
         v, w = self.clamp_velocity(v, w)
-        b = self._base
-        if abs(w) < 1e-9:
-            x = b.x + v * dt * math.cos(b.yaw)
-            y = b.y + v * dt * math.sin(b.yaw)
-        else:   # exact arc
-            r = v / w
-            x = b.x + r * (math.sin(b.yaw + w * dt) - math.sin(b.yaw))
-            y = b.y - r * (math.cos(b.yaw + w * dt) - math.cos(b.yaw))
-        yaw = b.yaw + w * dt
+        x, y, yaw = integrate_unicycle(self._base, v, w, dt)
         wr = (v + w * WHEEL_TRACK / 2) / WHEEL_RADIUS
         wl = (v - w * WHEEL_TRACK / 2) / WHEEL_RADIUS
         for name, rate in (("r_wheel_joint", wr), ("l_wheel_joint", wl)):

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator, Sequence
+from dataclasses import replace
 
 import numpy as np
 import pybullet as p
@@ -194,6 +195,17 @@ class Sim:
         for state in follow_path(self.robot, plan, self.time_ns, self.tick_hz):
             self.time_ns = state.t_ns
             yield state
+
+    def drive_states(self, states: Sequence[BaseState]) -> Iterator[BaseState]:
+        """Drive the base through tick states planned beforehand (a dry run of `follow` on a
+        `GhostBase`): each tick applies its (v, ω) and stands at its pose; stamps are now's."""
+        dt_ns = self.tick_ns
+        for st in states:
+            self.robot.apply_base_velocity(st.v, st.w, dt_ns / 1e9)
+            self.robot.set_base_pose(st.x, st.y, st.yaw)
+            self.time_ns += dt_ns
+            yield replace(st, t_ns=self.time_ns)
+        self.robot.stop_base()
 
     def navigate(self, plan: BasePlan) -> list[BaseState]:
         """Drive `plan` to its end; the states it passed."""

@@ -18,7 +18,7 @@ import threading
 from typing import Any
 
 from owmm_logs.errors import ModelError
-from owmm_logs.vlm.base import Model, ModelAnswer, ModelRequest
+from owmm_logs.vlm.base import Model, ModelAnswer, ModelRequest, model_box_format
 
 DEFAULT_LIMIT = 5
 
@@ -47,6 +47,11 @@ class CircuitBreaker:
     @property
     def decoding(self) -> dict[str, Any]:
         return self.inner.decoding
+
+    @property
+    def box_format(self) -> str | None:
+        """The wrapped model's ``box_format`` option (None: the input's convention)."""
+        return model_box_format(self.inner)
 
     @property
     def tripped(self) -> str | None:

@@ -4,8 +4,12 @@ Single-step rows come from replay runs (``RUN_DIR/summary.json``): ego-centric
 decision-making, image retrieval, affordance grounding (object / receptacle /
 navigation, mean ± std) and the model's time per step (the mean latency it reported;
 "—" where none was measured, as in a cassette replay). A run replayed with ``--floor``
-brings its trivial baselines' rows (``floor.json``); those rows, and runs of
-``baseline:center`` / ``baseline:random`` given as such, are marked as the floor. Episodic
+brings its trivial baselines' rows (``floor.json``); those rows, and runs of any
+``baseline:`` model given as such, are marked as the floor, a fitted one with the train
+dataset it was fitted on (``fitted_on``). Beside Table 1, a second table holds the
+metrics that separate models (`replayers.replay.summary.detail_rows`): the rates' n and
+95 % intervals, and per grounding kind n, the paper's score with its interval, the hit
+rate with its interval and the IoU (— for runs written before these existed). Episodic
 tables come from ``owmm record`` runs (``DIR/episodic.json``): each run's rates, strict
 and lenient, side by side.
 
@@ -25,7 +29,7 @@ from owmm_logs.errors import OwmmError
 from owmm_logs.input_files import read_regular
 from owmm_logs.metrics import EPISODIC_LABELS, EPISODIC_ORDER, EPISODIC_TOLERANCES, GROUNDING_ORDER, episodic_cell
 from owmm_logs.printable import printable
-from replayers.replay.summary import mean_std, pct
+from replayers.replay.summary import DETAIL_HEADERS, detail_rows, floor_entries, floor_label, mean_std, pct
 
 COMPARE_SCHEMA = "owmm.compare/1"
 SUMMARY, FLOOR, TIMINGS, EPISODIC = "summary.json", "floor.json", "timings.jsonl", "episodic.json"
@@ -64,14 +68,26 @@ def _time_per_step(run: Path) -> float | None:
     return sum(values) / len(values) if values else None
 
 
+GROUNDING_KEYS = ("mean", "std", "count", "ci95", "hit_rate", "hit_ci95", "hit_count", "iou_mean", "iou_std",
+                  "iou_count")
+
+
+def _fitted_on(model: str) -> str | None:
+    """The train dataset of a fitted floor's spec (``baseline:NAME?fit=DIR``), else None."""
+    head, sep, query = model.partition("?")
+    return query[len("fit="):] if head.startswith("baseline:") and sep and query.startswith("fit=") else None
+
+
 def _single_row(model: str, run: str, metrics: Mapping[str, Any], time_s: float | None,
-                floor: bool = False) -> dict[str, Any]:
+                floor: bool = False, fitted_on: str | None = None) -> dict[str, Any]:
     try:
-        return {"model": model, "run": run, "floor": floor,
-                "decision_making": metrics["decision_making"]["rate"],
-                "image_retrieval": metrics["image_retrieval"]["rate"],
-                "grounding": {k: {"mean": metrics["grounding"][k].get("mean"), "std": metrics["grounding"][k].get("std"),
-                                  "count": metrics["grounding"][k].get("count")} for k in GROUNDING_ORDER},
+        d, r = metrics["decision_making"], metrics["image_retrieval"]
+        return {"model": model, "run": run, "floor": floor, "fitted_on": fitted_on,
+                "decision_making": d["rate"], "image_retrieval": r["rate"],
+                "decision_making_count": d.get("count"), "decision_making_ci95": d.get("ci95"),
+                "image_retrieval_count": r.get("count"), "image_retrieval_ci95": r.get("ci95"),
+                "grounding": {k: {key: metrics["grounding"][k].get(key) for key in GROUNDING_KEYS}
+                              for k in GROUNDING_ORDER},
                 "time_per_step_s": time_s}
     except (KeyError, TypeError, AttributeError):
         raise CompareError(f"{run}: summary metrics are not those of an owmm replay run") from None
@@ -95,17 +111,25 @@ def build_comparison(runs: Sequence[Path]) -> dict[str, Any]:
                 raise CompareError(f"{run / SUMMARY}: not an owmm replay summary")
             model = str(summary.get("model"))
             single.append(_single_row(model, name, summary["metrics"], _time_per_step(run),
-                                      floor=model.startswith("baseline:")))     # a floor run given as such
+                                      floor=model.startswith("baseline:"),     # a floor run given as such
+                                      fitted_on=_fitted_on(model)))
             if (run / FLOOR).is_file():
                 floor = _json(run / FLOOR)
                 rows = floor.get("metrics") if isinstance(floor, dict) else None
                 if not isinstance(rows, dict):
                     raise CompareError(f"{run / FLOOR}: not an owmm floor table")
-                for spec, metrics in rows.items():
-                    if spec != floor.get("model") and spec != model:
-                        single.append(_single_row(spec, name, metrics,
-                                                  _time_per_step(run / "floor" / spec.split(":")[1].split("?")[0]),
-                                                  floor=True))
+                try:
+                    entries = floor_entries(floor)
+                except (KeyError, TypeError, AttributeError):
+                    raise CompareError(f"{run / FLOOR}: not an owmm floor table") from None
+                for f in entries:
+                    spec = str(f["spec"])
+                    if spec == model:
+                        continue
+                    sub = str(f.get("run") or f"floor/{f.get('name')}")
+                    fitted = f.get("fitted_on")
+                    single.append(_single_row(spec, name, rows[spec], _time_per_step(run / sub), floor=True,
+                                              fitted_on=str(fitted) if fitted is not None else None))
         if (run / EPISODIC).is_file():
             found = True
             table = _json(run / EPISODIC)
@@ -124,11 +148,32 @@ def _time(v: float | None) -> str:
     return "—" if v is None else f"{v:.3f}"
 
 
+def row_label(r: Mapping[str, Any]) -> str:
+    """A row's model as the tables name it: a floor marked, a fitted one with its train set."""
+    return floor_label(r["model"], r.get("fitted_on")) if r["floor"] else printable(r["model"])
+
+
 def single_step_rows(table: Mapping[str, Any]) -> list[list[str]]:
-    return [[printable(r["model"]) + (" (floor)" if r["floor"] else ""), printable(r["run"]),
+    return [[row_label(r), printable(r["run"]),
              pct(r["decision_making"]), pct(r["image_retrieval"]),
              *(mean_std(r["grounding"][k]) for k in GROUNDING_ORDER), _time(r["time_per_step_s"])]
             for r in table["single_step"]]
+
+
+DETAIL_TABLE_HEADERS = ["Model", "Run", *DETAIL_HEADERS]
+
+
+def detail_table_rows(table: Mapping[str, Any]) -> list[list[str]]:
+    """The second table: per run, one row per measure (`DETAIL_HEADERS`)."""
+    out = []
+    for r in table["single_step"]:
+        metrics = {"decision_making": {"rate": r["decision_making"], "count": r.get("decision_making_count"),
+                                       "ci95": r.get("decision_making_ci95")},
+                   "image_retrieval": {"rate": r["image_retrieval"], "count": r.get("image_retrieval_count"),
+                                       "ci95": r.get("image_retrieval_ci95")},
+                   "grounding": r["grounding"]}
+        out += [[row_label(r), printable(r["run"]), *cells] for cells in detail_rows(metrics)]
+    return out
 
 
 def episodic_rows(table: Mapping[str, Any]) -> tuple[list[str], list[list[str]]]:
@@ -160,6 +205,11 @@ def render_markdown(table: Mapping[str, Any]) -> str:
         out += _md(SINGLE_HEADERS, single_step_rows(table))
         out += ["", "Grounding is mean ± std of `1[valid]·(1 − d/diag)`; time per step is the model's "
                 "mean reported latency (— where none was measured).", ""]
+        out += ["## Beyond the paper: n, 95% intervals, hit rate, IoU", ""]
+        out += _md(DETAIL_TABLE_HEADERS, detail_table_rows(table))
+        out += ["", "Hit rate: the predicted box centre lies inside the ground-truth box; IoU: of the predicted "
+                "and ground-truth boxes (both 0 for a wrong action or an invalid box). Intervals: 95% "
+                "percentile bootstrap, 1000 resamples, fixed seed.", ""]
     if table["episodic"]:
         headers, rows = episodic_rows(table)
         out += ["## Episodic evaluation (simulated episodes)", ""]

@@ -10,11 +10,12 @@ over it writes the episode's replay layer from the part file.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from typing import Any
 
+from owmm_logs.contract import EXPERT_HISTORY
 from owmm_logs.episode import Step
 from owmm_logs.errors import LogError
 from owmm_logs.reader import EpisodeReader
@@ -66,15 +67,22 @@ def _open(job: EpisodeJob) -> Any:
 
 
 def steps_with_history(reader: Any) -> Iterator[tuple[Step, str]]:
-    """Each step with the history its question is rebuilt with: the previous step's
-    logged summarization in a log; the history stored with each sample in a dataset."""
+    """Each step with the history its question is rebuilt with: in a log, the previous
+    step's logged summarization — or, in a log whose history is the expert's phase sentences
+    (episode record ``history``: `EXPERT_HISTORY`, the oracle's recordings, as the authors'
+    samples), the history its request logged; in a dataset, the history stored with each
+    sample."""
     own = getattr(reader, "replay_steps", None)
     if own is not None:
         yield from own()
         return
+    info = getattr(reader, "episode", None)
+    phase_sentences = getattr(info, "extra", {}).get("history") == EXPERT_HISTORY
     history = ""
     for step in reader:
-        yield step, history
+        request = step.request
+        asked = request.get("history") if phase_sentences and isinstance(request, Mapping) else None
+        yield step, asked if isinstance(asked, str) else history
         history = logged_history(step)
 
 
@@ -103,7 +111,8 @@ def run_episode(job: EpisodeJob, model: Model, progress: Progress | None = None)
         pool = ThreadPoolExecutor(job.threads, thread_name_prefix="replay") if job.threads > 1 else None
         pending: set[Future[tuple[dict[str, Any], dict[str, Any]]]] = set()
         try:
-            ctx = EpisodeContext.of(job.log, episode, reader.scene_frames)
+            # the input's box convention: a dataset's labels' (its reader says), a log's record's
+            ctx = EpisodeContext.of(job.log, episode, reader.scene_frames, getattr(reader, "box_format", None))
             for step, history in steps_with_history(reader):
                 if tripped(model) is not None:     # the model is down: ask nothing more
                     break

@@ -25,6 +25,7 @@ class AnswerFacts:
         self.layouts: set[str] = set()
         self.finish: Counter[str] = Counter()
         self.served: set[str] = set()
+        self.box_formats: set[str] = set()
 
     def add(self, rec: Mapping[str, Any]) -> None:
         a = rec.get("answer")
@@ -36,14 +37,19 @@ class AnswerFacts:
             self.finish[str(a.get("finish_reason"))] += 1
         if isinstance(a.get("served_model"), str):
             self.served.add(a["served_model"])
+        if isinstance(a.get("box_format"), str):
+            self.box_formats.add(a["box_format"])
 
     def to_json(self, outcomes: Sequence[EpisodeOutcome]) -> dict[str, Any]:
         """Facts for summary.json: the content layouts the prompts were sent in, how answers
-        ended (``length``: cut at max_tokens), the server models that gave them, and why the
-        run stopped early (None: it did not)."""
+        ended (``length``: cut at max_tokens), the server models that gave them, the box
+        conventions they were parsed in (`box_format`: the one, None when several or none,
+        `box_formats` lists them), and why the run stopped early (None: it did not)."""
         stopped = next((o.stopped for o in sorted(outcomes, key=lambda o: o.key) if o.stopped), None)
+        formats = sorted(self.box_formats)
         return {"layouts": sorted(self.layouts), "finish_reasons": dict(sorted(self.finish.items())),
-                "served_models": sorted(self.served), "stopped": stopped}
+                "served_models": sorted(self.served), "stopped": stopped,
+                "box_format": formats[0] if len(formats) == 1 else None, "box_formats": formats}
 
 
 def error_problems(summary: Mapping[str, Any], first_error: str | None, expected_steps: int,

@@ -15,7 +15,7 @@ from xml.etree import ElementTree as ET
 
 from owmm_logs.metrics import GROUNDING_ORDER
 from replayers.replay.regress import DEFAULT_BOX_THRESHOLD, DEFAULT_TOLERANCES
-from replayers.replay.summary import mean_std, pct, table_rows, TABLE_HEADERS
+from replayers.replay.summary import DETAIL_HEADERS, detail_rows, floor_entries, floor_label, mean_std, pct, table_rows, TABLE_HEADERS
 
 
 def _md_table(headers: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
@@ -60,6 +60,20 @@ def render_report(summary: Mapping[str, Any], regression: Mapping[str, Any] | No
             "`search_scene_frame` steps; grounding is `s = 1[valid]·(1 − d/diag)` (mean ± std, "
             "diag = 1000·√2), by the ground truth's action (object = pick, receptacle = place, "
             "navigation = nav_to_point). Steps that errored are counted, not scored.", ""]
+    floor = summary.get("floor")
+    if floor:
+        out += _floor_section(floor)
+    out += ["## Beyond the paper: hit rate, IoU and 95% intervals", ""]
+    named = [(summary["model"], summary["metrics"])]
+    if baseline_summary is not None:
+        named.append((f"baseline: {baseline_summary.get('model')}", baseline_summary["metrics"]))
+    if floor:
+        named += [(floor_label(f["spec"], f.get("fitted_on")), floor["metrics"][f["spec"]])
+                  for f in floor_entries(floor)]
+    out += _md_table(["Model", *DETAIL_HEADERS], [[name, *r] for name, m in named for r in detail_rows(m)])
+    out += ["", "Hit rate: the predicted box centre lies inside the ground-truth box; IoU: of the predicted "
+            "and ground-truth boxes (both 0 for a wrong action or an invalid box). Intervals: 95% percentile "
+            "bootstrap, 1000 resamples, fixed seed.", ""]
     out += ["## By split and scene", ""]
     out += _md_table(TABLE_HEADERS[:1] + ["steps", "scored", "errors", "decision", "retrieval",
                                           "object", "receptacle", "navigation"], table_rows(summary))
@@ -84,6 +98,31 @@ def render_report(summary: Mapping[str, Any], regression: Mapping[str, Any] | No
         out.append("")
     out += _regression_section(regression)
     return "\n".join(out).rstrip() + "\n"
+
+
+def _floor_section(floor: Mapping[str, Any]) -> list[str]:
+    out = ["## The floor: trivial baselines on the same inputs", ""]
+    named = [(str(floor.get("model")), floor["metrics"].get(floor.get("model")))]
+    named += [(floor_label(f["spec"], f.get("fitted_on")), floor["metrics"][f["spec"]])
+              for f in floor_entries(floor)]
+    rows = [[name, pct(m["decision_making"]["rate"]), pct(m["image_retrieval"]["rate"]),
+             *(mean_std(m["grounding"][k]) for k in GROUNDING_ORDER),
+             " / ".join(pct(m["grounding"][k].get("hit_rate")) for k in GROUNDING_ORDER)]
+            for name, m in named if m is not None]
+    out += _md_table(["Model", "Ego-centric decision-making", "Image retrieval", "Affordance grounding: object",
+                      "receptacle", "navigation", "Hit rate: object / receptacle / navigation"], rows)
+    fit = floor.get("fit")
+    if fit:
+        pts = ", ".join(f"{a} ({p[0]}, {p[1]})" for a, p in (fit.get("points") or {}).items())
+        out += ["", f"The fitted floors were fitted on `{fit.get('dataset')}` ({fit.get('samples')} samples): "
+                f"constant points {pts}; constant frame {fit.get('frame')}; {fit.get('histories')} distinct "
+                f"histories (unseen: {fit.get('default_action')})."]
+    out += [""]
+    for p in floor.get("problems") or []:
+        out.append(f"- {p}")
+    if floor.get("problems"):
+        out.append("")
+    return out
 
 
 def _regression_section(regression: Mapping[str, Any] | None) -> list[str]:

@@ -37,7 +37,7 @@ from owmm_logs.errors import FolderLockedError, OwmmError
 from owmm_logs.files import folder_lock, folder_locked
 from owmm_logs.parallel import pool_context, ray_session, worker_pool
 from owmm_logs.procs import die_with_parent
-from owmm_logs.vlm import Model, load_model
+from owmm_logs.vlm import Model, load_model, model_box_format
 from owmm_logs.vlm.spec import parse_spec
 from replayers.replay.breaker import DEFAULT_LIMIT, CircuitBreaker
 from replayers.replay.failures import error_problems
@@ -219,7 +219,8 @@ def _ray(jobs: Sequence[EpisodeJob], spec: str, options: Mapping[str, Any], limi
 
 
 # --- the run ------------------------------------------------------------------------
-def _check_run_dir(run: RunDir, model_id: str, decoding: Mapping[str, Any], resume: bool) -> None:
+def _check_run_dir(run: RunDir, model_id: str, decoding: Mapping[str, Any], resume: bool,
+                   box_format: str | None = None) -> None:
     if run.root.exists() and not run.root.is_dir():
         raise ReplayError(f"{run.root}: exists and is not a folder")
     if run.is_empty():
@@ -235,6 +236,9 @@ def _check_run_dir(run: RunDir, model_id: str, decoding: Mapping[str, Any], resu
     if prior.get("model") != model_id or prior.get("decoding") != dict(decoding):
         raise ReplayError(f"{run.root}: was run with model {prior.get('model')} "
                           f"{prior.get('decoding')}, not {model_id} {dict(decoding)}; --resume needs the same model")
+    if prior.get("box_format") != box_format:
+        raise ReplayError(f"{run.root}: was run with box_format {prior.get('box_format') or 'of the input'}, "
+                          f"not {box_format or 'of the input'}; --resume needs the same")
 
 
 def _kinds(spec: str) -> list[str]:
@@ -336,11 +340,12 @@ def replay(inputs: Sequence[str | Path], options: ReplayOptions) -> ReplayResult
     try:
         assert model is not None
         model_id, decoding = model.model_id, dict(model.decoding)
-        _check_run_dir(run, model_id, decoding, o.resume)
+        box_format = model_box_format(model)         # None: each input's own convention
+        _check_run_dir(run, model_id, decoding, o.resume, box_format)
         held.enter_context(folder_lock(run.root))     # one run per folder; forked workers hold it too
         run.root.mkdir(parents=True, exist_ok=True)
         write_json(run.run_json, {"schema": RUN_SCHEMA, "model": model_id, "decoding": decoding,
-                                  "spec": o.model, "strict": o.strict,
+                                  "spec": o.model, "strict": o.strict, "box_format": box_format,
                                   "inputs": [str(p) for p in inputs] if o.dataset is None
                                   else [f"--dataset {o.dataset}"]})
         root = str(run.root.resolve())

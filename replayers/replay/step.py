@@ -23,33 +23,64 @@ from typing import Any
 
 from owmm_logs import contract, rosmsg
 from owmm_logs.agent.backproject import Target, back_project
-from owmm_logs.agent.parse import Action, parse_action
-from owmm_logs.agent.prompt import build_prompt, fingerprint_of
+from owmm_logs.agent.parse import BOX_FORMATS, Action, parse_action
+from owmm_logs.agent.prompt import build_prompt, fingerprint_of, is_arm_workspace_version
 from owmm_logs.agent.records import check_request_drift
 from owmm_logs.agent.types import Prompt, PromptImage
 from owmm_logs.digest import request_key
 from owmm_logs.episode import EpisodeInfo, SceneFrame, Step
 from owmm_logs.errors import OwmmError
 from owmm_logs.metrics import center_distance, score_step
-from owmm_logs.vlm.base import ANSWER_META, Model, ModelRequest
+from owmm_logs.vlm.base import ANSWER_META, Model, ModelRequest, answering_in, model_box_format
 
 RECORD_SCHEMA = "owmm.replay_record/1"
 OK = "ok"
 ERROR = "error"
 
 
+def episode_box_format(episode: EpisodeInfo) -> str:
+    """The box convention of a log's answers: its episode record's ``box_format`` (in the
+    record's extra fields), else that of the ``model_options`` it was recorded with, else
+    ``xyxy`` (every log written before the field existed)."""
+    extra = episode.extra if isinstance(episode.extra, Mapping) else {}
+    options = extra.get("model_options") if isinstance(extra.get("model_options"), Mapping) else {}
+    for value in (extra.get("box_format"), options.get("box_format")):
+        if value in BOX_FORMATS:
+            return str(value)
+    return "xyxy"
+
+
 @dataclass(frozen=True)
 class EpisodeContext:
-    """What every step of one episode shares."""
+    """What every step of one episode shares. `box_format` is the input's box convention
+    (a log's `episode_box_format`, a dataset's labels'): the one answers are parsed in when
+    the model has no ``box_format`` option of its own."""
     log: str                               # the log's path, as the run names it
     episode: EpisodeInfo
     scene_images: tuple[PromptImage, ...]  # Image-1 … Image-N
+    box_format: str = "xyxy"
 
     @classmethod
-    def of(cls, log: str, episode: EpisodeInfo, frames: Sequence[SceneFrame]) -> "EpisodeContext":
+    def of(cls, log: str, episode: EpisodeInfo, frames: Sequence[SceneFrame],
+           box_format: str | None = None) -> "EpisodeContext":
         images = tuple(PromptImage(f.data, f.format, "scene", f.index, contract.SCENE_IMAGES, f.stamp_ns)
                        for f in frames)
-        return cls(log, episode, images)
+        return cls(log, episode, images, box_format or episode_box_format(episode))
+
+    def for_step(self, step: Step) -> "EpisodeContext":
+        """The context a step is asked in: the episode's, with its scene frames in the order
+        the step's record names (``scene_order``: the episode's frame index shown as Image-1,
+        Image-2, …; a sample of a frame-shuffled dataset has one) and renumbered to it."""
+        order = step.record.get("scene_order") if isinstance(step.record, Mapping) else None
+        if order is None:
+            return self
+        by_index = {img.index: img for img in self.scene_images}
+        if (not isinstance(order, list) or len(order) != len(by_index) or set(order) != set(by_index)
+                or not all(isinstance(i, int) and not isinstance(i, bool) for i in order)):
+            raise ValueError(f"the step's scene_order {order!r:.80} is not an order of the episode's "
+                             f"{len(by_index)} scene frames")
+        scene = tuple(replace(by_index[old], index=new) for new, old in enumerate(order, start=1))
+        return replace(self, scene_images=scene)
 
 
 def logged_history(step: Step) -> str:
@@ -138,7 +169,8 @@ def rebuild_question(ctx: EpisodeContext, step: Step, history: str) -> Question:
         return Question(None, logged_fp, None, (), "none", "the log has no scene frames")
     ego = replace(ego, index=len(ctx.scene_images) + 1)
     try:
-        rebuilt = build_prompt(ctx.episode.task, ctx.scene_images, ego, history)
+        arm = isinstance(record, Mapping) and is_arm_workspace_version(record.get("prompt_version"))
+        rebuilt = build_prompt(ctx.episode.task, ctx.scene_images, ego, history, arm_workspace=arm)
     except ValueError as exc:
         return Question(None, logged_fp, None, (), "none", f"cannot rebuild the prompt: {exc}")
     if not isinstance(record, Mapping):
@@ -244,6 +276,7 @@ def replay_step(ctx: EpisodeContext, step: Step, history: str, model: Model,
         gt = step.ground_truth
         rec["ground_truth"] = gt.to_json() if gt is not None else None
         rec["logged"] = logged = _logged_action(step)
+        ctx = ctx.for_step(step)
         q = rebuild_question(ctx, step, history)
     except _DATA_ERRORS as exc:
         return failed(f"unreadable step data ({type(exc).__name__}: {exc})")
@@ -259,9 +292,11 @@ def replay_step(ctx: EpisodeContext, step: Step, history: str, model: Model,
     if empty:       # a dataset image path that led outside its folder: nothing to send
         return failed(f"no bytes for {', '.join(empty)} (a path outside the dataset, or an empty file); not sent")
     rec["request_key"] = request_key(q.prompt.fingerprint, model.model_id, model.decoding)
+    box_format = model_box_format(model) or ctx.box_format      # the model's option, else the input's
     t_model = time.perf_counter()
     try:
-        answer = model.answer(ModelRequest(q.prompt, f"{ctx.episode.episode_id}:{step.index}", gt))
+        with answering_in(box_format):
+            answer = model.answer(ModelRequest(q.prompt, f"{ctx.episode.episode_id}:{step.index}", gt, box_format))
     except OwmmError as exc:
         return failed(str(exc))
     except Exception as exc:  # noqa: BLE001 - a backend's own failure marks the step, not the run
@@ -275,8 +310,9 @@ def replay_step(ctx: EpisodeContext, step: Step, history: str, model: Model,
     rec["answer"] = {"text": answer.text, "model": answer.model_id,
                      "prompt_tokens": answer.prompt_tokens, "completion_tokens": answer.completion_tokens,
                      # how the answer ended ("length": cut at max_tokens), what it took, who gave it
-                     **{k: answer.extra.get(k) for k in ANSWER_META}}
-    action = parse_action(answer.text, num_frames=len(ctx.scene_images))
+                     **{k: answer.extra.get(k) for k in ANSWER_META},
+                     "box_format": box_format}                 # the convention its box is read in
+    action = parse_action(answer.text, num_frames=len(ctx.scene_images), box_format=box_format)
     try:
         target = _target(action, step)
     except _DATA_ERRORS as exc:

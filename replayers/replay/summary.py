@@ -139,6 +139,65 @@ def mean_std(g: Mapping[str, Any]) -> str:
     return "—" if g.get("mean") is None else f"{g['mean']:.3f} ± {g['std']:.3f}"
 
 
+def ci_text(ci: Any, as_pct: bool = False) -> str:
+    """A 95 % interval ``[lo, hi]`` as a table shows it (— where there is none)."""
+    if not isinstance(ci, (list, tuple)) or len(ci) != 2 or any(v is None for v in ci):
+        return "—"
+    lo, hi = ci
+    return f"[{100 * lo:.1f}%, {100 * hi:.1f}%]" if as_pct else f"[{lo:.3f}, {hi:.3f}]"
+
+
+def floor_label(spec: str, fitted_on: str | None) -> str:
+    """How a table names a floor's row: ``SPEC (floor)``; a fitted one without its long
+    ``?fit=`` and with its train set, ``baseline:NAME (floor, fitted on DIR)``."""
+    if fitted_on is not None:
+        return f"{printable(spec.split('?', 1)[0])} (floor, fitted on {printable(fitted_on)})"
+    return f"{printable(spec)} (floor)"
+
+
+def floor_entries(floor: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """The baselines of a floor table (floor.json), in their order, each ``{name, spec,
+    run, fitted_on}``, the model's own row left out. A table written before ``floors``
+    existed: its other rows, sorted by spec."""
+    model, metrics = floor.get("model"), floor["metrics"]
+    listed = floor.get("floors")
+    if not isinstance(listed, list):
+        listed = [{"name": s.split(":", 1)[-1].split("?", 1)[0], "spec": s, "fitted_on": None}
+                  for s in sorted(metrics) if s != model]
+    return [dict(f) for f in listed if f.get("spec") in metrics and f.get("spec") != model]
+
+
+def floor_rows(floor: Mapping[str, Any]) -> list[tuple[str, Mapping[str, Any]]]:
+    """(label, metrics) of the model, then of each baseline in the floor's order."""
+    model, metrics = floor.get("model"), floor["metrics"]
+    head = [(str(model), metrics[model])] if model in metrics else []
+    return head + [(floor_label(f["spec"], f.get("fitted_on")), metrics[f["spec"]]) for f in floor_entries(floor)]
+
+
+def _n(v: Any) -> str:
+    return "—" if v is None else str(v)
+
+
+DETAIL_HEADERS = ["Measure", "n", "Value", "95% CI", "Hit rate", "Hit 95% CI", "IoU (mean ± std)"]
+"""The metrics beside the paper's, one row per measure (`detail_rows`)."""
+
+
+def detail_rows(m: Mapping[str, Any]) -> list[list[str]]:
+    """Rows of `DETAIL_HEADERS` for one run's metrics: decision-making and retrieval (rate,
+    n, interval), then per grounding kind the paper's score (mean ± std, interval), the
+    hit rate (interval) and the IoU. A summary written before these metrics shows —."""
+    out = []
+    for key, label in (("decision_making", "decision-making"), ("image_retrieval", "image retrieval")):
+        r = m[key]
+        out.append([label, _n(r.get("count")), pct(r.get("rate")), ci_text(r.get("ci95"), True), "—", "—", "—"])
+    for k in GROUNDING_ORDER:
+        g = m["grounding"][k]
+        iou = "—" if g.get("iou_mean") is None else f"{g['iou_mean']:.3f} ± {g['iou_std']:.3f}"
+        out.append([f"grounding: {k}", _n(g.get("count")), mean_std(g), ci_text(g.get("ci95")),
+                    pct(g.get("hit_rate")), ci_text(g.get("hit_ci95"), True), iou])
+    return out
+
+
 def table_rows(summary: Mapping[str, Any]) -> list[list[str]]:
     """Rows of the summary table: overall, then each split, then each scene."""
     def row(name: str, counts: Mapping[str, Any], m: Mapping[str, Any]) -> list[str]:

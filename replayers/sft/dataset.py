@@ -2,9 +2,11 @@
 
 Each sample's question is rebuilt from the dataset alone — the human turn's text split
 at its ``<image>`` placeholders, and the image files in the order the sample lists them
-— so its fingerprint is computed over exactly what training sees. It equals the logged
-input fingerprint for every sample of a faithful export (the export checks that before
-it writes a sample); a mismatch says the dataset's text or images changed.
+— so its fingerprint is computed over exactly what training sees. It equals the input
+fingerprint of the sample's request record for every sample of a faithful export: the
+logged one (the export checks that before it writes a sample), or for a frame-shuffled
+sample that of its own question (the logged one kept as ``logged_input_fingerprint``);
+a mismatch says the dataset's text or images changed.
 
 `DatasetEpisode` presents one exported episode the way `owmm replay` reads a log (its
 `owmm.episode` record, scene frames, and steps as `owmm_logs.episode.Step` objects with
@@ -12,6 +14,12 @@ the head-camera image, the logged request and action, and the step record), so a
 scores a dataset through the very code that scores logs. Its steps carry no depth: a
 replay of a dataset scores answers (the paper's single-step metrics) but does not
 back-project them.
+
+Labels are read in the dataset's box convention (`DatasetSample.box_format`: the sample's
+record, else its episode's, else meta.json's, else ``xyxy`` for exports made before it
+was recorded): `DatasetSample.label` is the gpt turn parsed with it, its box back in xyxy
+as the ground truth holds it. A frame-shuffled sample's record names its scene order
+(``scene_order``), which its `Step` carries so that a replay asks the question in it.
 
 Everything streams: episodes.jsonl says where each episode's lines start, and a sample
 is read, with its images, when it is reached.
@@ -21,7 +29,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Iterator, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
 from typing import IO, Any
@@ -29,14 +37,15 @@ from typing import IO, Any
 import numpy as np
 
 from owmm_logs import cdr, contract, rosmsg
+from owmm_logs.agent.parse import BOX_FORMATS, Action, parse_action
 from owmm_logs.agent.prompt import fingerprint_of
 from owmm_logs.agent.types import GroundTruth, Prompt, PromptImage
 from owmm_logs.digest import dumps
 from owmm_logs.episode import EpisodeInfo, RawMessage, SceneFrame, Step
 from owmm_logs.errors import NotARegularFileError
 from owmm_logs.input_files import inside, read_regular
-from replayers.sft.layout import (ANNOTATION, EPISODE_SCHEMA, EPISODES, IMAGE_TOKEN, SAMPLE_SCHEMA, SAMPLES,
-                                     DatasetError, require_dataset)
+from replayers.sft.layout import (ANNOTATION, EPISODE_SCHEMA, EPISODES, IMAGE_TOKEN, META, SAMPLE_SCHEMA,
+                                     SAMPLES, DatasetError, require_dataset)
 
 
 @dataclass(frozen=True)
@@ -57,10 +66,19 @@ class DatasetSample:
     start_ns: int
     end_ns: int
     action_ns: int
+    box_format: str = "xyxy"                 # how `answer` writes its box (xywh: [[x, y, w, h]])
+    scene_order: tuple[int, ...] | None = None   # logged frame index shown as Image-1, …; None: logged order
 
     @property
     def logged_fingerprint(self) -> str | None:
+        """The fingerprint of the question this sample stands for (a shuffled sample's own)."""
         return self.request.get("input_fingerprint")
+
+    @property
+    def label(self) -> Action:
+        """The label (the gpt turn) parsed in the dataset's box convention: box in xyxy."""
+        n = sum(1 for img in self.prompt.images if img.role == "scene") or 8
+        return parse_action(self.answer, num_frames=n, box_format=self.box_format)
 
 
 @dataclass(frozen=True)
@@ -133,6 +151,29 @@ def dataset_episodes(root: str | Path) -> list[EpisodeEntry]:
     return out
 
 
+def _box_format(value: Any, where: Path) -> str | None:
+    if value is None:
+        return None
+    if value not in BOX_FORMATS:
+        raise DatasetError(where, f"unknown box_format {value!r:.40} (expected one of {', '.join(BOX_FORMATS)})")
+    return str(value)
+
+
+def dataset_box_format(root: str | Path) -> str:
+    """The box convention of a dataset's labels, from its meta.json (every entry's must
+    agree; ``xyxy`` for an export made before meta.json recorded it)."""
+    path = require_dataset(Path(root)) / META
+    try:
+        meta = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError, UnicodeDecodeError):
+        raise DatasetError(path, "unreadable meta.json") from None
+    entries = meta.values() if isinstance(meta, dict) else ()
+    found = {_box_format(e.get("box_format"), path) for e in entries if isinstance(e, dict)} - {None}
+    if len(found) > 1:
+        raise DatasetError(path, f"its entries' labels are in different box formats ({', '.join(sorted(found))})")
+    return found.pop() if found else "xyxy"
+
+
 def split_prompt_text(text: str, n_images: int) -> list[dict[str, Any]] | None:
     """Prompt parts from a human turn: text pieces between ``<image>`` placeholders, the
     k-th placeholder standing for image k. None when the placeholders are not `n_images`."""
@@ -164,6 +205,9 @@ class DatasetEpisode:
         except (KeyError, ValueError, TypeError) as e:
             raise DatasetError(self.root / EPISODES, f"episode {episode_id}: malformed record "
                                                      f"({type(e).__name__}: {e})"[:300]) from None
+        # how this episode's labels write their boxes: a replay parses answers in it by default
+        self.box_format = (_box_format(rec.get("box_format"), self.root / EPISODES)
+                           or dataset_box_format(self.root))
         self._files = {n: open(self.root / n, "rb") for n in (ANNOTATION, SAMPLES)}
 
     def close(self) -> None:
@@ -242,18 +286,35 @@ class DatasetEpisode:
         gt = GroundTruth.from_json(side["ground_truth"])
         if gt is None:
             raise DatasetError(self.root, f"sample {ann['id']}: no ground truth")
+        order = side.get("scene_order")
+        if order is not None and (not isinstance(order, list) or sorted(order) != sorted(f.index for f in self.scene_frames)):
+            raise DatasetError(self.root, f"sample {ann['id']}: scene_order is not an order of the episode's "
+                                          f"scene frames")
         return DatasetSample(id=str(ann["id"]), episode_id=str(side["episode_id"]), step=int(side["step"]),
                              split=str(side["split"]), scene=str(side["scene"]), phase=side.get("phase"),
                              prompt=prompt, ground_truth=gt, answer=str(gpt["value"]), request=request,
                              action=side.get("action"), outcome=side.get("outcome"),
                              start_ns=int(side["start_ns"]), end_ns=int(side["end_ns"]),
-                             action_ns=int(side["action_ns"]))
+                             action_ns=int(side["action_ns"]),
+                             box_format=_box_format(side.get("box_format"), self.root / SAMPLES) or self.box_format,
+                             scene_order=tuple(int(i) for i in order) if order is not None else None)
 
     # --- as a log, for `owmm replay` ----------------------------------------------------
     def replay_steps(self) -> Iterator[tuple[Step, str]]:
         """Each sample as a logged `Step`, with the history its question was asked with."""
         for s in self.samples():
             yield sample_step(s), s.prompt.history
+
+
+def scored_truth(s: DatasetSample) -> GroundTruth:
+    """What a replay of the dataset scores against: the label as written (its box read back
+    in the dataset's convention, so rounded as training sees it — the authors' scorer reads
+    the same), with the sample's ground truth for everything else."""
+    gt = s.ground_truth
+    label = s.label
+    if gt.box is not None and label.valid and label.kind == gt.action and label.box is not None:
+        return replace(gt, box=tuple(float(v) for v in label.box))
+    return gt
 
 
 def sample_step(s: DatasetSample) -> Step:
@@ -267,7 +328,9 @@ def sample_step(s: DatasetSample) -> Step:
         messages.append(RawMessage(contract.ACTION, s.action_ns, cdr.encode_string(dumps(s.action))))
     record = {"schema": contract.STEP_SCHEMA, "index": s.step, "start_ns": s.start_ns, "end_ns": s.end_ns,
               "model": s.request.get("model"), "latency_s": None, "outcome": s.outcome,
-              "ground_truth": s.ground_truth.to_json(), "phase": s.phase}
+              "ground_truth": scored_truth(s).to_json(), "phase": s.phase}
+    if s.scene_order is not None:           # a shuffled sample: its question shows the frames in this order
+        record["scene_order"] = list(s.scene_order)
     return Step(record, messages)
 
 

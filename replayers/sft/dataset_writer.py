@@ -20,12 +20,17 @@ from typing import IO, Any
 
 import numpy as np
 
+from owmm_logs.agent.parse import BOX_FORMATS
 from owmm_logs.agent.types import PromptImage
 from owmm_logs.files import json_line, write_atomic
+from owmm_logs.vlm.oracle import OracleModel
 from replayers.sft.extract import EpisodeInputs, Sample
 from replayers.sft.shuffle import shuffle_sample
 from replayers.sft.layout import (ANNOTATION, EPISODE_SCHEMA, EPISODES, IMAGES, META, SAMPLE_SCHEMA, SAMPLES,
                                      STATS, DatasetError, image_relpath, sample_id)
+
+
+_ORACLE = OracleModel()        # writes the labels: the ground truth in the paper's answer format
 
 
 def pretty_json(value: Any) -> bytes:
@@ -69,20 +74,26 @@ def write_image(root: Path, img: PromptImage, seen: set[str]) -> str:
     return rel
 
 
-def episode_lines(root: Path, ep: EpisodeInputs, samples: Iterable[Sample], source_log: str,
-                  shuffle_seed: int | None = None) -> EpisodeLines:
+def episode_lines(root: Path, ep: EpisodeInputs, samples: Iterable[Sample], source_log: str, *,
+                  shuffle_seed: int | None, box_format: str) -> EpisodeLines:
     """Render one episode's samples (consumed one at a time, in step order) into lines,
-    writing their images into root/images."""
+    writing their images into root/images: labels with their box in `box_format`, scene
+    frames in each sample's own order drawn from `shuffle_seed` (None: the logged order)."""
     info = ep.info
     seen: set[str] = set()          # digests met in this episode: no stat() per scene frame
     ann, side = io.BytesIO(), io.BytesIO()
     n = 0
     for s in samples:
         sid = sample_id(info.episode_id, s.step)
-        images, sizes, text, answer = s.prompt.images, s.sizes, s.prompt.text, s.answer
+        images, sizes, text, gt = s.prompt.images, s.sizes, s.prompt.text, s.ground_truth
+        request: dict[str, Any] = {k: v for k, v in s.request.items() if k != "parts"}
+        action, scene_order = s.action, None
         if shuffle_seed is not None:
-            mixed = shuffle_sample(s.prompt, sizes, s.ground_truth, shuffle_seed, sid)
-            images, sizes, text, answer = mixed.images, mixed.sizes, mixed.text, mixed.answer
+            mixed = shuffle_sample(s.prompt, sizes, s.ground_truth, shuffle_seed, sid, box_format)
+            images, sizes, text, answer, gt = mixed.images, mixed.sizes, mixed.text, mixed.answer, mixed.ground_truth
+            request, action, scene_order = mixed.request(s.request), mixed.action(s.action), list(mixed.scene_order)
+        else:
+            answer = s.answer if box_format == "xyxy" else _ORACLE.text_for(gt, sid, box_format=box_format)
         ann.write(json_line({
             "id": sid, "image": [write_image(root, img, seen) for img in images],
             # `height` / `width` lists as the issue names them, and InternVL's own
@@ -95,9 +106,10 @@ def episode_lines(root: Path, ep: EpisodeInputs, samples: Iterable[Sample], sour
             "schema": SAMPLE_SCHEMA, "id": sid, "episode_id": info.episode_id, "step": s.step,
             "split": info.split, "scene": info.scene, "phase": s.phase, "outcome": s.outcome,
             "start_ns": s.start_ns, "end_ns": s.end_ns, "action_ns": s.action_ns,
-            "ground_truth": s.ground_truth.to_json(),
-            "request": {k: v for k, v in s.request.items() if k != "parts"},
-            "action": s.action,
+            "ground_truth": gt.to_json(),             # xyxy, frames numbered as this sample shows them
+            "request": request, "action": action,
+            "box_format": box_format,                   # how the label (the gpt turn) writes its box
+            "scene_order": scene_order,                 # the logged frame shown as Image-1…; None: logged order
         }))
         n += 1
     frames = []
@@ -106,7 +118,8 @@ def episode_lines(root: Path, ep: EpisodeInputs, samples: Iterable[Sample], sour
                        "format": img.format, "stamp_ns": img.stamp_ns,
                        "pose": None if pose is None else np.asarray(pose).tolist()})
     record = {"schema": EPISODE_SCHEMA, "episode_id": info.episode_id, "episode": info.to_metadata(),
-              "source_log": source_log, "scene_frames": frames, "samples": n}
+              "source_log": source_log, "scene_frames": frames, "samples": n,
+              "box_format": box_format, "shuffle_frames": shuffle_seed}
     return EpisodeLines(ann.getvalue(), side.getvalue(), record, n)
 
 
@@ -119,11 +132,15 @@ def count_images(root: Path) -> int:
 class DatasetWriter:
     """Appends episodes' lines to a dataset folder; `finish` writes stats and meta."""
 
-    def __init__(self, root: Path, name: str, root_prefix: str | None = None,
-                 shuffle_seed: int | None = None) -> None:
+    def __init__(self, root: Path, name: str, root_prefix: str | None = None, *,
+                 shuffle_seed: int | None, box_format: str, arm_workspace: bool = False) -> None:
         check_output(root)
+        if box_format not in BOX_FORMATS:
+            raise ValueError(f"unknown box_format {box_format!r}")
         self.root, self.name, self.root_prefix = root, name, root_prefix
-        self.shuffle_seed = shuffle_seed         # per-sample scene-frame order in annotation.jsonl
+        self.shuffle_seed = shuffle_seed         # per-sample scene-frame order (None: the logged order)
+        self.box_format = box_format             # how the labels write their boxes
+        self.image_variant = "arm_workspace_rgb" if arm_workspace else "head_rgb"   # the authors' names
         (root / IMAGES).mkdir(parents=True, exist_ok=True)
         self._files: dict[str, IO[bytes]] = {n: open(root / n, "wb") for n in (ANNOTATION, SAMPLES, EPISODES)}
         self.samples = 0
@@ -153,15 +170,22 @@ class DatasetWriter:
 
     def write_episode(self, ep: EpisodeInputs, samples: Iterable[Sample], source_log: str) -> None:
         """Append one episode's samples (in step order) and its episodes.jsonl line."""
-        self.append(episode_lines(self.root, ep, samples, source_log, self.shuffle_seed))
+        self.append(episode_lines(self.root, ep, samples, source_log, shuffle_seed=self.shuffle_seed,
+                                  box_format=self.box_format))
 
     # --- the end ------------------------------------------------------------------
     def meta(self) -> dict[str, Any]:
-        """InternVL's meta file: image root and annotation as the training job sees them."""
+        """InternVL's meta file: image root and annotation as the training job sees them,
+        and how the samples were written: `box_format` of the labels' boxes, the seed of
+        the per-sample frame order (`shuffle_frames`, None: the logged order) and the
+        current view's variant (`image_variant`: head_rgb, or arm_workspace_rgb with the
+        arm's reachable points drawn). InternVL's
+        loader reads its own keys and leaves these."""
         root = self.root_prefix if self.root_prefix else "."
         annotation = posixpath.join(self.root_prefix, ANNOTATION) if self.root_prefix else ANNOTATION
         return {self.name: {"root": root, "annotation": annotation, "data_augment": False,
-                            "repeat_time": 1, "length": self.samples}}
+                            "repeat_time": 1, "length": self.samples, "box_format": self.box_format,
+                            "shuffle_frames": self.shuffle_seed, "image_variant": self.image_variant}}
 
     def finish(self, stats: Mapping[str, Any]) -> None:
         for f in self._files.values():

@@ -30,10 +30,9 @@ from owmm_logs.agent.types import GroundTruth, Prompt, PromptImage
 from owmm_logs.digest import sha256_hex
 from owmm_logs.episode import EpisodeInfo, SceneFrame, Step
 from owmm_logs.errors import ModelError
-from owmm_logs.geometry import Intrinsics
 from owmm_logs.vlm.oracle import OracleModel
 from replayers.sft.layout import IMAGE_TOKEN, known_image_format, sample_id
-from replayers.sft.select import GOAL_SIDE, NAV, OBJECT_SIDE, StepFacts
+from replayers.sft.select import StepFacts
 
 _ORACLE = OracleModel()
 
@@ -116,9 +115,8 @@ def ego_image(step: Step, request: Mapping[str, Any], index: int) -> PromptImage
     return first
 
 
-def _visibility(gt: GroundTruth, step: Step, receptacle: tuple[float, float, float] | None,
-                tolerance_m: float) -> str | None:
-    """Rule 8 of `select`: None when the target (and, for waypoints, the receptacle) is seen."""
+def _visibility(gt: GroundTruth, step: Step) -> str | None:
+    """Rule 8 of `select`: None when the label marks something in the image."""
     try:
         depth, k, pose = step.depth, step.intrinsics, step.camera_pose
         if gt.box is None or depth is None or k is None or pose is None:
@@ -128,23 +126,12 @@ def _visibility(gt: GroundTruth, step: Step, receptacle: tuple[float, float, flo
         return "invalid_backprojection"
     if not hit.valid or hit.depth_m is None:
         return "invalid_backprojection"
-    if gt.point is not None:
-        seen = project(gt.point, k, pose)
-        if seen is None or abs(float(hit.depth_m) - seen[2]) > tolerance_m:
-            return "not_visible"
-    if gt.action == NAV and receptacle is not None and not _receptacle_seen(receptacle, depth, k, pose, tolerance_m):
+    # As the authors: the labelled point (a waypoint's base position ahead, the object, the
+    # place point) lies in the image; its depth is not compared (a stretch may turn behind
+    # furniture, and a pick / place box is the visible part of its object or receptacle).
+    if gt.point is not None and project(gt.point, k, pose) is None:
         return "not_visible"
     return None
-
-
-def _receptacle_seen(point: tuple[float, float, float], depth: np.ndarray, k: Intrinsics, pose: np.ndarray,
-                     tolerance_m: float) -> bool:
-    seen = project(point, k, pose)
-    if seen is None:
-        return False
-    u, v, z = seen
-    d = float(depth[min(int(v), k.height - 1), min(int(u), k.width - 1)])
-    return not (math.isfinite(d) and d > 0.0 and d < z - tolerance_m)
 
 
 def _executed_gt(action: Mapping[str, Any] | None, gt: GroundTruth) -> bool:
@@ -198,13 +185,12 @@ def extract(ep: EpisodeInputs, step: Step, tolerance_m: float) -> Candidate:
     if any(size is None for size in sizes) or not all(known_image_format(im.format) for im in prompt.images):
         return problem("bad_image")
     try:
-        answer = _ORACLE.text_for(gt, sample_id(ep.info.episode_id, step.index))
+        answer = _ORACLE.text_for(gt, sample_id(ep.info.episode_id, step.index), box_format="xyxy")
     except ModelError:
         return problem("bad_ground_truth")
     visibility = None
     if gt.action != "search_scene_frame":
-        side = "object" if phase in OBJECT_SIDE else "goal" if phase in GOAL_SIDE else None
-        visibility = _visibility(gt, step, ep.receptacles.get(side) if side else None, tolerance_m)
+        visibility = _visibility(gt, step)
     actions = step.topic_messages(contract.ACTION)
     facts = StepFacts(step.index, gt.action, phase, step.outcome, executed_gt=_executed_gt(action, gt),
                       visibility=visibility)

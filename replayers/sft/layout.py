@@ -1,15 +1,22 @@
 """The files of an exported SFT dataset, and where each one lives.
 
     DATASET_DIR/meta.json           InternVL meta file: {name: {root, annotation, data_augment,
-                                    repeat_time, length}}; written last, so its presence marks a
-                                    complete export
+                                    repeat_time, length}}, and how the samples were written:
+                                    box_format (the labels' box: "xywh" [[x, y, w, h]] or "xyxy"
+                                    [[x1, y1, x2, y2]]) and shuffle_frames (the seed of the
+                                    per-sample scene-frame order, null: the logged order);
+                                    written last, so its presence marks a complete export
     DATASET_DIR/annotation.jsonl    one InternVL chat sample per line (id, image, height,
                                     width, height_list, width_list, conversations)
     DATASET_DIR/samples.jsonl       the same samples, same order: what a replay needs and training
-                                    does not (ground truth incl. the 3D point, ids, split, scene,
-                                    the logged request and action, step times)
+                                    does not (ground truth incl. the 3D point — xyxy, its frame as
+                                    the sample numbers it —, ids, split, scene, the request record
+                                    of the sample's question and the logged action, step times,
+                                    box_format, scene_order: the logged frame index shown as
+                                    Image-1, Image-2, …, null for the logged order)
     DATASET_DIR/episodes.jsonl      one line per exported episode: its `owmm.episode` record,
-                                    scene frames, and where its samples start in the two files
+                                    scene frames (logged order), where its samples start in the
+                                    two files, box_format and shuffle_frames
     DATASET_DIR/stats.json          samples per action, dropped steps per filter reason
     DATASET_DIR/images/<aa>/<sha256>.<ext>   every image once, the exact logged bytes
 

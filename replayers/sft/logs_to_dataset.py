@@ -20,24 +20,28 @@ import posixpath
 import signal
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from owmm_logs.agent.parse import BOX_FORMATS
 from owmm_logs.episode import EpisodeInfo
 from owmm_logs.errors import LogError, OwmmError
 from owmm_logs.files import atomic_folder, named_errors, write_atomic
 from owmm_logs.parallel import pool_context, worker_pool
 from owmm_logs.procs import die_with_parent
 from owmm_logs.reader import EpisodeReader
+from owmm_logs.vlm.oracle import OracleModel
 from replayers.replay.inputs import LogEntry, discover_logs, probe_logs
+from replayers.sft import arm_variant
 from replayers.sft.dataset_writer import DatasetWriter, EpisodeLines, check_output, episode_lines, pretty_json
 from replayers.sft.extract import EpisodeInputs, Sample, extract
-from replayers.sft.layout import META, STATS, dataset_name
-from replayers.sft.select import Rules, select
+from replayers.sft.layout import META, STATS, dataset_name, sample_id
+from replayers.sft.select import GOAL_SIDE, Rules, select
 from replayers.sft.stats import ExportStats
 
 logger = logging.getLogger(__name__)
+_ORACLE = OracleModel()      # the one answer writer: a relabelled sample's label
 
 Tick = Callable[[int], None]
 ProgressFactory = Callable[[int], Tick]
@@ -58,7 +62,9 @@ class ExportOptions:
     name: str | None = None
     root: str | None = None
     strict: bool = False
-    shuffle_frames: int | None = None   # seed of the per-sample scene-frame order (training sets)
+    shuffle_frames: int | None = 0      # seed of the per-sample scene-frame order (None: the logged order)
+    box_format: str = "xywh"            # how the labels write their boxes: xywh (the authors') or xyxy
+    arm_workspace: bool = False         # the authors' arm_workspace_rgb variant (`arm_variant`)
     workers: int = 1                    # processes over logs (the output is the same for any)
     shard_size: int | None = None       # episodes per shard folder (None: one dataset folder)
 
@@ -87,7 +93,8 @@ class LogOutput:
     problem: str | None = None
 
 
-def export_log(log: str, root: Path, rules: Rules, shuffle_seed: int | None = None) -> LogOutput:
+def export_log(log: str, root: Path, rules: Rules, shuffle_seed: int | None = 0,
+               box_format: str = "xywh", arm_workspace: bool = False) -> LogOutput:
     """One log → its dataset lines, in two streaming passes: the first turns each step into
     the facts selection needs (a step's images and depth are gone once read), the second
     reads only the selected steps again, through the index, and renders them. Memory holds
@@ -96,27 +103,40 @@ def export_log(log: str, root: Path, rules: Rules, shuffle_seed: int | None = No
     try:
         with EpisodeReader(log) as reader:
             ep = EpisodeInputs.of(reader.episode, reader.scene_frames)
-            facts, usable = [], []
+            facts, usable, checked = [], [], []
             for step in reader:
                 c = extract(ep, step, rules.depth_tolerance_m)
                 facts.append(c.facts)
                 usable.append(c.sample is not None)
+                checked.append(not arm_workspace or c.sample is None
+                               or arm_variant.passes_checks(c.sample.ground_truth, arm_variant.step_points(step.record),
+                                                            c.sample.sizes[-1]))
             stats.episodes["read"] += 1
             same = same_receptacle(ep.info)
             stats.episodes["same_receptacle"] += same
             reasons = select(facts, rules, same)
             keep = [k for k, (why, ok) in enumerate(zip(reasons, usable)) if why is None and ok]
+            if not all(checked[k] for k in keep):
+                # the authors leave out an episode whose pick or place label fails its check
+                stats.episodes[arm_variant.CHECK_REASON] += 1
+                reasons = [arm_variant.CHECK_REASON if why is None else why for why in reasons]
+                keep = []
             for f, why, ok in zip(facts, reasons, usable):
                 stats.add_step(f.action, why)
+            drawn = bool(ep.info.extra.get("arm_workspace"))
 
             def samples() -> Iterator[Sample]:
                 for k in keep:
-                    sample = extract(ep, reader.step(k), rules.depth_tolerance_m).sample
+                    step = reader.step(k)
+                    sample = extract(ep, step, rules.depth_tolerance_m).sample
                     assert sample is not None     # the same step gives the same candidate
-                    stats.validity.add_label(sample.ground_truth)
+                    if arm_workspace:
+                        sample = _arm_sample(sample, step.record, drawn, ep.info.episode_id)
+                    stats.validity.add_label(sample.ground_truth, sample.prompt.history, sample.prompt.task)
                     yield sample
 
-            lines = episode_lines(root, ep, samples(), Path(log).name, shuffle_seed) if keep else None
+            lines = (episode_lines(root, ep, samples(), Path(log).name, shuffle_seed=shuffle_seed,
+                                   box_format=box_format) if keep else None)
     except LogError as exc:
         stats = ExportStats()
         stats.skip(log, exc.problem)
@@ -126,12 +146,23 @@ def export_log(log: str, root: Path, rules: Rules, shuffle_seed: int | None = No
     return LogOutput(lines, stats)
 
 
+def _arm_sample(sample: Sample, record: dict, drawn: bool, episode_id: str) -> Sample:
+    """The sample as the authors' arm-workspace variant: drawn view, paragraph, relabel."""
+    points = arm_variant.step_points(record)
+    assert points is not None            # its check passed
+    picked = sample.phase in GOAL_SIDE
+    gt = arm_variant.relabelled(sample.ground_truth, points, sample.sizes[-1], picked)
+    prompt, request = arm_variant.arm_question(sample, points, drawn)
+    answer = _ORACLE.text_for(gt, sample_id(episode_id, sample.step))
+    return replace(sample, prompt=prompt, request=request, ground_truth=gt, answer=answer)
+
+
 def _init_worker(parent_pid: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)     # Ctrl-C is the parent's to handle
     die_with_parent(parent_pid)                      # a killed export leaves no worker writing images
 
 
-def _export_task(args: tuple[str, Path, Rules, int | None]) -> LogOutput:
+def _export_task(args: tuple[str, Path, Rules, int | None, str, bool]) -> LogOutput:
     return export_log(*args)
 
 
@@ -139,7 +170,8 @@ def _outputs(logs: Sequence[str], root: Path, options: "ExportOptions") -> Itera
     """Every log's output, in the given order: in this process, or in `options.workers`
     processes with a bounded window of logs in flight (so neither memory nor the parent's
     queue grows with the number of logs)."""
-    args = [(log, root, options.rules, options.shuffle_frames) for log in logs]
+    args = [(log, root, options.rules, options.shuffle_frames, options.box_format, options.arm_workspace)
+            for log in logs]
     if options.workers <= 1 or len(logs) <= 1:
         for a in args:
             yield _export_task(a)
@@ -166,6 +198,11 @@ def export_sft(inputs: Sequence[str | Path], options: ExportOptions,
                progress: ProgressFactory | None = None) -> ExportResult:
     """Export the logs `inputs` name (files, or folders of ``*.mcap``) to `options.output`."""
     o = options
+    if o.box_format not in BOX_FORMATS:
+        raise ExportError(f"box format {o.box_format!r} is not one of {', '.join(BOX_FORMATS)}")
+    if o.shuffle_frames is not None and (isinstance(o.shuffle_frames, bool) or not isinstance(o.shuffle_frames, int)
+                                         or o.shuffle_frames < 0):
+        raise ExportError(f"the frame-shuffle seed must be an integer ≥ 0, not {o.shuffle_frames!r}")
     check_output(o.output)
     paths = discover_logs([Path(p) for p in inputs], exclude=o.output)
     entries, skipped = probe_logs(paths)
@@ -192,7 +229,8 @@ def export_sft(inputs: Sequence[str | Path], options: ExportOptions,
             root = folder if o.shard_size is None else folder / shard_folder(i)
             part = ExportStats()
             with DatasetWriter(root, o.name or dataset_name(o.split), o.root if o.shard_size is None
-                               else _join(o.root, shard_folder(i)), o.shuffle_frames) as writer:
+                               else _join(o.root, shard_folder(i)), shuffle_seed=o.shuffle_frames,
+                               box_format=o.box_format, arm_workspace=o.arm_workspace) as writer:
                 # strict: the outputs run to their end and leave their pool as finished work; a
                 # generator closed early counts as interrupted (its workers are stopped), and a
                 # stopped idle worker can take the pool queue's lock with it

@@ -11,6 +11,9 @@ Episode rules (every step of the episode is dropped):
 * ``same_receptacle`` — the episode's source and goal receptacles coincide
   (``episode.extra["source_receptacle"] == extra["goal_receptacle"]``, ignoring case and
   surrounding spaces): moving an object onto where it already is teaches nothing.
+* ``green_point_check`` — only for an arm-workspace export (`ExportOptions.arm_workspace`):
+  a kept pick sample has no green point on the object's box, or a place sample fewer than
+  13 on the goal's (the authors' checks, `replayers.sft.arm_variant`).
 
 Step rules, in order:
 
@@ -46,13 +49,10 @@ Step rules, in order:
 
    * ``invalid_backprojection`` — the ground-truth box centre has no valid depth in the
      box (`back_project` gives no point), or the step has no depth / intrinsics / pose;
-   * ``not_visible`` — the ground-truth point does not project into the image in front
-     of the camera, or the depth at the box centre differs from the point's depth by more
-     than the tolerance (it is hidden, or the box marks something else); for
-     ``nav_to_point`` also when the phase's receptacle (``extra.source_position`` on the
-     object side, ``goal_position`` on the goal side, when the log has them) projects
-     outside the image or lies more than the tolerance behind what the depth image sees
-     there — waypoints are kept where the receptacle and the next waypoint are visible.
+   * ``not_visible`` — the label's point (a waypoint's base position ahead, the object, the
+     place point) does not project into the image in front of the camera. As in the authors'
+     pipeline its depth is not compared (a stretch may turn behind furniture, and a pick /
+     place box is the visible part of its object or receptacle).
 9. ``not_sampled`` — with a per-phase cap K on waypoints, the ``nav_to_point`` steps that
    pass every rule above are sampled K per phase, evenly along the path (first and last
    included).
@@ -73,7 +73,7 @@ SEARCH, NAV, PICK, PLACE = "search_scene_frame", "nav_to_point", "pick", "place"
 OBJECT_SIDE = frozenset({"search_source", "nav_source", "pick"})
 GOAL_SIDE = frozenset({"search_goal", "nav_goal", "place"})
 
-EPISODE_REASONS = ("same_receptacle",)
+EPISODE_REASONS = ("same_receptacle", "green_point_check")
 STEP_REASONS = ("no_ground_truth", "no_request", "prompt_drift", "bad_image", "bad_ground_truth", "not_phase_start",
                 "not_first_frame", "unreachable", "invalid_backprojection", "not_visible", "not_sampled")
 REASONS = EPISODE_REASONS + STEP_REASONS

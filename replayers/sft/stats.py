@@ -96,16 +96,27 @@ def print_tables(stats: Mapping[str, Any], console: Any) -> None:
         console.print(d)
     v = stats.get("validity")
     if v is not None:
+        fitted = v.get("fitted_floors_in_sample") or {}
         t = Table(title="label spread and the centre baseline's floor (0–1000 units)", show_edge=False)
-        for col in ("action", "labels", "centre x (mean ± std)", "centre y (mean ± std)", "baseline:center grounding"):
+        for col in ("action", "labels", "centre x (mean ± std)", "centre y (mean ± std)", "baseline:center grounding",
+                    "best constant point (in-sample)", "its grounding", "its hit rate"):
             t.add_column(col, justify="left" if col == "action" else "right")
         for action, kind in GROUNDING_KINDS.items():
             lab, floor = v["labels"][action], v["center_baseline_grounding"][kind]
+            c = (fitted.get("constant_point") or {}).get(kind) or {}
+            hit = c.get("hit_rate")
             t.add_row(action, str(lab["count"]), _mean_std_text(lab["center_x"], 0), _mean_std_text(lab["center_y"], 0),
-                      _mean_std_text(floor, 3))
+                      _mean_std_text(floor, 3), f"({c['point'][0]}, {c['point'][1]})" if c.get("point") else "—",
+                      _mean_std_text(c["grounding"], 3) if c.get("grounding") else "—",
+                      "—" if hit is None else f"{100.0 * hit:.1f}%")
         console.print(t)
         if v["navigation_on_floor"] is not None:
             console.print(f"navigation labels on the floor: {100.0 * v['navigation_on_floor']:.1f}%")
+        for key, what in (("history_decision", "history-only"), ("masked_history_decision", "history-only, names masked,")):
+            h = fitted.get(key) or {}
+            if h.get("rate") is not None:
+                console.print(f"{what} decision-making (fitted in-sample): {100.0 * h['rate']:.1f}% "
+                              f"({h['correct']}/{h['count']}, {h['histories']} distinct histories)")
     e = stats["episodes"]
     console.print(f"{e.get('exported', 0)} of {e.get('read', 0)} episode(s) exported, "
                   f"{stats['images']} image(s), {len(stats['skipped_logs'])} log(s) skipped"

@@ -24,7 +24,7 @@ from replayers.view.columns import Chunk, Timelines
 from replayers.view.context import LOGGED, REPLAYED, Layer, StepView, ViewContext
 
 LATENCY_COLOUR = (120, 120, 255)
-SCORE_NAMES = ("decision", "retrieval", "grounding")
+SCORE_NAMES = ("decision", "retrieval", "grounding", "iou")
 
 
 def numeric_scores(scores: Mapping[str, Any] | None) -> dict[str, tuple[float, bool]]:

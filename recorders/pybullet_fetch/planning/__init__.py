@@ -30,7 +30,7 @@ from .arm import (
     reach_check,
     solve_ik,
 )
-from .follow import MAX_ANGULAR_ACCEL, MAX_LINEAR_ACCEL, BaseState, follow_path
+from .follow import MAX_ANGULAR_ACCEL, MAX_LINEAR_ACCEL, BaseState, GhostBase, follow_path
 from .grasp import (
     CARRY_ARM,
     LENIENT_GRASP_RADIUS,
@@ -48,6 +48,6 @@ __all__ = [
     "ARM_CHAIN", "ARM_REACH", "ArmTrajectory", "BasePlan", "BasePlanner", "BaseState", "CARRY_ARM",
     "DEFAULT_TICK_HZ", "FLOOR_GOAL_TOLERANCE_M", "IkResult", "LENIENT_GRASP_RADIUS", "MANIP_STAGES",
     "MAX_ANGULAR_ACCEL", "MAX_LINEAR_ACCEL", "ManipulationResult", "Manipulator", "READY_ARM",
-    "STRICT_GRASP_RADIUS", "UNFOLD_ARM", "execute_trajectory", "follow_path", "interpolate",
+    "STRICT_GRASP_RADIUS", "UNFOLD_ARM", "execute_trajectory", "follow_path", "GhostBase", "interpolate",
     "nearest_object", "reach_check", "solve_ik", "tick_ns",
 ]

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pybullet as p
 
-from owmm_logs.geometry import invert, rpy_to_quat
+from owmm_logs.geometry import invert, planar_pose, rpy_to_quat
 
 from ..robot import ARM_JOINTS, EE_LINK, TORSO_JOINT, FetchRobot, JointState, wrap_angle
 from .ticks import DEFAULT_TICK_HZ, tick_ns
@@ -48,10 +48,12 @@ def _ik_limits(robot: FetchRobot):
     return lo, hi, rng
 
 
-def reach_check(robot: FetchRobot, target: Sequence[float]) -> tuple[bool, float]:
+def reach_check(robot: FetchRobot, target: Sequence[float],
+                base_pose: Sequence[float] | None = None) -> tuple[bool, float]:
     """Whether `target` can be within the arm's reach for some torso height, and the best
-    distance from the shoulder-lift axis (bounded below by the pan offset)."""
-    base = robot.base_pose.matrix()
+    distance from the shoulder-lift axis (bounded below by the pan offset). `base_pose`
+    (x, y, yaw): judge it from there instead of where the base stands."""
+    base = robot.base_pose.matrix() if base_pose is None else planar_pose(*(float(v) for v in base_pose[:3]))
     local = invert(base) @ np.array([*map(float, target[:3]), 1.0])
     j_t = robot.urdf_joints[TORSO_JOINT]
     j_p = robot.urdf_joints["shoulder_pan_joint"]

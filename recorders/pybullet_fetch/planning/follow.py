@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..robot import MAX_ANGULAR_VELOCITY, MAX_LINEAR_VELOCITY, FetchRobot, wrap_angle
+from ..robot import MAX_ANGULAR_VELOCITY, MAX_LINEAR_VELOCITY, BasePose, FetchRobot, integrate_unicycle, wrap_angle
 from .nav import BasePlan
 from .ticks import DEFAULT_TICK_HZ, tick_ns
 
@@ -34,7 +34,25 @@ class BaseState:
     done: bool = False
 
 
-def follow_path(robot: FetchRobot, plan: BasePlan, start_ns: int, tick_hz: float = DEFAULT_TICK_HZ,
+class GhostBase:
+    """A base that only integrates: what `follow_path` needs of a robot, to dry-run a plan
+    (the expert's look-ahead) without moving anything in the simulation. Its poses are the
+    ones the robot reaches driving the same (v, ω) from the same start (`integrate_unicycle`)."""
+
+    def __init__(self, x: float, y: float, yaw: float) -> None:
+        self.base_pose = BasePose(float(x), float(y), wrap_angle(float(yaw)))
+
+    def apply_base_velocity(self, v: float, w: float, dt: float) -> tuple[float, float]:
+        v, w = FetchRobot.clamp_velocity(v, w)
+        x, y, yaw = integrate_unicycle(self.base_pose, v, w, dt)
+        self.base_pose = BasePose(float(x), float(y), wrap_angle(float(yaw)))
+        return v, w
+
+    def stop_base(self) -> None:
+        pass
+
+
+def follow_path(robot: FetchRobot | GhostBase, plan: BasePlan, start_ns: int, tick_hz: float = DEFAULT_TICK_HZ,
                 max_v: float = MAX_LINEAR_VELOCITY, max_w: float = MAX_ANGULAR_VELOCITY,
                 acc_v: float = MAX_LINEAR_ACCEL, acc_w: float = MAX_ANGULAR_ACCEL,
                 pos_tol: float = 0.04, yaw_tol: float = 0.03, max_time_s: float = 180.0) -> Iterator[BaseState]:
