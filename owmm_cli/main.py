@@ -1,4 +1,4 @@
-"""The `owmm` command line: one entry point, a sub-command per job (DESIGN.md §6).
+"""The `owmm` command line: one entry point, a sub-command per job (docs/design.md §6).
 
 Errors a user can cause are one line on stderr and exit code 2; a failed check or a
 regression exits 1; never a traceback for a user mistake.

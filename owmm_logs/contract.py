@@ -1,7 +1,7 @@
 """The episode log contract: topics, ROS 2 types, payload schemas, metadata records.
 
 This module is the one place that defines what an owmm episode log holds
-(DESIGN.md §3). The writer, reader, checker, converter and viewer all take their
+(docs/design.md §3). The writer, reader, checker, converter and viewer all take their
 names from here, so a change to the contract is a change to this file.
 """
 

@@ -1,4 +1,4 @@
-"""The paper's metrics (DESIGN.md §5), computed one way for every consumer.
+"""The paper's metrics (docs/design.md §5), computed one way for every consumer.
 
 Single step — what `owmm replay` reports, over steps with ground truth:
 
@@ -122,7 +122,7 @@ def box_iou(a: Sequence[float], b: Sequence[float]) -> float:
 
 
 def score_step(predicted: Action, truth: GroundTruth) -> StepScore:
-    """Score one parsed answer against the step's ground truth (DESIGN.md §5)."""
+    """Score one parsed answer against the step's ground truth (docs/design.md §5)."""
     decision = predicted.kind is not None and predicted.kind == truth.action
     if truth.action == SEARCH:
         if truth.frame is None:
@@ -195,7 +195,7 @@ def mean_std(values: list[float]) -> dict[str, Any]:
 
 
 class SingleStepAccumulator:
-    """Collects step scores and gives the single-step metrics of DESIGN.md §5.
+    """Collects step scores and gives the single-step metrics of docs/design.md §5.
 
     Scores are added as `StepScore` objects or as their JSON form (what `owmm replay`
     keeps in steps.jsonl), so a summary can be recomputed from a run's files alone.
@@ -266,7 +266,7 @@ EPISODIC_TOLERANCES: dict[str, dict[str, float]] = {
     "strict": {"task_success": 0.85, "close_to_object": 1.5, "close_to_goal": 1.5, "object_picked": 0.15},
     "lenient": {"task_success": 1.7, "close_to_object": 2.0, "close_to_goal": 2.0, "object_picked": 0.8},
 }
-"""Thresholds of the episodic metrics (DESIGN.md §5), the paper's strict / lenient pairs:
+"""Thresholds of the episodic metrics (docs/design.md §5), the paper's strict / lenient pairs:
 object–goal distance for full success (0.85 / 1.7 m), base distance before picking or
 placing (1.5 / 2.0 m), end effector–object distance at the grasp (0.15 / 0.8 m, as in
 HomeRobot)."""

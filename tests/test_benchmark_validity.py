@@ -77,11 +77,8 @@ def test_blind_agents_fitted_on_train_stay_far_below_the_expert_on_test(tmp_path
     test_set, train_set = tmp_path / "test_set", tmp_path / "train_set"
     stats = export_sft([test_logs], ExportOptions(output=test_set, split="test")).stats
     export_sft([train_logs], ExportOptions(output=train_set, split="train"))
-    samples = [json.loads(line) for line in (test_set / "samples.jsonl").read_text().splitlines()]
     # ≥ 95 % of the samples have an ego image no other sample has
-    egos = [s["images"][-1] for s in samples] if samples and "images" in samples[0] else None
-    if egos is None:
-        egos = [json.loads(line)["image"][-1] for line in (test_set / "annotation.jsonl").read_text().splitlines()]
+    egos = [json.loads(line)["image"][-1] for line in (test_set / "annotation.jsonl").read_text().splitlines()]
     digests = [hashlib.sha256((test_set / e).read_bytes()).hexdigest() for e in egos]
     once = sum(digests.count(d) == 1 for d in digests)
     assert once / len(digests) >= MIN_UNIQUE_EGO

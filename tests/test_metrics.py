@@ -1,4 +1,4 @@
-"""The paper's metrics (DESIGN.md §5): single-step scores and episodic rates."""
+"""The paper's metrics (docs/design.md §5): single-step scores and episodic rates."""
 
 from __future__ import annotations
 

@@ -3,7 +3,7 @@
 Real models wrap their JSON in code fences or prose, answer with Python-dict quoting,
 write the box as a list, a nested list or a string, or answer nonsense. Every answer
 becomes either a valid action or an invalid one with a human-readable `error`; both are
-logged (DESIGN.md §4), so the parser must not crash a recording or a replay.
+logged (docs/design.md §4), so the parser must not crash a recording or a replay.
 
 Bounded time: answers longer than `MAX_ANSWER_CHARS` are rejected outright; below that
 the object finder is one linear scan, at most `MAX_CANDIDATES` candidate objects are

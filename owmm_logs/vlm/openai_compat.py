@@ -1,7 +1,7 @@
 """OpenAI-compatible chat-completions backend (LMDeploy, vLLM, OpenAI, …).
 
 The authors served OWMM-VLM with LMDeploy's OpenAI-compatible server at temperature 0
-(DESIGN.md §4); this backend asks such a server the way they did: one user message of
+(docs/design.md §4); this backend asks such a server the way they did: one user message of
 text and ``image_url`` parts, each image a base64 data URL of the exact bytes stored
 in the log, no system message. The content layout is `agent.prompt.to_openai_content`'s:
 ``interleaved`` (the standard OpenAI content parts: text and images in prompt order, as

@@ -1,4 +1,4 @@
-"""Model spec strings: the one-string names of model backends (DESIGN.md §6).
+"""Model spec strings: the one-string names of model backends (docs/design.md §6).
 
 Grammar::
 

@@ -52,7 +52,7 @@ SEARCH_GOAL, NAV_GOAL, PLACE = "search_goal", "nav_goal", "place"
 
 HABITAT_FRAME_M = 10.0 / 120.0     # one Habitat frame of the authors' oracle driving forward
 HABITAT_FRAME_RAD = 10.0 / 120.0   # … or turning in place
-NAV_STRETCH_FRAMES = 40            # how far ahead a navigation label lies (DESIGN: 40 ± 3 frames)
+NAV_STRETCH_FRAMES = 40            # how far ahead a navigation label lies (their sampling function's 40 ± 3)
 NAV_STRETCH_JITTER = 3
 END_SNAP_FRAMES = 14               # a stretch ending this near the approach's end goes to the end
 ARRIVAL_FRAMES = 3                 # pick / place samples: frames k-2, k-1 and the arrival k
@@ -180,7 +180,6 @@ class Expert:
         self._base_camera = invert(planar_pose(*sim.base_pose())) @ sim.camera_pose()
         self.approach: Approach | None = None
         self.plan: tuple[str, int] | None = None       # the last decision: what `drive` does
-        self.place_point: np.ndarray | None = None
         self._boxes: dict[str, tuple[float, ...] | None] = {}
 
     # --- the phase ----------------------------------------------------------
@@ -313,8 +312,7 @@ class Expert:
         self.plan = ("manipulate", 0) if arrived else ("approach", (ap.cursor + 1) if ap is not None else 0)
         target = (self.sim.object_position() if to_source
                   else (ap.target if ap is not None else self._goal_point_near_base()))
-        body = self.object_id if to_source else self.goal_id
-        box = self._body_box(view, body)
+        box = self._boxes["object_box" if to_source else "goal_box"]     # seen by `decide`
         if box is None:            # not in view: where it is, clamped into the image
             box = self._square(self._clamped_projection(target, view.camera_pose), WAYPOINT_PX_AT_512)
         if kind == PICK:
