@@ -5,7 +5,7 @@ BIN     = $(VENV)/bin
 BASE    = $(VENV)/.installed-base
 TESTENV = $(VENV)/.installed-test
 
-.PHONY: demo test test-slow test-all faults soak bench sample-logs clean
+.PHONY: demo test test-slow test-all faults soak bench sample-logs gallery clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -52,7 +52,12 @@ bench: $(TESTENV)
 	$(BIN)/python bench/run_all.py
 
 sample-logs: $(BASE)
-	$(BIN)/owmm demo -o sample_logs --name demo_episode
+	$(BIN)/owmm demo -o sample_logs --name demo_episode --rgb-format jpeg
+
+# The README's gallery: 8 test-split episodes' head-camera frames with their boxes, and
+# the scene frames their searches retrieve.
+gallery: $(BASE)
+	$(BIN)/python -m recorders.pybullet_fetch.gallery docs/gallery.png
 
 clean:
 	rm -rf $(VENV) out build *.egg-info

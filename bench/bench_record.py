@@ -15,6 +15,13 @@ target ≤ 1.03× (they cost at most 3 % of recording time).
 Each round runs the three in a different order (rotated), so that none always runs first
 after the previous round's; the best time of each counts.
 
+``--scenes-against REV`` measures what the scenes cost instead: the same oracle episodes
+(test split, 512², written to a log) recorded by this tree and by the tree at git revision
+REV (a temporary `git worktree`; default the commit before the textured scenes), each in a
+fresh interpreter, alternating, best of `--rounds`; both warmed once first (our generated
+textures and meshes are cached on disk after a scene's first build). Ratio = ours / REV's;
+target ≤ 1.5×. Wall and CPU time of the episode are both printed.
+
 `owmm_logs.writer.NullEpisodeWriter` is not that baseline: its steps still build and
 serialise every message and only drop them at the end, which hides most of the writer's
 cost (it measured 1.005× where skipping the logging shows ~1.05×).
@@ -128,12 +135,72 @@ def run(seed: int, output: Path | None) -> tuple[float, float]:
     return time.perf_counter() - t, time.process_time() - c
 
 
+OLD_SCENES_REV = "76be04d"
+"""The last commit with the flat-coloured primitive scenes."""
+TARGET_SCENE_RATIO = 1.5
+_CHILD = """
+import sys, time, tempfile, pathlib
+sys.path.insert(0, {root!r})
+import recorders.pybullet_fetch.agent_loop as agent_loop
+from owmm_logs.vlm import load_model
+assert agent_loop.__file__.startswith({root!r}), agent_loop.__file__
+with tempfile.TemporaryDirectory() as d:
+    t, c = time.perf_counter(), time.process_time()
+    res = agent_loop.record_episode("test", {seed}, load_model("oracle"), pathlib.Path(d) / "e.mcap")
+    print(time.perf_counter() - t, time.process_time() - c, res.outcome)
+"""
+
+
+def _child_episode(root: Path, seed: int) -> tuple[float, float, str]:
+    import subprocess
+    out = subprocess.run([sys.executable, "-c", _CHILD.format(root=str(root), seed=seed)], cwd=root,
+                         capture_output=True, text=True, check=True).stdout.split()
+    return float(out[-3]), float(out[-2]), out[-1]
+
+
+def scenes_against(rev: str, seeds: tuple[int, ...], rounds: int) -> list[dict[str, object]]:
+    """This tree's scenes against revision `rev`'s, episode for episode (see the module doc)."""
+    import subprocess
+    here = Path(__file__).resolve().parent.parent
+    with tempfile.TemporaryDirectory() as d:
+        old = Path(d) / "old"
+        subprocess.run(["git", "-C", str(here), "worktree", "add", "--detach", "-q", str(old), rev], check=True)
+        try:
+            rows = []
+            for seed in seeds:
+                for root in (here, old):
+                    _child_episode(root, seed)          # warm: the asset cache, the page cache
+                best = {"new": (float("inf"),) * 2, "old": (float("inf"),) * 2}
+                outcome = {}
+                for r in range(max(1, rounds)):
+                    for kind in (("new", "old") if r % 2 == 0 else ("old", "new")):
+                        t, c, o = _child_episode(here if kind == "new" else old, seed)
+                        best[kind] = (min(best[kind][0], t), min(best[kind][1], c))
+                        outcome[kind] = o
+                rows.append((seed, best, outcome))
+        finally:
+            subprocess.run(["git", "-C", str(here), "worktree", "remove", "--force", str(old)], check=False)
+    new_t, old_t = sum(b["new"][0] for _, b, _ in rows), sum(b["old"][0] for _, b, _ in rows)
+    new_c, old_c = sum(b["new"][1] for _, b, _ in rows), sum(b["old"][1] for _, b, _ in rows)
+    for seed, b, o in rows:
+        print(f"  test-{seed}: textured {b['new'][0]:.2f} s ({o['new']}) · {rev} {b['old'][0]:.2f} s ({o['old']})")
+    ratio = new_t / old_t
+    print(f"scenes: textured {new_t:.2f} s · flat ({rev}) {old_t:.2f} s · ratio {ratio:.3f}× "
+          f"(target ≤ {TARGET_SCENE_RATIO}×); CPU {new_c:.2f} s · {old_c:.2f} s · {new_c / old_c:.3f}×")
+    return [{"bench": f"record: textured scenes vs. {rev}'s", "new_s": new_t, "old_s": old_t, "ratio": ratio,
+             "cpu_ratio": new_c / old_c, "target": f"≤ {TARGET_SCENE_RATIO}×", "ok": ratio <= TARGET_SCENE_RATIO}]
+
+
 def main(argv: list[str] | None = None) -> list[dict[str, object]]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, default=len(SEEDS), help=f"how many of the seeds {SEEDS} to run")
     ap.add_argument("--rounds", type=int, default=3, help="interleaved rounds per seed (best of each kept)")
+    ap.add_argument("--scenes-against", metavar="REV", nargs="?", const=OLD_SCENES_REV, default=None,
+                    help=f"measure the scenes' cost against git revision REV's (default {OLD_SCENES_REV})")
     args = ap.parse_args(argv if argv is not None else [])
     seeds = SEEDS[:max(1, args.seeds)]
+    if args.scenes_against:
+        return scenes_against(args.scenes_against, seeds, args.rounds)
     assert {"camera", "tf", "joint_state", "request", "response", "action"} <= set(_MESSAGE_METHODS)
     with tempfile.TemporaryDirectory() as d:
         walls, plains, nulls = [], [], []

@@ -15,7 +15,9 @@ def demo_cmd(output: Path = typer.Option(Path("out/demo"), "-o", "--output", hel
              split: str = typer.Option("test", help="Scene and object split: train or test."),
              synthetic: bool = typer.Option(False, "--synthetic",
                                             help="Write a drawn synthetic episode instead of simulating one."),
-             steps: int = typer.Option(8, min=1, help="Steps of a --synthetic episode.")) -> int:
+             steps: int = typer.Option(8, min=1, help="Steps of a --synthetic episode."),
+             rgb_format: str = typer.Option("png", "--rgb-format", metavar="png|jpeg",
+                                            help="How camera frames are stored (as for `owmm record`).")) -> int:
     """Record one episode in the PyBullet Fetch simulator with the oracle policy, and
     print its `owmm info`."""
     path = output / f"{name}.mcap"
@@ -28,6 +30,8 @@ def demo_cmd(output: Path = typer.Option(Path("out/demo"), "-o", "--output", hel
         from recorders.pybullet_fetch.agent_loop import record_episode
         if split not in ("train", "test"):
             raise OwmmError(f"--split must be train or test, not {split!r}")
-        record_episode(split, seed, load_model("oracle"), path)
+        if rgb_format not in ("png", "jpeg"):
+            raise OwmmError(f"--rgb-format must be png or jpeg, not {rgb_format!r}")
+        record_episode(split, seed, load_model("oracle"), path, rgb_format=rgb_format)
     print_info(log_info(path))
     return 0

@@ -53,6 +53,10 @@ def record_cmd(
     arm_workspace: bool = typer.Option(False, "--arm-workspace", help="The authors' second image variant: the "
                                        "model sees the arm's reachable points drawn green on its view, and the "
                                        "prompt's paragraph about them (every log records the points anyway)."),
+    rgb_format: str = typer.Option("png", "--rgb-format", metavar="png|jpeg", help="How camera frames are "
+                                   "stored: png, lossless (the authors' frames), or jpeg at quality 90, as a "
+                                   "robot's compressed image topic (textured frames ~8× smaller). The model "
+                                   "sees the stored bytes."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace logs of the same episodes already in OUTPUT."),
     model_option: list[str] = typer.Option([], "--model-option", metavar="KEY=VALUE", help="Option of the policy's "
                                            "model backend, as for `owmm replay` (e.g. layout=interleaved, "
@@ -86,12 +90,14 @@ def record_cmd(
         raise OwmmError(f"--split must be train or test, not {split!r}")
     if output.exists() and not output.is_dir():
         raise OwmmError(f"{output}: exists and is not a folder")
+    if rgb_format not in ("png", "jpeg"):
+        raise OwmmError(f"--rgb-format must be png or jpeg, not {rgb_format!r}")
     if renderer not in ("auto", "tiny", "egl"):
         raise OwmmError(f"--renderer must be auto, tiny or egl, not {renderer!r}")
     with libraries():
         from recorders.record import EPISODIC_JSON, RecordSpec, record_episodes   # loads the simulator
     spec = RecordSpec(policy, split, scene_seed, episodes, max_steps, width, height, hfov, max_hop, renderer=renderer,
-                      model_options=options, arm_workspace=arm_workspace)
+                      model_options=options, arm_workspace=arm_workspace, rgb_format=rgb_format)
     table = record_episodes(spec, output, overwrite=overwrite, workers=workers, ray=ray_address, resume=resume)
     from rich.console import Console
     console = Console(highlight=False, width=None if __import__("sys").stdout.isatty() else 120)

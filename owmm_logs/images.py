@@ -11,6 +11,10 @@ from typing import Any
 import numpy as np
 
 PNG_LEVEL = 3   # zlib level: lossless either way; 3 is about as fast as 1 on camera frames
+JPEG_QUALITY = 90
+RGB_FORMATS = ("png", "jpeg")
+"""How a recorder may store camera frames: lossless PNG (the authors' frames), or JPEG at
+`JPEG_QUALITY` (as a robot's compressed image topic; textured frames ~8× smaller)."""
 
 
 def _cv2() -> Any:
@@ -28,6 +32,21 @@ def encode_png(pixels: np.ndarray, rgb: bool = True) -> bytes:
     ok, buf = cv2.imencode(".png", pixels, [cv2.IMWRITE_PNG_COMPRESSION, PNG_LEVEL])
     if not ok:  # pragma: no cover - opencv fails only on impossible shapes
         raise ValueError("PNG encoding failed")
+    return buf.tobytes()
+
+
+def encode_rgb(pixels: np.ndarray, fmt: str = "png") -> bytes:
+    """An H×W×3 uint8 RGB image in `fmt` (one of `RGB_FORMATS`); deterministic for one
+    OpenCV build."""
+    if fmt == "png":
+        return encode_png(pixels)
+    if fmt != "jpeg":
+        raise ValueError(f"image format must be one of {', '.join(RGB_FORMATS)}, not {fmt!r}")
+    cv2 = _cv2()
+    ok, buf = cv2.imencode(".jpg", cv2.cvtColor(pixels, cv2.COLOR_RGB2BGR),
+                           [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY, cv2.IMWRITE_JPEG_OPTIMIZE, 1])
+    if not ok:  # pragma: no cover - opencv fails only on impossible shapes
+        raise ValueError("JPEG encoding failed")
     return buf.tobytes()
 
 

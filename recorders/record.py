@@ -53,6 +53,7 @@ class RecordSpec:
     renderer: str = "auto"
     model_options: dict[str, Any] = field(default_factory=dict)   # backend options of the policy's model
     arm_workspace: bool = False     # the model sees the arm's reachable points (the authors' second variant)
+    rgb_format: str = "png"         # camera frames stored as png (lossless) or jpeg
 
     @property
     def seeds(self) -> range:
@@ -81,6 +82,8 @@ class EpisodeJob:
     the model is loaded), and redoes the episode otherwise."""
     arm_workspace: bool = False
     """The model sees the arm's reachable points drawn on its view (`record_episode`)."""
+    rgb_format: str = "png"
+    """How camera frames are stored (`owmm_logs.images.RGB_FORMATS`)."""
 
 
 def _row(eid: str, path: Path, outcome: str, reason: str, steps: int, metrics: dict[str, Any]) -> dict[str, Any]:
@@ -96,7 +99,8 @@ def record_job(job: EpisodeJob, model: Model) -> tuple[dict[str, Any], str]:
     with atomic_output(job.path, overwrite=job.overwrite, keep_on_error=True) as tmp:
         r = record_episode(job.split, job.seed, model, tmp, max_steps=job.max_steps, width=job.width,
                            height=job.height, hfov=job.hfov, max_hop_m=job.max_hop_m, variety=job.variety,
-                           renderer=job.renderer, model_options=job.model_options, arm_workspace=job.arm_workspace)
+                           renderer=job.renderer, model_options=job.model_options, arm_workspace=job.arm_workspace,
+                           rgb_format=job.rgb_format)
     return _row(r.episode_id, job.path, r.outcome, r.reason, r.steps, r.metrics), model.model_id
 
 
@@ -107,6 +111,7 @@ def _same_spec(extra: dict[str, Any], job: EpisodeJob) -> bool:
             and abs(float(cam.get("hfov_deg", -1)) - job.hfov) < 1e-6
             and extra.get("max_hop_m") == job.max_hop_m
             and bool(extra.get("arm_workspace", False)) == job.arm_workspace
+            and extra.get("rgb_format", "png") == job.rgb_format
             and extra.get("variety", DEFAULT_VARIETY.to_json()) == job.variety.to_json()
             and (renderer == "auto" or extra.get("renderer") == renderer)
             # a log without the field was recorded without options; timeouts, retries and
@@ -183,7 +188,7 @@ def plan_jobs(spec: RecordSpec, out_dir: Path, overwrite: bool, resume: bool, mo
         path = out_dir / f"{episode_id(spec.split, seed)}.mcap"
         job = EpisodeJob(spec.split, seed, path, spec.max_steps, spec.width, spec.height, spec.hfov,
                          spec.max_hop_m, spec.variety, spec.renderer, overwrite, options,
-                         arm_workspace=spec.arm_workspace)
+                         arm_workspace=spec.arm_workspace, rgb_format=spec.rgb_format)
         if resume:
             # What a killed run left of this episode (the folder is locked: no writer is
             # live) is either the complete log already or reproduced exactly by the job.

@@ -14,6 +14,15 @@ REPO = Path(__file__).resolve().parent.parent
 SHARED = REPO.parent / "shared"
 
 
+@pytest.fixture(scope="session", autouse=True)
+def asset_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The scenes' generated textures and meshes go to a folder of the test session (and the
+    subprocesses it starts), not the user's cache: every run generates them afresh."""
+    folder = tmp_path_factory.mktemp("owmm-cache")
+    os.environ["OWMM_CACHE_DIR"] = str(folder)
+    return folder
+
+
 @pytest.fixture(scope="session")
 def synthetic_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from recorders.synthetic import SyntheticSpec, write_synthetic_episode

@@ -15,8 +15,9 @@ from owmm_logs.vlm.oracle import OracleModel
 
 SMALL = {"width": 160, "height": 160}
 # (split, seed, step limit). Train 19 and 20 stop at a step limit before the goal (before the
-# place, before the pick): steps for the filters to drop. The others run to their end.
-EPISODES = (("train", 0, 30), ("train", 19, 9), ("train", 20, 4), ("test", 0, 30), ("test", 1, 30))
+# place, before the pick); train 5 runs to its end with three steps whose labelled point left
+# the view (dropped by the key-step rules). The others run to their end.
+EPISODES = (("train", 5, 30), ("train", 19, 9), ("train", 20, 4), ("test", 0, 30), ("test", 1, 30))
 
 _CACHE: dict[str, Path] = {}
 

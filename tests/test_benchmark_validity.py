@@ -29,6 +29,7 @@ RANDOM_TEST, RANDOM_TRAIN = ("test", 5887), ("train", 4063)     # drawn at rando
 MAX_HISTORY_DECISION = 0.85
 MAX_CONSTANT_HIT = {"navigation": 0.10, "object": 0.25}
 MIN_UNIQUE_EGO = 0.95
+MAX_COLOUR_WORD_HIT = 0.20
 
 
 def _record(root: Path, split: str, first: int) -> tuple[Path, list]:
@@ -83,7 +84,7 @@ def test_blind_agents_fitted_on_train_stay_far_below_the_expert_on_test(tmp_path
     once = sum(digests.count(d) == 1 for d in digests)
     assert once / len(digests) >= MIN_UNIQUE_EGO
     scores = {}
-    for name, spec in (("oracle", "oracle"), ("center", "baseline:center"),
+    for name, spec in (("oracle", "oracle"), ("center", "baseline:center"), ("colour-word", "baseline:colour-word"),
                        ("constant", f"baseline:constant?fit={train_set}"),
                        ("history", f"baseline:history?fit={train_set}"),
                        ("history-masked", f"baseline:history-masked?fit={train_set}")):
@@ -100,6 +101,21 @@ def test_blind_agents_fitted_on_train_stay_far_below_the_expert_on_test(tmp_path
         assert constant[kind]["hit_rate"] <= bar, (kind, constant[kind])
     for kind, g in expert["grounding"].items():
         assert g["hit_rate"] == 1.0, kind
+    # names that need the picture: the task's colour word and the largest blob of that colour
+    # find the object no better than the centre box does
+    colour, centre = scores["colour-word"]["metrics"]["grounding"], scores["center"]["metrics"]["grounding"]
+    print("object grounding, paper score / hit rate: colour-word", colour["object"]["mean"], colour["object"]["hit_rate"],
+          "· centre", centre["object"]["mean"], centre["object"]["hit_rate"])
+    assert colour["object"]["hit_rate"] <= MAX_COLOUR_WORD_HIT
+    assert colour["object"]["mean"] <= centre["object"]["mean"]
+    # the test split holds out the train split's instances, textures and layouts
+    train_stats = json.loads((train_set / "stats.json").read_text())
+    for side in (stats, train_stats):
+        counts = next(iter(side["scene_variety"]["splits"].values()))
+        assert counts["object_categories"] >= 20 and counts["object_instances"] >= 40, counts
+        assert counts["receptacle_categories"] >= 15 and counts["textures"] >= 200, counts
+    joint = export_sft([test_logs, train_logs], ExportOptions(output=tmp_path / "both")).stats["scene_variety"]
+    assert joint["train_test_overlap"] == {"object_instances": 0, "textures": 0, "layouts": 0}
     figures = {k: v["metrics"] for k, v in scores.items()}
     (tmp_path / "scores.json").write_text(json.dumps({"figures": figures, "validity": stats.get("validity")}))
     print(json.dumps({k: {"decision": v["decision_making"]["rate"],

@@ -36,15 +36,16 @@ def test_json_rows_are_the_runs_summaries(runs: dict[str, Path]) -> None:
     assert [(x["model"], x["floor"]) for x in rows] == [("oracle", False), ("baseline:center", True),
                                                         ("baseline:random?seed=0", True),
                                                         ("baseline:random-frame?seed=0", True), ("baseline:blob", True),
+                                                        ("baseline:colour-word", True),
                                                         ("baseline:random?seed=3", True)]
-    for row, run in ((rows[0], runs["oracle"]), (rows[5], runs["random"])):
+    for row, run in ((rows[0], runs["oracle"]), (rows[6], runs["random"])):
         m = json.loads((run / "summary.json").read_text())["metrics"]
         assert row["decision_making"] == m["decision_making"]["rate"]
         assert row["image_retrieval"] == m["image_retrieval"]["rate"]
         assert row["grounding"]["navigation"]["mean"] == m["grounding"]["navigation"]["mean"]
     floor = json.loads((runs["oracle"] / "floor.json").read_text())["metrics"]
     assert rows[1]["grounding"]["object"]["mean"] == floor["baseline:center"]["grounding"]["object"]["mean"]
-    assert rows[0]["decision_making"] == 1.0 and rows[5]["decision_making"] < 1.0
+    assert rows[0]["decision_making"] == 1.0 and rows[6]["decision_making"] < 1.0
     assert all(x["time_per_step_s"] is None for x in rows)        # no model measured a latency here
     (ep,) = table["episodic"]
     rates = json.loads((runs["rec"] / "episodic.json").read_text())["rates"]

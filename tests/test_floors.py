@@ -172,6 +172,41 @@ def test_blob_box_is_the_largest_region_of_the_most_saturated_colour() -> None:
     assert (x2 - x1, y2 - y1) == (20.0, 20.0) and (x1 + x2) / 2 == 505.0
 
 
+def _colour_request(task: str, ego: np.ndarray, gt: GroundTruth, scenes: list[np.ndarray] | None = None):
+    from owmm_logs.agent.prompt import build_prompt
+    from owmm_logs.agent.types import PromptImage
+    scenes = scenes or [np.full((40, 40, 3), 128, np.uint8)] * 8
+    frames = [PromptImage(_png(img), "png", "scene", i, topic="/owmm/scene_frames/compressed")
+              for i, img in enumerate(scenes, 1)]
+    ego_image = PromptImage(_png(ego), "png", "ego", 9, topic="/head_camera/rgb/image_raw/compressed")
+    prompt = build_prompt(task, frames, ego_image, "")
+    return parse_action(load_model("baseline:colour-word").answer(ModelRequest(prompt, "e:1", gt)).text)
+
+
+def test_colour_word_boxes_the_colour_the_task_names() -> None:
+    img = np.full((100, 200, 3), 128, np.uint8)
+    img[60:80, 40:80] = (0, 0, 255)                        # red (BGR), x 40–79, y 60–79
+    img[10:30, 150:190] = (0, 200, 0)                      # green, x 150–189, y 10–29
+    pick, place = GroundTruth("pick", box=(0, 0, 10, 10)), GroundTruth("place", box=(0, 0, 10, 10))
+    # the object's own colour word
+    a = _colour_request("Move red mug from the green ottoman to the sofa.", img, pick)
+    assert a.kind == "pick" and a.box == (200.0, 600.0, 400.0, 800.0)
+    # the goal's for a place; the task's first colour word where the thing has none
+    assert _colour_request("Move red mug from the table to the green ottoman.", img, place).box == \
+        (750.0, 100.0, 950.0, 300.0)
+    assert _colour_request("Move striped mug from the green ottoman to the sofa.", img, pick).box == \
+        (750.0, 100.0, 950.0, 300.0)
+    # no colour in the task, or none of it in view: the centre box
+    assert _colour_request("Move striped mug from the oak table to the sofa.", img, pick).box == CENTER_BOX
+    assert _colour_request("Move blue mug from the oak table to the sofa.", img, pick).box == CENTER_BOX
+    # a search: the scene frame with the most of that colour
+    scenes = [np.full((40, 40, 3), 128, np.uint8) for _ in range(8)]
+    scenes[5][:20] = (0, 200, 0)
+    search = _colour_request("Move plain mug from the green ottoman to the sofa.", img,
+                             GroundTruth("search_scene_frame", frame=1), scenes)
+    assert search.kind == "search_scene_frame" and search.frame == 6
+
+
 # --- the command line, on tiny exports ---------------------------------------------------------
 @pytest.fixture(scope="module")
 def exports(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
@@ -197,9 +232,10 @@ def test_replay_floor_fit_on_a_tiny_export_and_compare(exports: dict[str, Path],
     floor = json.loads((run / "floor.json").read_text())
     specs = [f["spec"] for f in floor["floors"]]
     assert specs == ["baseline:center", "baseline:random?seed=0", "baseline:random-frame?seed=0", "baseline:blob",
+                     "baseline:colour-word",
                      f"baseline:constant?fit={train}", f"baseline:history?fit={train}",
                      f"baseline:history-masked?fit={train}"]
-    assert [f["fitted_on"] for f in floor["floors"]] == [None] * 4 + [train] * 3
+    assert [f["fitted_on"] for f in floor["floors"]] == [None] * 5 + [train] * 3
     fit = load_fit(train)
     assert floor["fit"] == fit.summary() and floor["fit"]["samples"] == 24
     summary = json.loads((run / "summary.json").read_text())
@@ -219,8 +255,8 @@ def test_replay_floor_fit_on_a_tiny_export_and_compare(exports: dict[str, Path],
     c = run_owmm("compare", str(run), "--json")
     assert c.returncode == 0, c.stderr
     rows = json.loads(c.stdout)["single_step"]
-    assert [(x["floor"], x["fitted_on"]) for x in rows] == [(False, None)] + [(True, None)] * 4 + [(True, train)] * 3
-    assert rows[5]["grounding"]["object"]["hit_rate"] == const["metrics"]["grounding"]["object"]["hit_rate"]
+    assert [(x["floor"], x["fitted_on"]) for x in rows] == [(False, None)] + [(True, None)] * 5 + [(True, train)] * 3
+    assert rows[6]["grounding"]["object"]["hit_rate"] == const["metrics"]["grounding"]["object"]["hit_rate"]
     md = run_owmm("compare", str(run), "--markdown").stdout
     assert f"| baseline:constant (floor, fitted on {train}) | {run} |" in md
 

@@ -76,8 +76,9 @@ def test_floor_replays_the_trivial_baselines_beside_the_model(synthetic_log: Pat
     assert "the floor" in r.stdout and "baseline:center" in r.stdout and "baseline:random?seed=0" in r.stdout
     floor = json.loads((run / "floor.json").read_text())
     assert set(floor["metrics"]) == {"oracle", "baseline:center", "baseline:random?seed=0",
-                                     "baseline:random-frame?seed=0", "baseline:blob"}    # no fitted one without a fit
-    assert [f["name"] for f in floor["floors"]] == ["center", "random", "random-frame", "blob"]
+                                     "baseline:random-frame?seed=0", "baseline:blob",
+                                     "baseline:colour-word"}    # no fitted one without a fit
+    assert [f["name"] for f in floor["floors"]] == ["center", "random", "random-frame", "blob", "colour-word"]
     assert floor["fit"] is None and all(f["fitted_on"] is None for f in floor["floors"])
     assert floor["problems"] == []
     # summary.json carries the floor, and report.md shows it

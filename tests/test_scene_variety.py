@@ -1,4 +1,4 @@
-"""Scene variety knobs: defaults draw exactly the scenes of before; reduced kinds and counts
+"""Scene variety knobs: defaults draw exactly the pinned scenes; reduced kinds and counts
 are what the scenes hold; a non-default variety is part of the log's provenance."""
 
 from __future__ import annotations
@@ -8,13 +8,12 @@ import json
 
 import pytest
 
-from recorders.pybullet_fetch.scenes import (RECEPTACLE_KINDS, Variety, VarietyError, generate_layout,
+from recorders.pybullet_fetch.scenes import (CATEGORIES, RECEPTACLE_KINDS, Variety, VarietyError, generate_layout,
                                              objects_of_split)
 from recorders.pybullet_fetch.scenes.layout import FLOOR
 
-# Layout digests of these seeds as the generator drew them before the knobs existed.
-PINNED = {("train", 0): "0c1018de0e4eff76", ("train", 7): "b745cd51caab3e55", ("train", 42): "46a4e85d63879d4f",
-          ("test", 0): "184a1cfe91945a39", ("test", 1): "db89ff3ad1becdd3", ("test", 42): "c3964c346c618814"}
+# Layout digests of these seeds as the generator draws them (the textured scenes of issue 26).
+PINNED = {('train', 0): "26132cc46960c2b4", ('train', 7): "9771ff080ccfd767", ('train', 42): "6957154e379f4658", ('test', 0): "94a48f375991f9ea", ('test', 1): "0a5002454cb03b13", ('test', 42): "8b4ae3159580df0c"}
 
 
 def _digest(layout) -> str:
@@ -22,7 +21,7 @@ def _digest(layout) -> str:
 
 
 @pytest.mark.parametrize("key", sorted(PINNED))
-def test_default_variety_gives_the_same_scenes_as_before(key: tuple[str, int]) -> None:
+def test_default_variety_gives_the_pinned_scenes(key: tuple[str, int]) -> None:
     assert _digest(generate_layout(*key)) == PINNED[key]
     assert _digest(generate_layout(*key, Variety())) == PINNED[key]
 
@@ -30,11 +29,12 @@ def test_default_variety_gives_the_same_scenes_as_before(key: tuple[str, int]) -
 def test_fewer_kinds_and_counts_are_what_the_scenes_hold() -> None:
     v = Variety(receptacle_kinds=8, object_kinds=3, furniture_per_room=(1, 2), distractors=(0, 1),
                 floor_distractors=(0, 0))
-    allowed_objects = {o.name for o in objects_of_split("train")[:3]}
+    allowed = {c.key for c in CATEGORIES[:3]}
+    allowed_objects = {o.key for o in objects_of_split("train") if o.category in allowed}
     for seed in range(6):
         layout = generate_layout("train", seed, v)
         assert {r.kind for r in layout.receptacles} <= set(RECEPTACLE_KINDS[:8])
-        assert {o.name for o in layout.objects} <= allowed_objects
+        assert {o.key for o in layout.objects} <= allowed_objects
         assert not [o for o in layout.objects if o.receptacle == FLOOR]
         on_receptacles = [o for o in layout.objects if o.receptacle != FLOOR]
         assert len(on_receptacles) <= 2                      # the target and at most one distractor
@@ -55,8 +55,8 @@ def test_variety_round_trips_and_names_unknown_knobs() -> None:
     assert Variety.from_json(json.loads(json.dumps(v.to_json()))) == v and not v.is_default and Variety().is_default
     with pytest.raises(VarietyError, match="colours"):
         Variety.from_json({"colours": 3})
-    with pytest.raises(VarietyError, match="has 10"):
-        Variety(object_kinds=11).objects("test")
+    with pytest.raises(VarietyError, match=f"has {len(CATEGORIES)}"):
+        Variety(object_kinds=len(CATEGORIES) + 1).objects("test")
 
 
 def test_a_non_default_variety_is_in_the_episode_record(tmp_path) -> None:

@@ -98,8 +98,9 @@ def test_unreachable_base_goals_fail_cleanly():
         plan = sim.plan_base_to((-30.0, -30.0, 0.5))
         assert not plan.ok and plan.reason
         assert list(sim.follow(plan)) == [] and sim.time_ns == 0
-        wall = sim.scene.layout.walls[0]
-        plan = sim.plan_base_to_pose((wall.center[0], wall.center[1], 0.0))
+        # just outside the house's south wall: free space starts inside it, beyond the snap radius
+        wall = min(sim.scene.layout.walls, key=lambda w: w.center[1])
+        plan = sim.plan_base_to_pose((wall.center[0], wall.center[1] - wall.half[1] - 0.6, 0.0))
         assert not plan.ok and "free space" in plan.reason
 
 

@@ -9,8 +9,8 @@ import pybullet as p
 import pytest
 
 from recorders.pybullet_fetch.scenes import (
-    DOOR_WIDTH_RANGE, OBJECT_CATALOGUE, RECEPTACLE_DESIGNS, RECEPTACLE_KINDS, ReceptacleLayout,
-    build_object, build_receptacle, generate_layout, make_scene, objects_of_split)
+    CATEGORIES, DOOR_WIDTH_RANGE, OBJECT_CATALOGUE, RECEPTACLE_DESIGNS, RECEPTACLE_KINDS, ReceptacleLayout,
+    build_object, build_receptacle, generate_layout, make_scene)
 
 
 @pytest.fixture()
@@ -46,32 +46,23 @@ def test_built_scene_is_deterministic():
         p.disconnect(s2.client)
 
 
-def test_catalogues_are_large_enough_and_names_are_descriptive():
+def test_catalogues_are_large_enough_and_instances_differ():
     assert len(RECEPTACLE_KINDS) >= 15
-    assert len({o.key for o in OBJECT_CATALOGUE}) >= 30
-    names = [o.name for o in OBJECT_CATALOGUE]
-    assert len(names) == len(set(names))
+    assert len(CATEGORIES) >= 30
+    by_cat: dict[str, list] = {}
+    for o in OBJECT_CATALOGUE:
+        by_cat.setdefault(o.category, []).append(o)
+    assert set(by_cat) == {c.key for c in CATEGORIES}
+    for cat, insts in by_cat.items():
+        assert len(insts) >= 3, cat
+        looks = {(o.material, o.colour, o.pattern, o.size_word) for o in insts}
+        assert len(looks) >= min(3, len(insts)), cat                   # instances look different
     rng = np.random.default_rng(0)
     for kind, design in RECEPTACLE_DESIGNS.items():
         d = design(rng)
         assert d.kind == kind and len(d.name.split()) >= 2
         assert 0.3 < d.surface[4] < 1.35                       # a top the arm can reach
         assert d.parts
-
-
-def test_object_splits_are_disjoint_and_respected():
-    train, test = objects_of_split("train"), objects_of_split("test")
-    assert train and test
-    assert not {o.key for o in train} & {o.key for o in test}
-    assert not {o.name for o in train} & {o.name for o in test}
-    assert {o.key for o in train} | {o.key for o in test} == {o.key for o in OBJECT_CATALOGUE}
-    for split, allowed in (("train", train), ("test", test)):
-        keys = {o.key for o in allowed}
-        for seed in range(15):
-            lay = generate_layout(split, seed)
-            assert {o.key for o in lay.objects} <= keys, (split, seed)
-    with pytest.raises(ValueError):
-        generate_layout("val", 0)
 
 
 def test_every_receptacle_kind_and_object_builds(client):
@@ -115,7 +106,7 @@ def test_scene_structure_and_episode(split, seed):
         assert scene.surface_below(*scene.position(ep.target_object_id)[:2])[0] == ep.source_receptacle_id
         # bodies know their kind, pose and AABB
         for b in scene.bodies.values():
-            assert b.pose.shape == (4, 4) and len(b.aabb) == 2 and b.category in ("floor", "wall", "receptacle", "object")
+            assert b.pose.shape == (4, 4) and len(b.aabb) == 2 and b.category in ("floor", "ceiling", "wall", "receptacle", "object")
         assert {scene.bodies[i].kind for i in scene.receptacle_ids} <= set(RECEPTACLE_KINDS)
         # the robot starts in free space, inside a room
         x, y, _ = scene.robot_start

@@ -101,6 +101,8 @@ def _load(spec: str, options: dict[str, Any]) -> Model:
             return b.CenterBaseline()
         if parsed.target == "blob":
             return b.BlobBaseline()
+        if parsed.target == "colour-word":
+            return b.ColourWordBaseline()
         if parsed.target == "constant":
             return b.ConstantBaseline(parsed.options["fit"])
         if parsed.target == "history":

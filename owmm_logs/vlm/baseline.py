@@ -14,6 +14,12 @@
 * ``baseline:blob`` — an image-only heuristic: the right action, the box of the largest
   connected region of the most saturated colour in the current (ego) view, nothing else
   looked at (`blob_box`); a search answers frame 1.
+* ``baseline:colour-word`` — reads the task and looks for a colour: the right action, the box
+  of the largest region of the colour word the task gives the thing the action is about (the
+  object for a pick or a navigation, the goal for a place), else of the task's first colour
+  word (a receptacle's: "the green ottoman"; `colour_word_box`), the centre box where the
+  task names no colour; a search answers the scene frame holding the most of that colour. On
+  scenes whose names are colours it grounds well; on scenes that need the picture it must not.
 * ``baseline:constant?fit=DIR`` — fitted on an exported train set (`floor_fit`): the right
   action, the train set's best constant point per box action as a 20-unit box, its most
   frequent frame for a search.
@@ -28,6 +34,7 @@ through the same parser as a real model's.
 from __future__ import annotations
 
 import hashlib
+import re
 from typing import Any
 
 import numpy as np
@@ -38,7 +45,7 @@ from owmm_logs.errors import ModelError
 from owmm_logs.vlm.base import ModelAnswer, ModelRequest
 from owmm_logs.vlm.oracle import OracleModel
 
-BASELINES = ("center", "random", "random-frame", "blob", "constant", "history", "history-masked")
+BASELINES = ("center", "random", "random-frame", "blob", "colour-word", "constant", "history", "history-masked")
 FITTED = ("constant", "history", "history-masked")
 """The baselines fitted on a train dataset (``?fit=DIR``)."""
 CENTER_BOX = (480.0, 480.0, 520.0, 520.0)
@@ -180,6 +187,99 @@ class BlobBaseline(OracleModel):
 
     def __repr__(self) -> str:
         return "BlobBaseline()"
+
+
+#: Colour word → its pixels in OpenCV HSV (H 0–179, S and V 0–255), as a person would call them.
+COLOUR_WORDS: dict[str, Any] = {
+    "red": lambda h, s, v: ((h < 8) | (h >= 170)) & (s >= 90) & (v >= 50),
+    "orange": lambda h, s, v: (h >= 8) & (h < 20) & (s >= 110) & (v >= 80),
+    "yellow": lambda h, s, v: (h >= 20) & (h < 34) & (s >= 90) & (v >= 80),
+    "green": lambda h, s, v: (h >= 34) & (h < 80) & (s >= 70) & (v >= 40),
+    "teal": lambda h, s, v: (h >= 80) & (h < 95) & (s >= 70) & (v >= 40),
+    "blue": lambda h, s, v: (h >= 95) & (h < 130) & (s >= 80) & (v >= 40),
+    "purple": lambda h, s, v: (h >= 130) & (h < 155) & (s >= 60) & (v >= 40),
+    "pink": lambda h, s, v: (((h >= 155) & (h < 175)) | (h < 8)) & (s >= 40) & (s < 160) & (v >= 150),
+    "white": lambda h, s, v: (s < 30) & (v >= 200),
+    "black": lambda h, s, v: v < 50,
+    "gray": lambda h, s, v: (s < 30) & (v >= 70) & (v < 190),
+    "brown": lambda h, s, v: (h >= 5) & (h < 22) & (s >= 80) & (v >= 40) & (v < 150),
+    "beige": lambda h, s, v: (h >= 10) & (h < 30) & (s >= 25) & (s < 90) & (v >= 150),
+}
+_TASK = re.compile(r"^Move (?P<object>.+?) from the (?P<source>.+?) to the (?P<goal>.+?)\.?$")
+
+
+def colour_word(text: str) -> str | None:
+    """The first colour word (of `COLOUR_WORDS`) in `text`, or None."""
+    for word in re.findall(r"[a-z]+", text.lower()):
+        if word in COLOUR_WORDS:
+            return word
+    return None
+
+
+def _colour_mask(data: bytes, word: str) -> np.ndarray | None:
+    import cv2
+    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR) if data else None
+    if img is None or img.size == 0:
+        return None
+    hsv = cv2.cvtColor(img, cv2.COLOR_BGR2HSV)
+    h, s, v = (hsv[:, :, i].astype(np.int32) for i in range(3))
+    return np.asarray(COLOUR_WORDS[word](h, s, v), dtype=bool)
+
+
+def colour_word_box(data: bytes, word: str | None) -> tuple[float, float, float, float]:
+    """The box (xyxy, 0–1000) of the largest 8-connected region of colour `word` in an
+    encoded image, widened to at least `BLOB_MIN_SIDE`; the centre box without a word, an
+    image or a pixel of that colour."""
+    import cv2
+    mask = _colour_mask(data, word) if word else None
+    if mask is None or not mask.any():
+        return CENTER_BOX
+    h, w = mask.shape
+    n, _, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    x, y, bw, bh = (int(v) for v in stats[k, :4])
+    (bx1, bx2), (by1, by2) = _widen(1000.0 * x / w, 1000.0 * (x + bw) / w), _widen(1000.0 * y / h, 1000.0 * (y + bh) / h)
+    return (bx1, by1, bx2, by2)
+
+
+def task_colours(task: str) -> dict[str, str | None]:
+    """The colour word the task gives its object, source and goal (None where it gives
+    none, or the task is not the paper's sentence), and its first colour word anywhere
+    (``"any"``)."""
+    first = colour_word(task)
+    m = _TASK.match(task.strip())
+    if m is None:
+        return {"object": first, "source": None, "goal": None, "any": first}
+    return {**{k: colour_word(m.group(k)) for k in ("object", "source", "goal")}, "any": first}
+
+
+class ColourWordBaseline(OracleModel):
+    """`Model` answering the right action with the largest region of the task's colour word
+    (see the module docstring)."""
+
+    @property
+    def model_id(self) -> str:
+        return "baseline:colour-word"
+
+    def answer(self, request: ModelRequest) -> ModelAnswer:
+        gt = _ground_truth(self, request)
+        colours = task_colours(request.prompt.task)
+        if gt.action == "search_scene_frame":
+            word = colours["object"] or colours["goal"] or colours["any"]
+            frames = [img for img in request.prompt.images if img.role == "scene"]
+            counts = [int(m.sum()) if word and (m := _colour_mask(img.data, word)) is not None else 0
+                      for img in frames]
+            frame = 1 + int(np.argmax(counts)) if counts else 1
+            out = GroundTruth(gt.action, frame=frame, extra={"reasoning": "baseline"})
+        else:
+            word = (colours["goal"] if gt.action == "place" else colours["object"]) or colours["any"]
+            ego = [img for img in request.prompt.images if img.role == "ego"]
+            out = GroundTruth(gt.action, box=colour_word_box(ego[-1].data, word) if ego else CENTER_BOX,
+                              extra={"reasoning": "baseline"})
+        return _reply(self, out, request)
+
+    def __repr__(self) -> str:
+        return "ColourWordBaseline()"
 
 
 class _Fitted(OracleModel):

@@ -42,6 +42,7 @@ CASSETTE_MODES = ("replay", "record-new", "record-all")
 CASSETTE_OPTIONS = ("mode", "model")
 
 SPEC_FORMS = ("oracle, baseline:center, baseline:random[?seed=N], baseline:random-frame[?seed=N], baseline:blob, "
+                   "baseline:colour-word, "
               "baseline:constant?fit=DIR, baseline:history?fit=DIR, baseline:history-masked?fit=DIR, openai:<base-url>[#<model>], hf:<path>, "
               "cassette:<dir>[?mode=…&model=<spec>], modular:planner=<spec>,grounder=robopoint:<spec>|pivot:<spec>")
 GROUNDER_KINDS = ("robopoint", "pivot")
@@ -104,12 +105,13 @@ def parse_spec(spec: str) -> ModelSpec:
 
 
 _BASELINE_FORMS = ("baseline:center, baseline:random[?seed=N], baseline:random-frame[?seed=N], baseline:blob, "
+                   "baseline:colour-word, "
                    "baseline:constant?fit=DIR, baseline:history?fit=DIR or baseline:history-masked?fit=DIR")
 
 
 def _parse_baseline(spec: str, rest: str) -> ModelSpec:
     name, qsep, query = rest.strip().partition("?")
-    if name in ("center", "blob"):
+    if name in ("center", "blob", "colour-word"):
         if qsep:
             raise _fail(spec, f"baseline:{name} takes no options")
         return ModelSpec("baseline", target=name)

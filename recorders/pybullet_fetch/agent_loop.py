@@ -32,7 +32,7 @@ from owmm_logs.agent.types import GroundTruth, PromptImage
 from owmm_logs.episode import EpisodeInfo
 from owmm_logs.errors import ModelError
 from owmm_logs.geometry import planar_pose
-from owmm_logs.images import depth_to_mm, encode_png
+from owmm_logs.images import RGB_FORMATS, depth_to_mm, encode_rgb
 from owmm_logs.metrics import EPISODIC_TOLERANCES, episode_passes
 from owmm_logs.vlm.base import Model, ModelRequest, answering_in, model_box_format
 from owmm_logs.vlm.oracle import ORACLE_ID
@@ -41,7 +41,7 @@ from owmm_logs.writer import EpisodeWriter, NullEpisodeWriter, StepWriter
 from ..hops import MAX_HOP_M
 from .expert import SEARCH_GOAL, SEARCH_SOURCE, Expert, View
 from .planning import STRICT_GRASP_RADIUS
-from .scenes import DEFAULT_VARIETY, Variety
+from .scenes import DEFAULT_VARIETY, Variety, scene_assets
 from .sim import Sim
 from .workspace import green_points
 
@@ -104,7 +104,7 @@ class _Episode:
 
     def __init__(self, sim: Sim, model: Model, writer: EpisodeWriter | NullEpisodeWriter,
                  eid: str, max_steps: int, grasp_radius: float, max_hop_m: float = MAX_HOP_M,
-                 arm_workspace: bool = False) -> None:
+                 arm_workspace: bool = False, rgb_format: str = "png") -> None:
         self.sim, self.model, self.w, self.eid = sim, model, writer, eid
         self.max_steps, self.grasp_radius = max_steps, grasp_radius
         self.expert = Expert(sim)
@@ -124,15 +124,17 @@ class _Episode:
         # the authors' arm_workspace_rgb variant: the model sees the arm's reachable points
         # drawn green on its view, and the prompt says what they mean
         self.arm_workspace = bool(arm_workspace)
+        self.rgb_format = rgb_format
 
     # --- the preamble -------------------------------------------------------
     def write_preamble(self) -> None:
         pm = self.sim.premap()
         for f in pm.frames:
-            png = encode_png(f.rgb)
+            data = encode_rgb(f.rgb, self.rgb_format)
             stamp = f.index           # pre-mapping happened before the episode's clock started
-            self.w.add_scene_frame(f.index, png, "png", f.camera_pose, stamp)
-            self.scene_images.append(PromptImage(png, "png", "scene", f.index, contract.SCENE_IMAGES, stamp))
+            self.w.add_scene_frame(f.index, data, self.rgb_format, f.camera_pose, stamp)
+            self.scene_images.append(PromptImage(data, self.rgb_format, "scene", f.index, contract.SCENE_IMAGES,
+                                                 stamp))
         self.w.add_static_transforms(0, list(self.sim.tf_static()))
         grid = self.sim.occupancy
         self.w.add_map(0, grid.resolution, _pose((grid.origin[0], grid.origin[1], 0.0)), grid.data)
@@ -287,8 +289,8 @@ class _Episode:
         # the arm's reachable points in view, logged every step (an export can draw the
         # arm-workspace variant from any log); with `arm_workspace` the model sees them
         reach = green_points(depth_m, self.k, cam, sim.base_pose(), exclude=img.seg == sim.robot.body_id)
-        png = encode_png(draw_green_points(img.rgb, reach) if self.arm_workspace else img.rgb)
-        ego = PromptImage(png, "png", "ego", len(self.scene_images) + 1, contract.RGB, t0)
+        png = encode_rgb(draw_green_points(img.rgb, reach) if self.arm_workspace else img.rgb, self.rgb_format)
+        ego = PromptImage(png, self.rgb_format, "ego", len(self.scene_images) + 1, contract.RGB, t0)
         prompt = build_prompt(self.sim.instruction, self.scene_images, ego, self.history,
                               arm_workspace=self.arm_workspace)
         request = request_record(prompt, k, self.model.model_id, self.model.decoding)
@@ -309,7 +311,7 @@ class _Episode:
         if action.valid and action.box is not None:
             target = back_project(action.box, depth_m, self.k, cam)
         with self.w.begin_step(t0) as s:
-            s.camera(t0, png, "png", depth_mm, self.k)
+            s.camera(t0, png, self.rgb_format, depth_mm, self.k)
             self._log_state(s, t0)
             s.request(t0, request)
             s.response(t0, text)
@@ -428,7 +430,7 @@ def _pose(p: Any) -> np.ndarray:
 
 def episode_info(sim: Sim, eid: str, model_id: str, grasp_radius: float, max_hop_m: float = MAX_HOP_M,
                  model_options: Mapping[str, Any] | None = None, box_format: str = "xyxy",
-                 arm_workspace: bool = False) -> EpisodeInfo:
+                 arm_workspace: bool = False, rgb_format: str = "png") -> EpisodeInfo:
     ep = sim.scene.episode
     pm = sim.premap()
     k = sim.intrinsics
@@ -444,9 +446,13 @@ def episode_info(sim: Sim, eid: str, model_id: str, grasp_radius: float, max_hop
                "camera": {"width": k.width, "height": k.height, "hfov_deg": round(k.hfov_deg, 6)},
                "policy": model_id, "grasp_radius_m": grasp_radius, "renderer": sim.renderer,
                "head_tilt_rad": sim.head_tilt, "max_hop_m": max_hop_m,
+               # what the scene is made of: the held-out split is checked on these
+               "scene_assets": scene_assets(sim.scene),
                "box_format": box_format,
                # the head-camera images hold the green points the model saw (an arm-workspace log)
                **({"arm_workspace": True} if arm_workspace else {}),
+               # camera frames stored lossy (a log of PNG frames, as before, says nothing)
+               **({"rgb_format": rgb_format} if rgb_format != "png" else {}),
                # the oracle drives as the expert: its histories are the phase sentences
                **({"history": contract.EXPERT_HISTORY} if model_id == ORACLE_ID else {}),
                # provenance of a non-default scene variety and of backend options the model
@@ -459,20 +465,23 @@ def record_episode(split: str, seed: int, model: Model, output: str | Path | Non
                    max_steps: int = 30, width: int = 512, height: int = 512, hfov: float = 90.0,
                    grasp_radius: float = STRICT_GRASP_RADIUS, renderer: str = "auto",
                    max_hop_m: float = MAX_HOP_M, variety: Variety = DEFAULT_VARIETY,
-                   model_options: Mapping[str, Any] | None = None, arm_workspace: bool = False) -> EpisodeResult:
+                   model_options: Mapping[str, Any] | None = None, arm_workspace: bool = False,
+                   rgb_format: str = "png") -> EpisodeResult:
     """Run one episode of scene `seed` of `split` with `model` and log it to `output`
     (None: run with a null sink, nothing written). The renderer that drew its frames is in
     the episode record (`renderer`): the pixels depend on it. `model_options`, the backend
     options `model` was loaded with in their recorded form (`recorded_model_options`), go
     into the record as `model_options` when there are any."""
+    if rgb_format not in RGB_FORMATS:
+        raise ValueError(f"rgb_format must be one of {', '.join(RGB_FORMATS)}, not {rgb_format!r}")
     eid = episode_id(split, seed)
     with Sim(split, seed, width, height, hfov, renderer=renderer, variety=variety) as sim:
         info = episode_info(sim, eid, model.model_id, grasp_radius, max_hop_m, model_options,
-                            model_box_format(model) or "xyxy", arm_workspace)
+                            model_box_format(model) or "xyxy", arm_workspace, rgb_format)
         writer: EpisodeWriter | NullEpisodeWriter = (EpisodeWriter(output, info) if output is not None
                                                      else NullEpisodeWriter())
         with writer as w:
-            ep = _Episode(sim, model, w, eid, max_steps, grasp_radius, max_hop_m, arm_workspace)
+            ep = _Episode(sim, model, w, eid, max_steps, grasp_radius, max_hop_m, arm_workspace, rgb_format)
             ep.write_preamble()
             outcome, reason, steps = ep.run()
             metrics = ep.facts.metrics(eid)

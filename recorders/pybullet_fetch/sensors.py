@@ -45,6 +45,10 @@ DEFAULT_HFOV_DEG = 90.0
 DEFAULT_NEAR = 0.05      # m
 DEFAULT_FAR = 20.0       # m
 
+#: The light of a camera no scene has set one for.
+DEFAULT_LIGHT = {"lightDirection": (0.4, -0.3, 1.0), "lightColor": (1.0, 1.0, 1.0), "lightAmbientCoeff": 0.65,
+                 "lightDiffuseCoeff": 0.45, "lightSpecularCoeff": 0.05}
+
 # OpenGL camera (x right, y up, z backward) in the ROS optical frame (x right, y down, z fwd).
 _T_OPTICAL_GL = np.diag([1.0, -1.0, -1.0, 1.0])
 
@@ -140,6 +144,14 @@ class HeadCamera:
             use_egl = _try_load_egl(client)
         self.renderer = "egl" if use_egl else "tiny"
         self._renderer_flag = p.ER_BULLET_HARDWARE_OPENGL if use_egl else p.ER_TINY_RENDERER
+        self.light = DEFAULT_LIGHT
+
+    def set_light(self, direction: tuple[float, float, float], colour: tuple[float, float, float],
+                  ambient: float, diffuse: float, specular: float) -> None:
+        """The light frames are drawn with (a scene's, `scenes.Lighting`)."""
+        self.light = {"lightDirection": tuple(direction), "lightColor": tuple(colour),
+                      "lightAmbientCoeff": float(ambient), "lightDiffuseCoeff": float(diffuse),
+                      "lightSpecularCoeff": float(specular)}
 
     @property
     def width(self) -> int:
@@ -155,9 +167,7 @@ class HeadCamera:
         view = view_matrix(t_world_optical).T.reshape(-1).tolist()
         flags = 0 if segmentation else p.ER_NO_SEGMENTATION_MASK
         kwargs = dict(viewMatrix=view, projectionMatrix=self._proj, renderer=self._renderer_flag,
-                      shadow=1 if self.shadows else 0, lightDirection=(0.4, -0.3, 1.0),
-                      lightColor=(1.0, 1.0, 1.0), lightAmbientCoeff=0.65, lightDiffuseCoeff=0.45,
-                      lightSpecularCoeff=0.05, flags=flags, physicsClientId=self.client)
+                      shadow=1 if self.shadows else 0, **self.light, flags=flags, physicsClientId=self.client)
         if self.renderer == "egl":
             with quiet_fds():   # the plugin prints GL strings on its first frame
                 _, _, rgba, zbuf, seg = p.getCameraImage(w, h, **kwargs)

@@ -61,6 +61,8 @@ class Sim:
             # the camera first: an EGL renderer only draws bodies loaded after it
             self.camera = HeadCamera(self.client, width, height, hfov, near, far, renderer)
             self.scene: Scene = make_scene(split, seed, self.client, variety)
+            light = self.scene.layout.lighting
+            self.camera.set_light(light.direction, light.colour, light.ambient, light.diffuse, light.specular)
             self.variety = variety
             self.robot = FetchRobot(self.client, self.scene.robot_start)
         except Exception:

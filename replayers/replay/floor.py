@@ -44,7 +44,8 @@ from .runner import ReplayOptions, replay
 from .summary import floor_label, floor_rows, mean_std, pct  # noqa: F401 - floor_label is public here
 
 FLOOR_MODELS = {"center": "baseline:center", "random": "baseline:random?seed=0",
-                "random-frame": "baseline:random-frame?seed=0", "blob": "baseline:blob"}
+                "random-frame": "baseline:random-frame?seed=0", "blob": "baseline:blob",
+                "colour-word": "baseline:colour-word"}
 FITTED_FLOORS = ("constant", "history", "history-masked")
 FLOOR_SCHEMA = "owmm.replay_floor/1"
 

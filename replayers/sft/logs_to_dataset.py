@@ -112,6 +112,7 @@ def export_log(log: str, root: Path, rules: Rules, shuffle_seed: int | None = 0,
                                or arm_variant.passes_checks(c.sample.ground_truth, arm_variant.step_points(step.record),
                                                             c.sample.sizes[-1]))
             stats.episodes["read"] += 1
+            stats.variety.add(ep.info.split, ep.info.extra.get("scene_assets"))
             same = same_receptacle(ep.info)
             stats.episodes["same_receptacle"] += same
             reasons = select(facts, rules, same)

@@ -16,6 +16,7 @@ from owmm_logs.metrics import GROUNDING_KINDS
 from replayers.sft.layout import STATS_SCHEMA
 from replayers.sft.select import REASONS
 from replayers.sft.validity import ValidityStats
+from replayers.sft.variety import SceneVariety
 
 NO_LABEL = "no_label"
 """The action column of steps without ground truth."""
@@ -31,6 +32,7 @@ class ExportStats:
         self.episodes: Counter[str] = Counter()
         self.skipped: list[dict[str, str]] = []
         self.validity = ValidityStats()
+        self.variety = SceneVariety()
 
     def add_step(self, action: str | None, reason: str | None) -> None:
         col = action if action in ACTIONS else NO_LABEL
@@ -50,6 +52,7 @@ class ExportStats:
         self.episodes.update(other.episodes)
         self.skipped.extend(other.skipped)
         self.validity.merge(other.validity)
+        self.variety.merge(other.variety)
 
     def to_json(self, images: int) -> dict[str, Any]:
         kept = sum(self.samples.values())
@@ -65,6 +68,7 @@ class ExportStats:
             "episodes": {k: self.episodes[k] for k in sorted(self.episodes)},
             "skipped_logs": sorted(self.skipped, key=lambda s: (s["log"], s["reason"])),
             "validity": self.validity.to_json(),
+            "scene_variety": self.variety.to_json(),
         }
 
 

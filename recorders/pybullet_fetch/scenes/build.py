@@ -13,6 +13,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pybullet as p
@@ -21,10 +22,16 @@ import pybullet_data
 from owmm_logs.geometry import make_transform, rpy_to_quat
 
 from ..occupancy import OccupancyGrid
+from .asset_cache import asset_key
 from .catalogue import OBJECTS_BY_KEY, ObjectSpec
-from .designs import Part
-from .layout import FLOOR, ReceptacleLayout, RoomLayout, SceneLayout, generate_layout
+from .designs import CEILING, Part
+from .layout import FLOOR, WALL_HEIGHT, ReceptacleLayout, RoomLayout, SceneLayout, generate_layout
+from .meshes import box_mesh, cylinder_mesh, mesh_file
+from .textures import TextureSpec, texture_file
 from .variety import DEFAULT_VARIETY, Variety
+
+
+OBJECT_MASS_KG = 0.2
 
 
 @dataclass(frozen=True)
@@ -63,7 +70,7 @@ class BodyInfo:
     body_id: int
     name: str
     kind: str
-    category: str                       # "floor" | "wall" | "receptacle" | "object"
+    category: str                       # "floor" | "ceiling" | "wall" | "receptacle" | "object"
     pose: np.ndarray                    # 4×4 in the map
     aabb: tuple[tuple[float, float, float], tuple[float, float, float]]
     room: str = ""
@@ -88,6 +95,8 @@ class Scene:
         self.layout = layout
         self.bodies: dict[int, BodyInfo] = {}
         self.floor_ids: list[int] = []
+        self.ceiling_ids: list[int] = []
+        self.texture_keys: tuple[str, ...] = ()
         self.wall_ids: list[int] = []
         self.receptacle_ids: list[int] = []
         self.object_ids: list[int] = []
@@ -95,8 +104,8 @@ class Scene:
         self._build()
         ep = layout.episode
         tid, sid, gid = self.object_ids[ep.target], self.receptacle_ids[ep.source], self.receptacle_ids[ep.goal]
-        self.episode = EpisodeSpec(tid, sid, gid, self.bodies[tid].name, self.bodies[sid].name,
-                                   self.bodies[gid].name, ep.instruction)
+        self.episode = EpisodeSpec(tid, sid, gid, self.bodies[tid].name, ep.source_phrase or self.bodies[sid].name,
+                                   ep.goal_phrase or self.bodies[gid].name, ep.instruction)
 
     # ---- facts ---------------------------------------------------------------------------
     @property
@@ -176,18 +185,25 @@ class Scene:
     def _build(self) -> None:
         c = self.client
         lay = self.layout
-        for i, room in enumerate(lay.rooms):
+        tex = TextureLoader(c)
+        wall_tex = TextureSpec(lay.wall.material, lay.wall.rgba[:3], lay.wall_seed, size=256)
+        ceiling_tex = TextureSpec(CEILING.material, CEILING.rgba[:3], lay.ceiling_seed, size=256)
+        for room in lay.rooms:
             x0, y0, x1, y1 = room.bounds
-            bid = _static_box(c, ((x0 + x1) / 2, (y0 + y1) / 2, -0.01), ((x1 - x0) / 2, (y1 - y0) / 2, 0.01),
-                              room.floor_rgba)
+            centre, half = ((x0 + x1) / 2, (y0 + y1) / 2), ((x1 - x0) / 2, (y1 - y0) / 2)
+            floor_tex = TextureSpec(room.floor.material, room.floor.rgba[:3], room.floor_seed, size=256)
+            bid = _static_box(c, (*centre, -0.01), (*half, 0.01), tex, floor_tex)
             self.floor_ids.append(bid)
             self._add(bid, f"{room.name} floor", "floor", "floor", room.name)
+            bid = _static_box(c, (*centre, WALL_HEIGHT + 0.01), (*half, 0.01), tex, ceiling_tex)
+            self.ceiling_ids.append(bid)
+            self._add(bid, f"{room.name} ceiling", "ceiling", "ceiling", room.name)
         for i, w in enumerate(lay.walls):
-            bid = _static_box(c, w.center, w.half, w.rgba)
+            bid = _static_box(c, w.center, w.half, tex, wall_tex)
             self.wall_ids.append(bid)
             self._add(bid, f"wall {i}", "wall", "wall")
         for r in lay.receptacles:
-            bid = build_receptacle(c, r)
+            bid = build_receptacle(c, r, tex)
             self.receptacle_ids.append(bid)
             self._add(bid, r.name, r.kind, "receptacle", r.room)
             x0, y0, x1, y1, z = r.surface_rect
@@ -195,9 +211,33 @@ class Scene:
         for o in lay.objects:
             spec = OBJECTS_BY_KEY[o.key]
             z_top = 0.0 if o.receptacle == FLOOR else self.surfaces[self.receptacle_ids[o.receptacle]].z
-            bid = build_object(c, spec, o.x, o.y, z_top, o.yaw)
+            bid = build_object(c, spec, o.x, o.y, z_top, o.yaw, tex)
             self.object_ids.append(bid)
             self._add(bid, o.name, o.key, "object")
+        self.texture_keys = tex.keys
+
+
+class TextureLoader:
+    """Loads each texture once per client (`textures.texture_file` caches the PNG on disk)."""
+
+    def __init__(self, client: int) -> None:
+        self.client = client
+        self._ids: dict[str, int] = {}
+
+    def texture_id(self, spec: TextureSpec) -> int:
+        key = spec.key()
+        if key not in self._ids:
+            self._ids[key] = p.loadTexture(str(texture_file(spec)), physicsClientId=self.client)
+        return self._ids[key]
+
+    @property
+    def keys(self) -> tuple[str, ...]:
+        """The texture specs loaded, sorted."""
+        return tuple(sorted(self._ids))
+
+    def apply(self, body_id: int, link: int, spec: TextureSpec) -> None:
+        p.changeVisualShape(body_id, link, textureUniqueId=self.texture_id(spec), rgbaColor=(1, 1, 1, 1),
+                            physicsClientId=self.client)
 
 
 def _body_aabb(client: int, body_id: int):
@@ -210,36 +250,54 @@ def _body_aabb(client: int, body_id: int):
     return lo, hi
 
 
-def _static_box(client, center, half, rgba) -> int:
+def _part_mesh(shape: str, size: Sequence[float], tile_m: float) -> str:
+    """The OBJ file of a box / cylinder part with metric UVs (a texture keeps its scale)."""
+    dims = ",".join(f"{v:.4f}" for v in size)
+    if shape == "box":
+        mesh = box_mesh(tuple(size), tile_m)
+    else:
+        mesh = cylinder_mesh(size[0], size[1], tile_m)
+    return str(mesh_file(f"{shape}:{dims}:{tile_m:.4f}", mesh))
+
+
+def _static_box(client, center, half, tex: TextureLoader, spec: TextureSpec) -> int:
     col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=client)
-    vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=rgba, physicsClientId=client)
-    return p.createMultiBody(0, col, vis, basePosition=center, physicsClientId=client)
+    vis = p.createVisualShape(p.GEOM_MESH, fileName=_part_mesh("box", half, spec.tile_m), rgbaColor=(1, 1, 1, 1),
+                              physicsClientId=client)
+    bid = p.createMultiBody(0, col, vis, basePosition=center, physicsClientId=client)
+    tex.apply(bid, -1, spec)
+    return bid
 
 
-def _shape(client, part: Part, offset: bool = False) -> tuple[int, int]:
+def part_texture(part: Part, seed: int) -> TextureSpec:
+    """The texture of a receptacle part (parts of one finish share it)."""
+    return TextureSpec(part.material, part.rgba[:3], seed, size=128)
+
+
+def _shape(client, part: Part, tile_m: float, offset: bool = False) -> tuple[int, int]:
     """Collision and visual shape of `part` (placed at its offset when `offset`)."""
     frame = {"collisionFramePosition": part.pos} if offset else {}
     vframe = {"visualFramePosition": part.pos} if offset else {}
     if part.shape == "box":
         col = p.createCollisionShape(p.GEOM_BOX, halfExtents=part.size, physicsClientId=client, **frame)
-        vis = p.createVisualShape(p.GEOM_BOX, halfExtents=part.size, rgbaColor=part.rgba,
-                                  physicsClientId=client, **vframe)
     else:
         r, hz = part.size
         col = p.createCollisionShape(p.GEOM_CYLINDER, radius=r, height=2 * hz, physicsClientId=client, **frame)
-        vis = p.createVisualShape(p.GEOM_CYLINDER, radius=r, length=2 * hz, rgbaColor=part.rgba,
-                                  physicsClientId=client, **vframe)
+    vis = p.createVisualShape(p.GEOM_MESH, fileName=_part_mesh(part.shape, part.size, tile_m),
+                              rgbaColor=(1, 1, 1, 1), physicsClientId=client, **vframe)
     return col, vis
 
 
-def build_receptacle(client: int, r: ReceptacleLayout) -> int:
+def build_receptacle(client: int, r: ReceptacleLayout, tex: TextureLoader | None = None) -> int:
     """One static multibody: the first part is the base (its frame the receptacle origin on the
     floor), the others fixed links — so the whole receptacle has one body id in segmentation."""
+    tex = tex or TextureLoader(client)
     parts = r.design.parts
-    base_col, base_vis = _shape(client, parts[0], offset=True)
-    links = [_shape(client, part) for part in parts[1:]]
+    specs = [part_texture(part, r.texture_seed) for part in parts]
+    base_col, base_vis = _shape(client, parts[0], specs[0].tile_m, offset=True)
+    links = [_shape(client, part, spec.tile_m) for part, spec in zip(parts[1:], specs[1:])]
     n = len(links)
-    return p.createMultiBody(
+    bid = p.createMultiBody(
         baseMass=0, baseCollisionShapeIndex=base_col, baseVisualShapeIndex=base_vis,
         basePosition=(r.x, r.y, 0.0), baseOrientation=rpy_to_quat(0.0, 0.0, r.yaw),
         linkMasses=[0.0] * n, linkCollisionShapeIndices=[c for c, _ in links],
@@ -248,48 +306,34 @@ def build_receptacle(client: int, r: ReceptacleLayout) -> int:
         linkInertialFramePositions=[(0, 0, 0)] * n, linkInertialFrameOrientations=[(0, 0, 0, 1)] * n,
         linkParentIndices=[0] * n, linkJointTypes=[p.JOINT_FIXED] * n, linkJointAxis=[(0, 0, 1)] * n,
         physicsClientId=client)
+    for link, spec in enumerate(specs):
+        tex.apply(bid, link - 1, spec)
+    return bid
 
 
 def _data_path(rel: str) -> str:
     return str(Path(pybullet_data.getDataPath()) / rel)
 
 
-def build_object(client: int, spec: ObjectSpec, x: float, y: float, z_surface: float, yaw: float) -> int:
-    """One graspable object of kind `spec`, resting at (x, y) on a surface at height
+def build_object(client: int, spec: ObjectSpec, x: float, y: float, z_surface: float, yaw: float,
+                 tex: TextureLoader | None = None) -> int:
+    """One graspable object instance `spec`, resting at (x, y) on a surface at height
     `z_surface`, turned by `yaw` about the world z; its body id."""
     # orientation: resting rpy, then the random yaw about the world z
     q_rest = rpy_to_quat(*spec.rpy)
     q_yaw = rpy_to_quat(0.0, 0.0, yaw)
     _, orn = p.multiplyTransforms((0, 0, 0), q_yaw, (0, 0, 0), q_rest)
-    if spec.source == "urdf":
-        bid = p.loadURDF(_data_path(spec.file), basePosition=(x, y, z_surface + 0.5), baseOrientation=orn,
-                         globalScaling=spec.scale, physicsClientId=client)
-        if spec.rgba is not None:
-            for j in range(-1, p.getNumJoints(bid, physicsClientId=client)):
-                p.changeVisualShape(bid, j, rgbaColor=spec.rgba, physicsClientId=client)
-    elif spec.source == "mesh":
-        scale = [spec.scale] * 3
-        col = p.createCollisionShape(p.GEOM_MESH, fileName=_data_path(spec.file), meshScale=scale,
-                                     physicsClientId=client)
-        vis = p.createVisualShape(p.GEOM_MESH, fileName=_data_path(spec.file), meshScale=scale,
-                                  rgbaColor=spec.rgba, physicsClientId=client)
-        bid = p.createMultiBody(spec.mass, col, vis, basePosition=(x, y, z_surface + 0.5), baseOrientation=orn,
-                                physicsClientId=client)
+    if spec.asset:
+        bid = p.loadURDF(_data_path(spec.asset), basePosition=(x, y, z_surface + 0.5), baseOrientation=orn,
+                         globalScaling=spec.asset_scale, physicsClientId=client)
     else:
-        d = spec.dims
-        if spec.shape == "sphere":
-            col = p.createCollisionShape(p.GEOM_SPHERE, radius=d[0], physicsClientId=client)
-            vis = p.createVisualShape(p.GEOM_SPHERE, radius=d[0], rgbaColor=spec.rgba, physicsClientId=client)
-        elif spec.shape == "box":
-            col = p.createCollisionShape(p.GEOM_BOX, halfExtents=d, physicsClientId=client)
-            vis = p.createVisualShape(p.GEOM_BOX, halfExtents=d, rgbaColor=spec.rgba, physicsClientId=client)
-        else:
-            geom = p.GEOM_CYLINDER if spec.shape == "cylinder" else p.GEOM_CAPSULE
-            col = p.createCollisionShape(geom, radius=d[0], height=2 * d[1], physicsClientId=client)
-            vis = p.createVisualShape(geom, radius=d[0], length=2 * d[1], rgbaColor=spec.rgba,
-                                      physicsClientId=client)
-        bid = p.createMultiBody(spec.mass, col, vis, basePosition=(x, y, z_surface + 0.5), baseOrientation=orn,
-                                physicsClientId=client)
+        tex = tex or TextureLoader(client)
+        path = str(mesh_file(f"object:{spec.key}:{spec.scale:.4f}", spec.mesh()))
+        col = p.createCollisionShape(p.GEOM_MESH, fileName=path, physicsClientId=client)
+        vis = p.createVisualShape(p.GEOM_MESH, fileName=path, rgbaColor=(1, 1, 1, 1), physicsClientId=client)
+        bid = p.createMultiBody(OBJECT_MASS_KG, col, vis, basePosition=(x, y, z_surface + 0.5),
+                                baseOrientation=orn, physicsClientId=client)
+        tex.apply(bid, -1, spec.texture())
     p.changeDynamics(bid, -1, lateralFriction=1.0, rollingFriction=0.001, spinningFriction=0.001,
                      physicsClientId=client)
     set_down(client, bid, z_surface)
@@ -303,6 +347,18 @@ def set_down(client: int, body_id: int, z_surface: float, clearance: float = 0.0
     p.resetBasePositionAndOrientation(body_id, (pos[0], pos[1], pos[2] - lo[2] + z_surface + clearance), orn,
                                       physicsClientId=client)
     p.resetBaseVelocity(body_id, (0, 0, 0), (0, 0, 0), physicsClientId=client)
+
+
+def scene_assets(scene: Scene) -> dict[str, Any]:
+    """What a built scene is made of, for its episode record (the split it was held out for
+    is checked on these): its layout id, its objects (instance, category, name), its
+    receptacles (kind, phrasings) and its textures (cache keys, sorted)."""
+    lay = scene.layout
+    return {"layout": lay.scene_id, "split": lay.split,
+            "objects": [{"instance": o.key, "category": OBJECTS_BY_KEY[o.key].category, "name": o.name}
+                        for o in lay.objects],
+            "receptacles": [{"kind": r.kind, "names": list(r.names)} for r in lay.receptacles],
+            "textures": [asset_key("tex", k) for k in scene.texture_keys]}
 
 
 def build_scene(layout: SceneLayout, client: int | None = None) -> Scene:

@@ -22,22 +22,37 @@ def colour(r: float, g: float, b: float, a: float = 1.0) -> Rgba:
     return (r, g, b, a)
 
 
-WOODS = {"oak": colour(0.72, 0.53, 0.33), "walnut": colour(0.42, 0.27, 0.16), "pine": colour(0.86, 0.72, 0.50),
+@dataclass(frozen=True)
+class Finish:
+    """What a part is made of: its base colour and the texture material that draws it."""
+    rgba: Rgba
+    material: str
+
+
+def _finishes(material: str, table: dict[str, Rgba]) -> dict[str, Finish]:
+    return {k: Finish(v, material) for k, v in table.items()}
+
+
+WOODS = _finishes("wood", {"oak": colour(0.72, 0.53, 0.33), "walnut": colour(0.42, 0.27, 0.16), "pine": colour(0.86, 0.72, 0.50),
          "cherry": colour(0.58, 0.25, 0.16), "white": colour(0.92, 0.92, 0.90), "black": colour(0.13, 0.13, 0.14),
-         "gray": colour(0.52, 0.53, 0.55)}
-FABRICS = {"gray": colour(0.50, 0.51, 0.53), "blue": colour(0.20, 0.30, 0.60), "beige": colour(0.85, 0.78, 0.62),
+         "gray": colour(0.52, 0.53, 0.55)})
+FABRICS = _finishes("fabric", {"gray": colour(0.50, 0.51, 0.53), "blue": colour(0.20, 0.30, 0.60), "beige": colour(0.85, 0.78, 0.62),
            "green": colour(0.30, 0.50, 0.32), "red": colour(0.62, 0.16, 0.15), "white": colour(0.93, 0.93, 0.91),
-           "brown leather": colour(0.40, 0.23, 0.13)}
-STONES = {"marble": colour(0.90, 0.90, 0.87), "granite": colour(0.33, 0.33, 0.35), "white": colour(0.95, 0.95, 0.95),
-          "black": colour(0.10, 0.10, 0.11), "sand-colored": colour(0.82, 0.74, 0.58)}
-SHEETS = {"blue": colour(0.30, 0.45, 0.75), "white": colour(0.95, 0.95, 0.95), "gray": colour(0.6, 0.6, 0.62),
-          "green": colour(0.45, 0.65, 0.45), "pink": colour(0.90, 0.62, 0.70)}
-DARK = colour(0.08, 0.08, 0.09)
-METAL = colour(0.70, 0.71, 0.73)
+           })
+FABRICS["brown leather"] = Finish(colour(0.40, 0.23, 0.13), "leather")
+STONES = _finishes("stone", {"marble": colour(0.90, 0.90, 0.87), "granite": colour(0.33, 0.33, 0.35), "white": colour(0.95, 0.95, 0.95),
+          "black": colour(0.10, 0.10, 0.11), "sand-colored": colour(0.82, 0.74, 0.58)})
+SHEETS = _finishes("fabric", {"blue": colour(0.30, 0.45, 0.75), "white": colour(0.95, 0.95, 0.95), "gray": colour(0.6, 0.6, 0.62),
+          "green": colour(0.45, 0.65, 0.45), "pink": colour(0.90, 0.62, 0.70)})
+DARK = Finish(colour(0.08, 0.08, 0.09), "painted")
+METAL = Finish(colour(0.70, 0.71, 0.73), "metal")
+LINEN = Finish(colour(0.95, 0.95, 0.93), "fabric")
+PILLOW = Finish(colour(0.97, 0.97, 0.97), "fabric")
 
 
-def _darker(c: Rgba, f: float = 0.75) -> Rgba:
-    return (c[0] * f, c[1] * f, c[2] * f, c[3])
+def _darker(c: Finish, f: float = 0.75) -> Finish:
+    r = c.rgba
+    return Finish((r[0] * f, r[1] * f, r[2] * f, r[3]), c.material)
 
 
 @dataclass(frozen=True)
@@ -48,6 +63,7 @@ class Part:
     size: tuple[float, ...]                     # box: half extents; cylinder: (radius, half length)
     pos: tuple[float, float, float]
     rgba: Rgba
+    material: str = "painted"                   # a texture material (`textures.MATERIALS`)
 
 
 @dataclass(frozen=True)
@@ -60,16 +76,21 @@ class Design:
     surface: tuple[float, float, float, float, float]   # local (cx, cy, hx, hy, z) of the top
     placement: str                              # "wall" | "centre" | "any"
 
-
-def _box(x, y, z, hx, hy, hz, rgba) -> Part:
-    return Part("box", (hx, hy, hz), (x, y, z), rgba)
-
-
-def _cyl(x, y, z, r, hz, rgba) -> Part:
-    return Part("cylinder", (r, hz), (x, y, z), rgba)
+    @property
+    def noun(self) -> str:
+        """What the receptacle is called without its attributes ("coffee table")."""
+        return self.kind.replace("_", " ")
 
 
-def _pick(rng: np.random.Generator, table: dict[str, Rgba]) -> tuple[str, Rgba]:
+def _box(x, y, z, hx, hy, hz, f: Finish) -> Part:
+    return Part("box", (hx, hy, hz), (x, y, z), f.rgba, f.material)
+
+
+def _cyl(x, y, z, r, hz, f: Finish) -> Part:
+    return Part("cylinder", (r, hz), (x, y, z), f.rgba, f.material)
+
+
+def _pick(rng: np.random.Generator, table: dict[str, Finish]) -> tuple[str, Finish]:
     key = list(table)[int(rng.integers(len(table)))]
     return key, table[key]
 
@@ -146,10 +167,10 @@ def _design_bed(rng):
     wood, wc = _pick(rng, WOODS)
     d, w = 2.0, draw(rng, 1.4, 1.7)
     parts = [_box(0, 0, 0.15, d / 2, w / 2, 0.15, wc),
-             _box(0.01, 0, 0.4, d / 2 - 0.03, w / 2 - 0.03, 0.1, colour(0.95, 0.95, 0.93)),
+             _box(0.01, 0, 0.4, d / 2 - 0.03, w / 2 - 0.03, 0.1, LINEN),
              _box(0.2, 0, 0.505, d / 2 - 0.22, w / 2 - 0.02, 0.006, c),
              _box(-d / 2 + 0.04, 0, 0.5, 0.04, w / 2, 0.5, _darker(wc)),
-             _box(-d / 2 + 0.3, 0, 0.55, 0.15, w / 2 - 0.2, 0.05, colour(0.97, 0.97, 0.97))]
+             _box(-d / 2 + 0.3, 0, 0.55, 0.15, w / 2 - 0.2, 0.05, PILLOW)]
     size = "queen" if w >= 1.55 else "double"
     return Design("bed", f"{size} bed with {sheet} sheets", tuple(parts), (d / 2, w / 2), 1.0,
                   (0.25, 0, d / 2 - 0.3, w / 2 - 0.08, 0.51), "wall")
@@ -259,8 +280,9 @@ def _design_kitchen_island(rng):
                   (0, 0, d / 2 - 0.04, w / 2 - 0.04, h), "centre")
 
 
-_BOOK_COLOURS = (colour(0.7, 0.1, 0.1), colour(0.1, 0.3, 0.6), colour(0.9, 0.8, 0.2), colour(0.2, 0.5, 0.3),
-                 colour(0.9, 0.9, 0.85), colour(0.3, 0.2, 0.4))
+_BOOK_COLOURS = tuple(Finish(c, "paper") for c in (
+    colour(0.7, 0.1, 0.1), colour(0.1, 0.3, 0.6), colour(0.9, 0.8, 0.2), colour(0.2, 0.5, 0.3),
+    colour(0.9, 0.9, 0.85), colour(0.3, 0.2, 0.4)))
 
 
 def _design_bookcase(rng):
@@ -335,7 +357,23 @@ ROOM_TYPES: dict[str, tuple[str, ...]] = {
     "office": ("desk", "chair", "bookcase", "cabinet", "shelf", "sideboard"),
     "dining room": ("table", "chair", "sideboard", "cabinet", "bench", "stool"),
 }
-FLOOR_COLOURS = {"kitchen": colour(0.80, 0.80, 0.78), "living room": colour(0.62, 0.47, 0.32),
-                 "bedroom": colour(0.70, 0.60, 0.50), "office": colour(0.45, 0.47, 0.50),
-                 "dining room": colour(0.55, 0.40, 0.28)}
-WALL_COLOURS = (colour(0.93, 0.91, 0.86), colour(0.85, 0.88, 0.90), colour(0.90, 0.86, 0.80), colour(0.86, 0.90, 0.84))
+#: Room type → the floors it may have (drawn per scene).
+FLOOR_FINISHES: dict[str, tuple[Finish, ...]] = {
+    "kitchen": (Finish(colour(0.85, 0.85, 0.82), "tiles"), Finish(colour(0.72, 0.66, 0.56), "tiles"),
+                Finish(colour(0.55, 0.56, 0.58), "stone"), Finish(colour(0.80, 0.72, 0.60), "tiles")),
+    "living room": (Finish(colour(0.62, 0.47, 0.32), "wood"), Finish(colour(0.45, 0.30, 0.18), "wood"),
+                    Finish(colour(0.70, 0.66, 0.58), "carpet"), Finish(colour(0.50, 0.52, 0.55), "carpet")),
+    "bedroom": (Finish(colour(0.70, 0.60, 0.50), "carpet"), Finish(colour(0.60, 0.62, 0.70), "carpet"),
+                Finish(colour(0.76, 0.60, 0.42), "wood")),
+    "office": (Finish(colour(0.45, 0.47, 0.50), "carpet"), Finish(colour(0.35, 0.40, 0.52), "carpet"),
+               Finish(colour(0.66, 0.52, 0.36), "wood")),
+    "dining room": (Finish(colour(0.55, 0.40, 0.28), "wood"), Finish(colour(0.78, 0.74, 0.68), "tiles"),
+                    Finish(colour(0.70, 0.52, 0.34), "wood")),
+}
+#: The walls a scene may have (one drawn per scene).
+WALL_FINISHES: tuple[Finish, ...] = (
+    Finish(colour(0.93, 0.91, 0.86), "plaster"), Finish(colour(0.85, 0.88, 0.90), "painted"),
+    Finish(colour(0.90, 0.86, 0.80), "plaster"), Finish(colour(0.86, 0.90, 0.84), "painted"),
+    Finish(colour(0.80, 0.74, 0.66), "plaster"), Finish(colour(0.74, 0.80, 0.86), "plaster"),
+    Finish(colour(0.93, 0.89, 0.78), "painted"))
+CEILING = Finish(colour(0.96, 0.96, 0.95), "plaster")

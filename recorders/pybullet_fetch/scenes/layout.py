@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 import cv2
@@ -26,9 +26,10 @@ import numpy as np
 from owmm_logs.agent.prompt import task_instruction
 
 from ..occupancy import OccupancyGrid
-from .catalogue import ObjectSpec, check_split
+from .catalogue import SPLITS, ObjectSpec, check_split
 from .variety import DEFAULT_VARIETY, Variety
-from .designs import FLOOR_COLOURS, RECEPTACLE_DESIGNS, ROOM_TYPES, WALL_COLOURS, Design, Rgba, draw
+from .designs import FLOOR_FINISHES, RECEPTACLE_DESIGNS, ROOM_TYPES, WALL_FINISHES, Design, Finish, draw
+from .naming import object_name, receptacle_phrasings
 
 SPLIT_SALT = {"train": 0x0A11CE, "test": 0x7E57ED}
 
@@ -46,6 +47,7 @@ FRONT_STRIP = 0.38
 FLOOR = -1
 """`ObjectLayout.receptacle` of an object lying on the floor."""
 FLOOR_DISTRACTOR_CLEARANCE_M = 0.9          # open floor only: no passage narrows
+LOOKALIKE_NEAR_M = 0.35                     # look-alikes stand this close to the target, where they fit
 
 _HALF_PI = math.pi / 2
 
@@ -54,14 +56,14 @@ _HALF_PI = math.pi / 2
 class RoomLayout:
     name: str                                   # e.g. "kitchen"
     bounds: tuple[float, float, float, float]   # x0, y0, x1, y1 (wall centre lines)
-    floor_rgba: Rgba
+    floor: Finish
+    floor_seed: int                             # the floor texture's seed
 
 
 @dataclass(frozen=True)
 class WallLayout:
     center: tuple[float, float, float]
     half: tuple[float, float, float]
-    rgba: Rgba
 
     @property
     def aabb(self) -> tuple[float, float, float, float, float, float]:
@@ -84,6 +86,8 @@ class ReceptacleLayout:
     x: float
     y: float
     yaw: float                                  # a multiple of π/2
+    texture_seed: int = 0                       # its parts' textures
+    names: tuple[str, ...] = ()                 # its phrasings (`naming`); `name` is the first
 
     @property
     def kind(self) -> str:
@@ -130,11 +134,24 @@ class ObjectLayout:
 
 
 @dataclass(frozen=True)
+class Lighting:
+    """The scene's light, as PyBullet's renderers take it: a direction towards the light,
+    its colour and the ambient / diffuse / specular coefficients."""
+    direction: tuple[float, float, float]
+    colour: tuple[float, float, float]
+    ambient: float
+    diffuse: float
+    specular: float
+
+
+@dataclass(frozen=True)
 class EpisodeLayout:
     target: int                                 # index into SceneLayout.objects
     source: int                                 # index into SceneLayout.receptacles
     goal: int
     instruction: str
+    source_phrase: str = ""                     # the source's and goal's phrasings in the task
+    goal_phrase: str = ""
 
 
 @dataclass(frozen=True)
@@ -149,6 +166,10 @@ class SceneLayout:
     objects: tuple[ObjectLayout, ...]
     episode: EpisodeLayout
     robot_start: tuple[float, float, float]
+    wall: Finish
+    wall_seed: int
+    ceiling_seed: int
+    lighting: Lighting
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-able description (for episode metadata and determinism checks)."""
@@ -189,7 +210,6 @@ def _grid_cells(rng, n: int) -> list[tuple[int, int]]:
 
 def _walls_and_doors(rng, cells, xs, ys):
     t, h = WALL_THICKNESS, WALL_HEIGHT
-    colour = WALL_COLOURS[int(rng.integers(len(WALL_COLOURS)))]
     cellset = set(cells)
     # shared edges: a spanning tree gets doors, others a door with probability 0.35
     shared = sorted({tuple(sorted([a, b])) for a in cells for b in cells
@@ -218,9 +238,9 @@ def _walls_and_doors(rng, cells, xs, ys):
             return
         mid, half = (lo + hi) / 2, (hi - lo) / 2
         if along == "x":
-            walls.append(WallLayout((mid, fixed, h / 2), (half, t / 2, h / 2), colour))
+            walls.append(WallLayout((mid, fixed, h / 2), (half, t / 2, h / 2)))
         else:
-            walls.append(WallLayout((fixed, mid, h / 2), (t / 2, half, h / 2), colour))
+            walls.append(WallLayout((fixed, mid, h / 2), (t / 2, half, h / 2)))
 
     def edge(along, fixed, lo, hi, door: bool):
         lo_e, hi_e = lo - t / 2, hi + t / 2
@@ -255,7 +275,7 @@ def _rect_gap(a, b) -> float:
     return math.hypot(dx, dy)
 
 
-def _place_receptacles(rng, rooms, doors, names_taken, variety: Variety = DEFAULT_VARIETY):
+def _place_receptacles(rng, rooms, doors, names_taken, split: str, variety: Variety = DEFAULT_VARIETY):
     placed: list[ReceptacleLayout] = []
     keepout = []
     for d in doors:
@@ -308,7 +328,7 @@ def _place_receptacles(rng, rooms, doors, names_taken, variety: Variety = DEFAUL
                     if hi_x < lo_x or hi_y < lo_y:
                         continue
                     x, y = draw(rng, lo_x, hi_x), draw(rng, lo_y, hi_y)
-                cand = ReceptacleLayout(design, name, room.name, x, y, float(yaw))
+                cand = ReceptacleLayout(design, name, room.name, x, y, float(yaw), texture_seed(rng, split))
                 fp = cand.footprint
                 if any(_rect_gap(fp, q.footprint) < RECEPTACLE_GAP for q in placed):
                     continue
@@ -332,8 +352,10 @@ def _approach_ok(grid: OccupancyGrid, free: np.ndarray, rec: ReceptacleLayout, r
     return np.hypot(dx, dy) <= reach
 
 
-def _place_objects_on(rng, rec: ReceptacleLayout, specs: Sequence[ObjectSpec], taken: list[tuple[float, float, float]]):
-    """Sample a position on `rec`'s top for each spec; None where it does not fit."""
+def _place_objects_on(rng, rec: ReceptacleLayout, specs: Sequence[ObjectSpec], taken: list[tuple[float, float, float]],
+                      near: tuple[float, float] | None = None):
+    """Sample a position on `rec`'s top for each spec (within `LOOKALIKE_NEAR_M` of `near`
+    when given); None where it does not fit."""
     cx, cy, hx, hy, _ = rec.design.surface
     out = []
     for spec in specs:
@@ -346,6 +368,8 @@ def _place_objects_on(rng, rec: ReceptacleLayout, specs: Sequence[ObjectSpec], t
             for _ in range(30):
                 lx, ly = draw(rng, lx_lo, lx_hi), draw(rng, ly_lo, ly_hi)
                 wx, wy = rec.to_world(lx, ly)
+                if near is not None and math.hypot(wx - near[0], wy - near[1]) > LOOKALIKE_NEAR_M + r:
+                    continue
                 if all(math.hypot(wx - tx, wy - ty) >= r + tr + 0.04 for tx, ty, tr in taken):
                     pos = (wx, wy)
                     taken.append((wx, wy, r))
@@ -379,10 +403,14 @@ def _try_layout(rng, split: str, seed: int, variety: Variety = DEFAULT_VARIETY) 
         ys.append(round(ys[-1] + draw(rng, *CELL_SIZE_RANGE), 3))
     types = list(ROOM_TYPES)
     room_types = [types[i] for i in rng.permutation(len(types))[:n_rooms]]
-    rooms = tuple(RoomLayout(rt, (xs[c], ys[r], xs[c + 1], ys[r + 1]), FLOOR_COLOURS[rt])
+    rooms = tuple(RoomLayout(rt, (xs[c], ys[r], xs[c + 1], ys[r + 1]),
+                             FLOOR_FINISHES[rt][int(rng.integers(len(FLOOR_FINISHES[rt])))], texture_seed(rng, split))
                   for rt, (r, c) in zip(room_types, cells))
     walls, doors = _walls_and_doors(rng, cells, xs, ys)
-    recs = _place_receptacles(rng, rooms, doors, set(), variety)
+    wall = WALL_FINISHES[int(rng.integers(len(WALL_FINISHES)))]
+    wall_seed, ceiling_seed = texture_seed(rng, split), texture_seed(rng, split)
+    lighting = _lighting(rng)
+    recs = _place_receptacles(rng, rooms, doors, set(), split, variety)
     if len(recs) < 3:
         return None
     # navigability: the robot's free space (inflated) must be one component reaching every receptacle
@@ -405,6 +433,7 @@ def _try_layout(rng, split: str, seed: int, variety: Variety = DEFAULT_VARIETY) 
     if len(recs) < 3:
         return None
     # the episode: target on a source receptacle, a different goal receptacle
+    recs = [replace(r, name=n[0], names=n) for r, n in zip(recs, receptacle_phrasings(recs, rooms, doors))]
     specs = variety.objects(split)
     order = [int(i) for i in rng.permutation(len(recs))]
     source, goal = order[0], order[1]
@@ -413,16 +442,26 @@ def _try_layout(rng, split: str, seed: int, variety: Variety = DEFAULT_VARIETY) 
     (tpos,) = _place_objects_on(rng, recs[source], [target_spec], taken[source])
     if tpos is None:
         return None
-    objects = [ObjectLayout(target_spec.key, target_spec.name, source, tpos[0], tpos[1],
-                            draw(rng, -math.pi, math.pi))]
-    others = [s for s in specs if s.name != target_spec.name]
+    placed: list[tuple[ObjectSpec, int, float, float]] = [(target_spec, source, tpos[0], tpos[1])]
+    # the distractors: first look-alikes beside the target, one of its category and one of
+    # its colour (a name, not a colour or a shape, tells the target apart), then any
+    others = [s for s in specs if s.key != target_spec.key]
     n_distract = int(rng.integers(variety.distractors[0], variety.distractors[1] + 1))
-    for i in rng.permutation(len(others))[:n_distract]:
-        spec = others[int(i)]
+    for alike in _lookalikes(rng, target_spec, others)[:n_distract]:
+        for ri, near in ((source, tpos), (source, None), *[(int(i), None) for i in rng.permutation(len(recs))]):
+            (pos,) = _place_objects_on(rng, recs[ri], [alike], taken[ri], near)
+            if pos is not None:
+                placed.append((alike, ri, pos[0], pos[1]))
+                break
+    used = {sp.key for sp, *_ in placed}
+    rest = [s for s in others if s.key not in used]
+    for i in rng.permutation(len(rest))[:max(0, n_distract - (len(placed) - 1))]:
+        spec = rest[int(i)]
         ri = int(rng.integers(len(recs)))
         (pos,) = _place_objects_on(rng, recs[ri], [spec], taken[ri])
         if pos is not None:
-            objects.append(ObjectLayout(spec.key, spec.name, ri, pos[0], pos[1], draw(rng, -math.pi, math.pi)))
+            placed.append((spec, ri, pos[0], pos[1]))
+            used.add(spec.key)
     # distractors on the way: objects lying on open floor, where the robot drives by them
     # (only where the floor is wide open, so that no passage closes)
     clear = grid.clearance()
@@ -430,14 +469,29 @@ def _try_layout(rng, split: str, seed: int, variety: Variety = DEFAULT_VARIETY) 
     floor_taken: list[tuple[float, float, float]] = []
     if open_rows.size:
         lo, hi = variety.floor_distractors
-        for i in rng.permutation(len(others))[:int(rng.integers(lo, hi + 1))]:
-            spec = others[int(i)]
+        rest = [s for s in others if s.key not in used]
+        for i in rng.permutation(len(rest))[:int(rng.integers(lo, hi + 1))]:
+            spec = rest[int(i)]
             k = int(rng.integers(open_rows.size))
             fx, fy = (float(v) for v in grid.cell_to_world(open_rows[k], open_cols[k]))
             if all(math.hypot(fx - tx, fy - ty) >= 1.0 for tx, ty, _ in floor_taken):
                 floor_taken.append((fx, fy, spec.radius))
-                objects.append(ObjectLayout(spec.key, spec.name, FLOOR, round(fx, 3), round(fy, 3),
-                                            draw(rng, -math.pi, math.pi)))
+                placed.append((spec, FLOOR, round(fx, 3), round(fy, 3)))
+    # names: what tells each object apart from the others of the scene
+    objects = []
+    present = [sp for sp, *_ in placed]
+    tx, ty = placed[0][2], placed[0][3]
+    beside = any(sp.colour == target_spec.colour and ri == source
+                 and math.hypot(x - tx, y - ty) <= LOOKALIKE_NEAR_M + sp.radius for sp, ri, x, y in placed[1:])
+    for j, (spec, ri, x, y) in enumerate(placed):
+        name = object_name(spec, present[:j] + present[j + 1:], rng, colour_up_front=j > 0 or beside)
+        if name is None:
+            if j == 0:
+                return None
+            continue
+        objects.append(ObjectLayout(spec.key, name, ri, x, y, draw(rng, -math.pi, math.pi)))
+    if len({o.name for o in objects}) != len(objects):
+        return None
     # robot start: a free cell of the main component, clear of the floor objects
     rows, cols = np.nonzero(main & grid.inflated_free(ROBOT_RADIUS + 0.1))
     if floor_taken and rows.size:
@@ -450,12 +504,44 @@ def _try_layout(rng, split: str, seed: int, variety: Variety = DEFAULT_VARIETY) 
     k = int(rng.integers(rows.size))
     sx, sy = grid.cell_to_world(rows[k], cols[k])
     start = (round(float(sx), 3), round(float(sy), 3), draw(rng, -math.pi, math.pi))
-    instruction = task_instruction(target_spec.name, recs[source].name, recs[goal].name)
+    phrase = [r.names[int(rng.integers(len(r.names)))] for r in (recs[source], recs[goal])]
+    instruction = task_instruction(objects[0].name, phrase[0], phrase[1])
     return SceneLayout(
         scene_id=f"{split}-{seed:06d}", split=split, seed=seed, rooms=rooms, walls=walls, doors=doors,
         receptacles=tuple(recs), objects=tuple(objects),
-        episode=EpisodeLayout(target=0, source=source, goal=goal, instruction=instruction),
-        robot_start=start)
+        episode=EpisodeLayout(target=0, source=source, goal=goal, instruction=instruction,
+                              source_phrase=phrase[0], goal_phrase=phrase[1]),
+        robot_start=start, wall=wall, wall_seed=wall_seed, ceiling_seed=ceiling_seed, lighting=lighting)
+
+
+def texture_seed(rng: np.random.Generator, split: str) -> int:
+    """A texture seed of `split`: train seeds are even, test seeds odd, so no scene texture of
+    one split is ever drawn in the other."""
+    return 2 * int(rng.integers(1, 2 ** 30)) + SPLITS.index(split)
+
+
+def _lighting(rng: np.random.Generator) -> Lighting:
+    az, el = draw(rng, -math.pi, math.pi), draw(rng, 0.6, 1.35)
+    warm = draw(rng, -1.0, 1.0)    # < 0 cool daylight, > 0 warm lamp light
+    col = (1.0, round(1.0 - 0.06 * max(warm, 0.0) + 0.02 * min(warm, 0.0), 3),
+           round(1.0 - 0.16 * max(warm, 0.0) - 0.0 * min(warm, 0.0), 3))
+    return Lighting((round(math.cos(el) * math.cos(az), 3), round(math.cos(el) * math.sin(az), 3),
+                     round(math.sin(el), 3)), col, draw(rng, 0.55, 0.75), draw(rng, 0.35, 0.55),
+                    draw(rng, 0.02, 0.08))
+
+
+def _lookalikes(rng: np.random.Generator, target: ObjectSpec, others: Sequence[ObjectSpec]) -> list[ObjectSpec]:
+    """One object of the target's category (of its colour too, where the split has one) and
+    one of its colour of another category, where the split has them."""
+    out = []
+    same_cat = [o for o in others if o.category == target.category]
+    same_cat = [o for o in same_cat if o.colour == target.colour] or same_cat    # its colour, where one is
+    if same_cat:
+        out.append(same_cat[int(rng.integers(len(same_cat)))])
+    same_col = [o for o in others if o.colour == target.colour and o.category != target.category]
+    if same_col:
+        out.append(same_col[int(rng.integers(len(same_col)))])
+    return out
 
 
 def _components(mask: np.ndarray) -> tuple[int, np.ndarray]:

@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 from typing import Any
 
-from .catalogue import ObjectSpec, objects_of_split
+from .catalogue import CATEGORIES, ObjectSpec, objects_of_split
 from .designs import RECEPTACLE_KINDS
 
 FURNITURE_PER_ROOM = (2, 3)        # receptacles drawn per room (inclusive)
@@ -70,12 +70,15 @@ class Variety:
         return None if self.receptacle_kinds is None else frozenset(RECEPTACLE_KINDS[: self.receptacle_kinds])
 
     def objects(self, split: str) -> tuple[ObjectSpec, ...]:
+        """The instances of `split` a scene draws from: those of the first `object_kinds`
+        categories (catalogue order), or all."""
         specs = objects_of_split(split)
         if self.object_kinds is None:
             return specs
-        if self.object_kinds > len(specs):
-            raise VarietyError(f"object_kinds {self.object_kinds}: split {split!r} has {len(specs)} object kinds")
-        return specs[: self.object_kinds]
+        if self.object_kinds > len(CATEGORIES):
+            raise VarietyError(f"object_kinds {self.object_kinds}: the catalogue has {len(CATEGORIES)} object kinds")
+        keep = {c.key for c in CATEGORIES[: self.object_kinds]}
+        return tuple(s for s in specs if s.category in keep)
 
 
 DEFAULT_VARIETY = Variety()
