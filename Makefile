@@ -5,7 +5,7 @@ BIN     = $(VENV)/bin
 BASE    = $(VENV)/.installed-base
 TESTENV = $(VENV)/.installed-test
 
-.PHONY: demo test test-slow test-all faults soak bench sample-logs gallery clean
+.PHONY: demo test test-slow test-all faults soak bench bench-smoke sample-logs gallery clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -50,6 +50,10 @@ test-all: $(TESTENV)
 
 bench: $(TESTENV)
 	$(BIN)/python bench/run_all.py
+
+# Every benchmark on a tiny input: that each runs and prints its figures (CI runs this).
+bench-smoke: $(TESTENV)
+	$(BIN)/python bench/run_all.py --smoke
 
 sample-logs: $(BASE)
 	$(BIN)/owmm demo -o sample_logs --name demo_episode --rgb-format jpeg

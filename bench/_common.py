@@ -11,14 +11,25 @@ from pathlib import Path
 OUT = Path(__file__).resolve().parent / "out"
 DATA = Path(os.environ.get("OWMM_BENCH_DATA") or OUT)
 """Where the generated logs are kept (``OWMM_BENCH_DATA``: e.g. a scratch disk for the 1 GB one)."""
+def smoke() -> bool:
+    """Smoke mode (``run_all.py --smoke``, ``make bench-smoke``, env ``OWMM_BENCH_SMOKE=1``):
+    every bench on a tiny input, to show that it runs and prints its figures; its figures
+    then mean nothing and no target is judged. A bench shrinks its inputs with `smoke_or`."""
+    return os.environ.get("OWMM_BENCH_SMOKE") == "1"
+
+
+def smoke_or(full, tiny):
+    """`tiny` in smoke mode, else `full`."""
+    return tiny if smoke() else full
 
 
 def synthetic_log(name: str, steps: int, noise: bool = False, width: int = 512, height: int = 512) -> Path:
     """A seeded synthetic log, generated once and kept in `DATA`."""
     from recorders.synthetic import SyntheticSpec, write_synthetic_episode
-    path = DATA / f"{name}.mcap"
+    root = DATA / "smoke" if smoke() else DATA      # a smoke run's tiny logs never stand in for the real ones
+    path = root / f"{name}.mcap"
     if not path.exists():
-        DATA.mkdir(parents=True, exist_ok=True)
+        root.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(".tmp")
         write_synthetic_episode(tmp, SyntheticSpec(episode_id=name, seed=42, steps=steps, noise=noise,
                                                    width=width, height=height))

@@ -1,6 +1,6 @@
 """The hand CDR decoders (`owmm_logs.cdr`) vs. the rosbags type store, on the messages of
 the committed sample episode: per message (best of three passes over up to 200 messages
-of each type), and the cold start of a fresh process — its first message of every type,
+of each type), and the cold start of the types with a hand decoder of a fresh process — its first message of every type,
 the type store's import and code generation included. Ratio = type store / hand; the
 hand decoders earn their place where the ratio is ≥ 1 (per message, or cold)."""
 
@@ -14,7 +14,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
-from bench._common import best_of  # noqa: E402
+from bench._common import best_of, smoke_or  # noqa: E402
 
 SAMPLE = REPO / "sample_logs" / "demo_episode.mcap"
 
@@ -25,6 +25,8 @@ msgs = {}
 with open(sys.argv[1], "rb") as f:
     for schema, _, m in make_reader(f).iter_messages():
         msgs.setdefault(schema.name, bytes(m.data))
+wanted = set(sys.argv[3].split(","))       # the types with a hand decoder: both sides decode those
+msgs = {k: v for k, v in msgs.items() if k in wanted}
 t = time.perf_counter()
 if sys.argv[2] == "hand":
     from owmm_logs import cdr
@@ -45,14 +47,15 @@ def _messages() -> dict[str, list[bytes]]:
     out: dict[str, list[bytes]] = defaultdict(list)
     with SAMPLE.open("rb") as f:
         for schema, _, m in make_reader(f).iter_messages():
-            if len(out[schema.name]) < 200:
+            if len(out[schema.name]) < smoke_or(200, 5):
                 out[schema.name].append(bytes(m.data))
     return out
 
 
-def _cold(which: str) -> float:
-    runs = [float(subprocess.run([sys.executable, "-c", _COLD, str(SAMPLE), which], capture_output=True,
-                                 text=True, check=True, cwd=REPO).stdout) for _ in range(3)]
+def _cold(which: str, types: list[str]) -> float:
+    runs = [float(subprocess.run([sys.executable, "-c", _COLD, str(SAMPLE), which, ",".join(types)],
+                                 capture_output=True, text=True, check=True, cwd=REPO).stdout)
+            for _ in range(smoke_or(3, 1))]
     return min(runs)
 
 
@@ -71,7 +74,8 @@ def main() -> list[dict[str, object]]:
         results.append({"bench": f"cdr {name}", "ours_s": hand, "baseline_s": base, "ratio": ratio,
                          "target": "≥ 1.0× per message or cold"})
     t0 = time.perf_counter()
-    hand, base = _cold("hand"), _cold("store")
+    types = sorted(n for n in _messages() if n in cdr.DECODERS)   # the sample's other types have no hand decoder
+    hand, base = _cold("hand", types), _cold("store", types)
     print(f"cold start, first message of every type: hand {hand * 1e3:.1f} ms · type store {base * 1e3:.1f} ms · "
           f"ratio {base / hand:.1f}× (target ≥ 1.0×; measured in {time.perf_counter() - t0:.1f} s)")
     results.append({"bench": "cdr cold start", "ours_s": hand, "baseline_s": base, "ratio": base / hand,

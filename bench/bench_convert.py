@@ -16,21 +16,31 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
-from bench._common import OUT, best_of, compile_packages, report  # noqa: E402
+from bench._common import OUT, best_of, compile_packages, report, smoke, smoke_or  # noqa: E402
 from tests.bagmaker import BagSpec, write_bag  # noqa: E402
 
 SPEC = dict(seconds=10.0, fps=15.0, width=640, height=480, rgb="rgb8", depth="16UC1", noise=True)
+SMOKE_SPEC = dict(SPEC, seconds=1.0, fps=5.0, width=64, height=48)     # 5 small frames: it only has to run
 BIN = Path(sys.executable).parent
+
+
+def spec() -> dict[str, object]:
+    return smoke_or(SPEC, SMOKE_SPEC)
+
+
+def folder() -> Path:
+    return smoke_or(OUT, OUT / "smoke")     # a smoke run's tiny bags never stand in for the real ones
 
 
 def bench_bag(fmt: str) -> Path:
     """The benchmark bag of format `fmt`, written once (≥ 200 MB)."""
-    path = OUT / ("convert_bench.bag" if fmt == "ros1" else "convert_bench_ros2")
+    root = folder()
+    path = root / ("convert_bench.bag" if fmt == "ros1" else "convert_bench_ros2")
     if not path.exists():
-        OUT.mkdir(parents=True, exist_ok=True)
+        root.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(path.name + ".tmp" + (".bag" if fmt == "ros1" else ""))
         shutil.rmtree(tmp, ignore_errors=True) if tmp.is_dir() else tmp.unlink(missing_ok=True)
-        write_bag(tmp, BagSpec(fmt=fmt, **SPEC))  # type: ignore[arg-type]
+        write_bag(tmp, BagSpec(fmt=fmt, **spec()))  # type: ignore[arg-type]
         tmp.rename(path)
     return path
 
@@ -40,13 +50,13 @@ def size_of(path: Path) -> int:
 
 
 def ours(bag: Path) -> None:
-    out = OUT / "convert_bench_out.mcap"
+    out = folder() / "convert_bench_out.mcap"
     subprocess.run([str(BIN / "owmm"), "convert", str(bag), "-o", str(out), "--overwrite"], check=True,
                    capture_output=True)
 
 
 def baseline(bag: Path) -> None:
-    dst = OUT / "convert_bench_rosbags"
+    dst = folder() / "convert_bench_rosbags"
     shutil.rmtree(dst, ignore_errors=True)
     subprocess.run([str(BIN / "rosbags-convert"), "--src", str(bag), "--dst", str(dst), "--dst-storage", "mcap"],
                    check=True, capture_output=True)
@@ -54,16 +64,20 @@ def baseline(bag: Path) -> None:
 
 def main() -> list[dict[str, object]]:
     compile_packages()
+    s = spec()
+    frames = round(s["seconds"] * s["fps"])  # type: ignore[operator]
+    repeat = smoke_or(3, 1)                   # smoke: one run of each tool
     results = []
     for fmt in ("ros1", "ros2-mcap"):
         bag = bench_bag(fmt)
         mb = size_of(bag) / 1e6
-        assert mb >= 200, f"{bag} is only {mb:.0f} MB"
-        ours(bag)            # warm the page cache for both
-        t_ours = best_of(lambda b=bag: ours(b))
-        t_base = best_of(lambda b=bag: baseline(b))
-        results.append(report(f"convert {fmt} bag, {mb:.0f} MB, 150 frames 640×480 rgb8+16UC1",
-                              t_ours, t_base, "≤ 2.0×", t_ours / t_base))
+        assert mb >= 200 or smoke(), f"{bag} is only {mb:.0f} MB"
+        if not smoke():
+            ours(bag)            # warm the page cache for both
+        t_ours = best_of(lambda b=bag: ours(b), repeat)
+        t_base = best_of(lambda b=bag: baseline(b), repeat)
+        results.append(report(f"convert {fmt} bag, {mb:.0f} MB, {frames} frames {s['width']}×{s['height']} "
+                              f"{s['rgb']}+{s['depth']}", t_ours, t_base, "≤ 2.0×", t_ours / t_base))
     return results
 
 

@@ -30,6 +30,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+from bench._common import smoke_or  # noqa: E402
+
 DATA = Path("/tmp/owmm_bench_export")
 RSS_BAR_MB = 300.0
 SPEEDUP_BAR = 1.7
@@ -58,17 +60,22 @@ def _generate(path: Path, episode_id: str, steps: int, size: int, noise: bool, s
     return path
 
 
-def big_log(gb: float) -> Path:
-    """One 512² log of at least `gb` GB (steps estimated from a short probe)."""
-    short = _generate(DATA / "probe4.mcap", "probe", 4, 512, True).stat().st_size
-    long = _generate(DATA / "probe12.mcap", "probe", 12, 512, True).stat().st_size
+def data() -> Path:
+    return smoke_or(DATA, DATA / "smoke")     # a smoke run's tiny logs never stand in for the real ones
+
+
+def big_log(gb: float, size: int = 512) -> Path:
+    """One size² (512²) log of at least `gb` GB (steps estimated from a short probe)."""
+    root, tag = data(), "" if size == 512 else f"_{size}"
+    short = _generate(root / f"probe4{tag}.mcap", "probe", 4, size, True).stat().st_size
+    long = _generate(root / f"probe12{tag}.mcap", "probe", 12, size, True).stat().st_size
     per_step = (long - short) / 8                      # without the preamble (scene frames)
     steps = max(8, math.ceil((gb * 1e9 - (short - 4 * per_step)) / per_step * 1.02))
-    return _generate(DATA / f"big_{steps}.mcap", f"big-{steps}", steps, 512, True)
+    return _generate(root / f"big_{steps}{tag}.mcap", f"big-{steps}", steps, size, True)
 
 
 def many_logs(n: int, steps: int = 8, size: int = 128) -> Path:
-    folder = DATA / f"many_{n}x{steps}_{size}"
+    folder = data() / f"many_{n}x{steps}_{size}"
     if not (folder / ".complete").exists():
         for i in range(n):
             _generate(folder / f"ep{i:05d}.mcap", f"ep-{i:05d}", steps, size, False, seed=1000 + i)
@@ -89,14 +96,19 @@ def export(inputs: list[Path], workers: int = 1) -> dict[str, float]:
 def main(argv: list[str] | None = None) -> dict[str, object]:
     """Run the bench (`argv`: its options; none when `bench/run_all.py` calls it)."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--gb", type=float, default=1.0, help="size of the big log (GB); the bar needs >= 1")
-    ap.add_argument("--episodes", type=int, default=1000)
-    ap.add_argument("--throughput-logs", type=int, default=32, help="512² logs of 30 steps for the speed-up")
-    ap.add_argument("--rounds", type=int, default=4, help="alternating rounds of the 1- and 2-worker exports")
+    # smoke: tiny defaults (and 64² logs of 4 steps), only to show every export runs
+    ap.add_argument("--gb", type=float, default=smoke_or(1.0, 0.0),
+                    help="size of the big log (GB); the bar needs >= 1")
+    ap.add_argument("--episodes", type=int, default=smoke_or(1000, 3))
+    ap.add_argument("--throughput-logs", type=int, default=smoke_or(32, 2),
+                    help="512² logs of 30 steps for the speed-up")
+    ap.add_argument("--rounds", type=int, default=smoke_or(4, 1),
+                    help="alternating rounds of the 1- and 2-worker exports")
     a = ap.parse_args(argv if argv is not None else [])
+    size, t_steps = smoke_or((512, 30), (64, 4))
     ok = True
     res: dict[str, object] = {"bench": "export-sft scale"}
-    big = big_log(a.gb)
+    big = big_log(a.gb, size)
     r = export([big])
     size_gb = big.stat().st_size / 1e9
     good = r["hwm_mb"] < RSS_BAR_MB
@@ -105,16 +117,16 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
           f" · {r['samples'] / r['wall_s']:.1f} samples/s")
     ok &= good
     res.update(big_log_gb=size_gb, big_log_hwm_mb=r["hwm_mb"])
-    many = many_logs(a.episodes)
+    many = many_logs(a.episodes, *smoke_or((8, 128), (4, 64)))
     r = export([many])
     good = r["hwm_mb"] < RSS_BAR_MB
     print(f"export-sft {a.episodes} episodes ({r['samples']} samples): peak RSS {r['hwm_mb']:.0f} MB "
           f"(bar < {RSS_BAR_MB:.0f} MB) · {r['samples'] / r['wall_s']:.1f} samples/s")
     ok &= good
     res.update(episodes=a.episodes, episodes_hwm_mb=r["hwm_mb"])
-    folder = DATA / f"throughput_{a.throughput_logs}"
+    folder = data() / (f"throughput_{a.throughput_logs}" + smoke_or("", f"x{t_steps}_{size}"))
     for i in range(a.throughput_logs):
-        _generate(folder / f"t{i:03d}.mcap", f"t-{i:03d}", 30, 512, False, seed=2000 + i)
+        _generate(folder / f"t{i:03d}.mcap", f"t-{i:03d}", t_steps, size, False, seed=2000 + i)
     # 1 and 2 workers alternate, round after round (the machine's drift reaches both alike);
     # the best round of each counts.
     runs: dict[int, list[dict[str, float]]] = {1: [], 2: []}
@@ -123,14 +135,14 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
             runs[n].append(export([folder], n))
     one, two = (min(runs[n], key=lambda x: x["wall_s"]) for n in (1, 2))
     speed = (two["samples"] / two["wall_s"]) / (one["samples"] / one["wall_s"])
-    print(f"export-sft {one['samples']} samples of {a.throughput_logs} 512² logs: 1 worker "
+    print(f"export-sft {one['samples']} samples of {a.throughput_logs} {size}² logs: 1 worker "
           f"{one['samples'] / one['wall_s']:.1f} samples/s · 2 workers {two['samples'] / two['wall_s']:.1f} samples/s"
           f" · speed-up {speed:.2f}× (bar ≥ {SPEEDUP_BAR}×; {len(os.sched_getaffinity(0))} cores)")
     ok &= speed >= SPEEDUP_BAR and one["samples"] == two["samples"]
     print("PASS" if ok else "FAIL: a bar is not met (see above)")
-    res.update(speedup_2_workers=speed, target="RSS < 300 MB; ≥ 1.7×", **{"pass": bool(ok)})
+    res.update(speedup_2_workers=speed, target="RSS < 300 MB; ≥ 1.7×", ok=bool(ok))
     return res
 
 
 if __name__ == "__main__":
-    sys.exit(0 if main(sys.argv[1:])["pass"] else 1)
+    sys.exit(0 if main(sys.argv[1:])["ok"] else 1)

@@ -17,7 +17,7 @@ import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from bench._common import synthetic_log  # noqa: E402
+from bench._common import smoke_or, synthetic_log  # noqa: E402
 
 TARGET_MB = 300.0
 RUNS = 3
@@ -64,7 +64,10 @@ def measure(script: str, *args: str) -> dict[str, float]:
 
 def main() -> list[dict[str, object]]:
     # Incompressible 512² frames make ≈ 0.8 MB a step: 1,300 steps ≥ 1 GB.
-    path = synthetic_log("big_1300_noise", steps=1300, noise=True)
+    # (smoke: 10 steps of 64² and one view run, only to show both measurements run)
+    steps, side, runs_n = smoke_or((1300, 512, RUNS), (10, 64, 1))
+    path = synthetic_log(f"big_{steps}_noise" + smoke_or("", f"_{side}"), steps=steps, noise=True,
+                         width=side, height=side)
     size = path.stat().st_size
     results: list[dict[str, object]] = []
     d = measure(READ, str(path))
@@ -73,14 +76,14 @@ def main() -> list[dict[str, object]]:
     results.append({"bench": "memory: reader, peak RSS", "log_bytes": size, **d, "value": d["peak_mb"], "unit": "MB",
                     "target": f"< {TARGET_MB:.0f} MB", "ok": d["peak_mb"] < TARGET_MB})
     with tempfile.TemporaryDirectory() as tmp:
-        runs = [measure(VIEW, str(path), str(Path(tmp) / "big.rrd")) for _ in range(RUNS)]
+        runs = [measure(VIEW, str(path), str(Path(tmp) / "big.rrd")) for _ in range(runs_n)]
     assert all(r["code"] == 0 for r in runs), runs
     peaks = [r["peak_mb"] for r in runs]
     times = " · ".join(f"{r['seconds']:.1f}" for r in runs)
-    print(f"peak RSS of owmm view --save on {size / 1e9:.2f} GB, {RUNS} runs: "
+    print(f"peak RSS of owmm view --save on {size / 1e9:.2f} GB, {runs_n} runs: "
           f"{' · '.join(f'{p:.0f}' for p in peaks)} MB (target < {TARGET_MB:.0f} MB every run) "
           f"in {times} s")
-    results.append({"bench": "memory: owmm view --save, peak RSS (worst of 3)", "log_bytes": size,
+    results.append({"bench": f"memory: owmm view --save, peak RSS (worst of {runs_n})", "log_bytes": size,
                     "peaks_mb": peaks, "value": max(peaks), "unit": "MB", "target": f"< {TARGET_MB:.0f} MB",
                     "ok": max(peaks) < TARGET_MB})
     return results

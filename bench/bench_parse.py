@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from bench._common import best_of  # noqa: E402
+from bench._common import best_of, smoke_or  # noqa: E402
 from owmm_logs.agent.parse import parse_action  # noqa: E402
 from tests.test_agent_parse import ADVERSARIAL  # noqa: E402
 
@@ -18,7 +18,8 @@ CASES = ADVERSARIAL
 
 
 def main() -> dict[str, object]:
-    times = {name: best_of(lambda text=text: parse_action(text)) for name, text in CASES.items()}
+    repeat = smoke_or(3, 1)     # smoke: one parse of each case shows it runs
+    times = {name: best_of(lambda text=text: parse_action(text), repeat) for name, text in CASES.items()}
     for name, t in times.items():
         print(f"parse {name}: {t * 1e3:.1f} ms (target < {TARGET_S * 1e3:.0f} ms)")
     worst = max(times, key=times.__getitem__)

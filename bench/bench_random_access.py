@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from bench._common import best_of, report, synthetic_log  # noqa: E402
+from bench._common import best_of, report, smoke_or, synthetic_log  # noqa: E402
 from owmm_logs.reader import EpisodeReader  # noqa: E402
 
 
@@ -18,13 +18,15 @@ def access(path: Path, k: int) -> None:
 
 
 def main() -> dict[str, object]:
-    path = synthetic_log("steps_1000", steps=1000)
+    # smoke: a 20-step 64² log and one access each, only to show it runs
+    steps, size, repeat = smoke_or((1000, 512, 7), (20, 64, 1))
+    path = synthetic_log(smoke_or("steps_1000", f"steps_{steps}_{size}"), steps=steps, width=size, height=size)
     with EpisodeReader(path) as r:
         n = len(r)
-    assert n == 1000
-    t_first = best_of(lambda: access(path, 0), repeat=7)
-    t_last = best_of(lambda: access(path, n - 1), repeat=7)
-    return report("step(N-1) vs step(0), N = 1000", t_last, t_first, "≤ 2×", t_last / t_first)
+    assert n == steps
+    t_first = best_of(lambda: access(path, 0), repeat=repeat)
+    t_last = best_of(lambda: access(path, n - 1), repeat=repeat)
+    return report(f"step(N-1) vs step(0), N = {n}", t_last, t_first, "≤ 2×", t_last / t_first)
 
 
 if __name__ == "__main__":

@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from bench._common import report  # noqa: E402
+from bench._common import report, smoke_or  # noqa: E402
 from owmm_logs.agent.parse import format_answer  # noqa: E402
 from replayers.replay import ReplayOptions, replay  # noqa: E402
 from tests.chat_server import ChatServer, Reply  # noqa: E402
@@ -28,10 +28,10 @@ from tests.replay_support import make_logs  # noqa: E402
 EPISODES, STEPS, WORKERS, DELAY_S = 8, 12, 4, 0.1
 
 
-def _run(logs: Path, url: str, out: Path, ray: bool) -> float:
+def _run(logs: Path, url: str, out: Path, ray: bool, workers: int = WORKERS) -> float:
     t = time.perf_counter()
     result = replay([logs], ReplayOptions(model=f"openai:{url}#owmm-vlm", run_dir=out, progress=False,
-                                          workers=WORKERS, max_inflight=WORKERS, ray_address="auto" if ray else None,
+                                          workers=workers, max_inflight=workers, ray_address="auto" if ray else None,
                                           model_options={"layout": "interleaved"}))
     wall = time.perf_counter() - t
     assert result.exit_code == 0, result.problems
@@ -40,19 +40,26 @@ def _run(logs: Path, url: str, out: Path, ray: bool) -> float:
 
 def main() -> list[dict[str, object]]:
     import ray
+    # smoke: Ray's own start and stop take ~5 s here, so the run around them is the least that
+    # still goes through both paths: 2 episodes (one would run in-process, not in the pool) of
+    # 1 step, no warm-up run, one run each
+    episodes, steps, workers, delay, repeat = smoke_or((EPISODES, STEPS, WORKERS, DELAY_S, 2), (2, 1, 2, 0.0, 1))
     work = Path(tempfile.mkdtemp(prefix="owmm_bench_ray_"))
     try:
-        make_logs(work / "logs", n=EPISODES, steps=STEPS, size=64)
+        make_logs(work / "logs", n=episodes, steps=steps, size=smoke_or(64, 32))
         ray.init(include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR)
         try:
-            with ChatServer(default=Reply(format_answer("search_scene_frame", frame=1), sleep=DELAY_S)) as srv:
-                _run(work / "logs", srv.url, work / "warm", ray=True)        # Ray's workers started once
-                pool = min(_run(work / "logs", srv.url, work / f"pool{i}", ray=False) for i in range(2))
-                on_ray = min(_run(work / "logs", srv.url, work / f"ray{i}", ray=True) for i in range(2))
+            with ChatServer(default=Reply(format_answer("search_scene_frame", frame=1), sleep=delay)) as srv:
+                if repeat > 1:
+                    _run(work / "logs", srv.url, work / "warm", ray=True, workers=workers)  # Ray's workers started once
+                pool = min(_run(work / "logs", srv.url, work / f"pool{i}", ray=False, workers=workers)
+                           for i in range(repeat))
+                on_ray = min(_run(work / "logs", srv.url, work / f"ray{i}", ray=True, workers=workers)
+                             for i in range(repeat))
         finally:
             ray.shutdown()
-        n = EPISODES * STEPS
-        print(f"replay of a served model ({DELAY_S * 1e3:.0f} ms a request), {n} steps, {WORKERS} workers: "
+        n = episodes * steps
+        print(f"replay of a served model ({delay * 1e3:.0f} ms a request), {n} steps, {workers} workers: "
               f"pool {pool:.2f} s, Ray {on_ray:.2f} s")
         return [report("replay --ray vs the process pool (served model)", on_ray, pool, "≥ 0.9× the pool's speed",
                        pool / on_ray)]

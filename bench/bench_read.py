@@ -13,7 +13,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from bench._common import best_of, report, synthetic_log  # noqa: E402
+from bench._common import best_of, report, smoke_or, synthetic_log  # noqa: E402
 from owmm_logs import contract  # noqa: E402
 from owmm_logs.reader import EpisodeReader  # noqa: E402
 
@@ -44,11 +44,14 @@ def baseline(path: Path) -> int:
 
 
 def main() -> dict[str, object]:
-    path = synthetic_log("read_200", steps=200)
-    assert ours(path) == baseline(path) == 200
-    t_ours = best_of(lambda: ours(path))
-    t_base = best_of(lambda: baseline(path))
-    return report("read all steps (decoded RGB + depth), 200 steps 512²", t_ours, t_base, "≥ 1.0×", t_base / t_ours)
+    # smoke: a 10-step 64² log read once each way, only to show it runs
+    steps, size, repeat = smoke_or((200, 512, 3), (10, 64, 1))
+    path = synthetic_log(smoke_or("read_200", f"read_{steps}_{size}"), steps=steps, width=size, height=size)
+    assert ours(path) == baseline(path) == steps
+    t_ours = best_of(lambda: ours(path), repeat)
+    t_base = best_of(lambda: baseline(path), repeat)
+    return report(f"read all steps (decoded RGB + depth), {steps} steps {size}²", t_ours, t_base, "≥ 1.0×",
+                  t_base / t_ours)
 
 
 if __name__ == "__main__":

@@ -40,6 +40,7 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import recorders.pybullet_fetch.agent_loop as agent_loop  # noqa: E402
+from bench._common import smoke, smoke_or  # noqa: E402
 from owmm_logs import contract  # noqa: E402
 from owmm_logs.reader import EpisodeReader  # noqa: E402
 from owmm_logs.vlm import load_model  # noqa: E402
@@ -129,9 +130,11 @@ def _topics(path: Path) -> set[str]:
 
 def run(seed: int, output: Path | None) -> tuple[float, float]:
     """Wall time and this process's CPU time of one episode (the simulator renders in process)."""
+    # smoke: a 64² camera and 3 steps, too few to succeed (the outcome is not checked then)
+    tiny = {"max_steps": 3, "width": 64, "height": 64} if smoke() else {}
     t, c = time.perf_counter(), time.process_time()
-    res = agent_loop.record_episode("test", seed, load_model("oracle"), output)
-    assert res.outcome == "success", res.reason
+    res = agent_loop.record_episode("test", seed, load_model("oracle"), output, **tiny)
+    assert res.outcome == "success" or smoke(), res.reason
     return time.perf_counter() - t, time.process_time() - c
 
 
@@ -193,8 +196,11 @@ def scenes_against(rev: str, seeds: tuple[int, ...], rounds: int) -> list[dict[s
 
 def main(argv: list[str] | None = None) -> list[dict[str, object]]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seeds", type=int, default=len(SEEDS), help=f"how many of the seeds {SEEDS} to run")
-    ap.add_argument("--rounds", type=int, default=3, help="interleaved rounds per seed (best of each kept)")
+    # smoke: one seed, one round
+    ap.add_argument("--seeds", type=int, default=smoke_or(len(SEEDS), 1),
+                    help=f"how many of the seeds {SEEDS} to run")
+    ap.add_argument("--rounds", type=int, default=smoke_or(3, 1),
+                    help="interleaved rounds per seed (best of each kept)")
     ap.add_argument("--scenes-against", metavar="REV", nargs="?", const=OLD_SCENES_REV, default=None,
                     help=f"measure the scenes' cost against git revision REV's (default {OLD_SCENES_REV})")
     args = ap.parse_args(argv if argv is not None else [])

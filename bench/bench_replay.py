@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from bench._common import OUT, synthetic_log  # noqa: E402
+from bench._common import OUT, smoke, smoke_or, synthetic_log  # noqa: E402
 from owmm_logs.agent.parse import parse_action  # noqa: E402
 from owmm_logs.reader import EpisodeReader  # noqa: E402
 from replayers.replay import ReplayOptions, replay  # noqa: E402
@@ -32,13 +32,21 @@ EPISODES, STEPS = 8, 200          # 1,600 steps at 512² in all: long enough tha
 #                                   the worker pool does not dominate the comparison
 
 
+def sizes() -> tuple[int, int, int]:
+    """(episodes, steps, image side) of the logs; smoke: 2 episodes of 5 steps at 64²."""
+    return smoke_or((EPISODES, STEPS, 512), (2, 5, 64))
+
+
 def logs() -> list[Path]:
-    return [synthetic_log(f"replay_{STEPS}_{i}", steps=STEPS) for i in range(EPISODES)]
+    episodes, steps, side = sizes()
+    return [synthetic_log(f"replay_{steps}_{i}" + smoke_or("", f"_{side}"), steps=steps, width=side, height=side)
+            for i in range(episodes)]
 
 
 def cassette(paths: list[Path]) -> str:
     """A cassette of the oracle's answers to these logs, recorded once."""
-    d = OUT / f"replay_cassette_{EPISODES}x{STEPS}"
+    episodes, steps, _ = sizes()
+    d = (OUT / "smoke" if smoke() else OUT) / f"replay_cassette_{episodes}x{steps}"
     if not (d / "cassette.json").exists():
         with tempfile.TemporaryDirectory() as tmp:
             replay(paths, ReplayOptions(model=f"cassette:{d}?mode=record-new&model=oracle",
@@ -88,7 +96,7 @@ def baseline(paths: list[Path]) -> tuple[float, int]:
 
 
 def best(fn, repeat: int = 5):  # type: ignore[no-untyped-def]
-    return min((fn() for _ in range(repeat)), key=lambda r: r[0])
+    return min((fn() for _ in range(smoke_or(repeat, 1))), key=lambda r: r[0])     # smoke: one run
 
 
 def main() -> list[dict[str, object]]:
@@ -96,10 +104,10 @@ def main() -> list[dict[str, object]]:
     spec = cassette(paths)
     wall1, model1, n, others1 = best(lambda: run(paths, spec, 1))
     base_s, nb = best(lambda: baseline(paths))
-    assert n == nb == EPISODES * STEPS
+    assert n == nb == sizes()[0] * sizes()[1]
     ours_rate = n / (wall1 - model1)
     base_rate = n / base_s
-    print(f"replay cassette, 1 worker, {n} steps 512²: {n / wall1:.0f} steps/s whole run · "
+    print(f"replay cassette, 1 worker, {n} steps {sizes()[2]}²: {n / wall1:.0f} steps/s whole run · "
           f"{ours_rate:.0f} steps/s without the model's {model1 * 1e3:.0f} ms · baseline read+parse loop "
           f"{base_rate:.0f} steps/s · ratio {ours_rate / base_rate:.2f}× (bar ≥ 200 steps/s)")
     wall2, _, _, others2 = best(lambda: run(paths, spec, 2))

@@ -22,6 +22,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+from bench._common import smoke, smoke_or  # noqa: E402
+
 DATA = Path("/tmp/owmm_bench_replay")
 RSS_BAR_MB = 300.0
 
@@ -42,8 +44,9 @@ print(json.dumps({"wall_s": wall, "steps": r.summary["counts"]["steps"], "errors
 def logs(total: int, per_log: int) -> list[Path]:
     from recorders.synthetic import SyntheticSpec, write_synthetic_episode
     out = []
+    root = DATA / "smoke" if smoke() else DATA      # a smoke run's logs apart from the real ones
     for i in range(max(1, total // per_log)):
-        path = DATA / f"ep{i:05d}_{per_log}.mcap"
+        path = root / f"ep{i:05d}_{per_log}.mcap"
         if not path.exists():
             path.parent.mkdir(parents=True, exist_ok=True)
             tmp = path.with_suffix(".tmp")
@@ -69,8 +72,9 @@ def run(paths: list[Path]) -> dict[str, float]:
 def main(argv: list[str] | None = None) -> dict[str, object]:
     """Run the bench (`argv`: its options; none when `bench/run_all.py` calls it)."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--steps", type=int, default=100_000)
-    ap.add_argument("--steps-per-log", type=int, default=1000)
+    # smoke: 10 logs of 4 steps (the tenth: one log)
+    ap.add_argument("--steps", type=int, default=smoke_or(100_000, 40))
+    ap.add_argument("--steps-per-log", type=int, default=smoke_or(1000, 4))
     a = ap.parse_args(argv if argv is not None else [])
     paths = logs(a.steps, a.steps_per_log)
     small = run(paths[: max(1, len(paths) // 10)])
@@ -82,8 +86,8 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     ok = full["hwm_mb"] < RSS_BAR_MB and full["errors"] == 0
     print("PASS" if ok else "FAIL: the bar is not met")
     return {"bench": "replay memory", "steps": full["steps"], "hwm_mb": full["hwm_mb"],
-            "hwm_mb_tenth": small["hwm_mb"], "target": "< 300 MB", "pass": bool(ok)}
+            "hwm_mb_tenth": small["hwm_mb"], "target": "< 300 MB", "ok": bool(ok)}
 
 
 if __name__ == "__main__":
-    sys.exit(0 if main(sys.argv[1:])["pass"] else 1)
+    sys.exit(0 if main(sys.argv[1:])["ok"] else 1)

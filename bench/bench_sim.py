@@ -12,16 +12,16 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from bench._common import best_of  # noqa: E402
+from bench._common import best_of, smoke_or  # noqa: E402
 from recorders.pybullet_fetch.sim import Sim  # noqa: E402
 
 FRAME_TARGET_S = 1.0
 EPISODE_TARGET_S = 30.0
 
 
-def scripted_episode(split: str = "train", seed: int = 3) -> float:
+def scripted_episode(split: str = "train", seed: int = 3, size: int = 512) -> float:
     """Pre-map, then carry the object to the goal; the object's final distance to it."""
-    with Sim(split, seed) as sim:
+    with Sim(split, seed, size, size) as sim:
         sim.premap()
         sim.render()
         for target, act in ((sim.object_position(), "pick"), (sim.goal_position(), "place")):
@@ -56,9 +56,10 @@ def compare_renderers() -> list[dict[str, object]]:
     run keeps every core busy with episodes). `renderer="auto"` weighs this against the
     validity protocol (see recorders/pybullet_fetch/sensors.py)."""
     rows = []
-    for size in (160, 320, 512):
-        tw, tc, _ = renderer_costs(size, "tiny")
-        ew, ec, used = renderer_costs(size, "egl")
+    repeat = smoke_or(7, 1)                 # smoke: one tiny size, one frame each
+    for size in smoke_or((160, 320, 512), (64,)):
+        tw, tc, _ = renderer_costs(size, "tiny", repeat)
+        ew, ec, used = renderer_costs(size, "egl", repeat)
         if used != "egl":
             print(f"{size}²: the EGL plugin does not load here; TinyRenderer {tw * 1e3:.0f} ms")
             continue
@@ -73,14 +74,15 @@ def compare_renderers() -> list[dict[str, object]]:
 
 def main() -> dict[str, object]:
     compare_renderers()
-    with Sim("train", 3) as sim:
+    size = smoke_or(512, 64)                # smoke: a 64² camera, one timed frame
+    with Sim("train", 3, size, size) as sim:
         sim.render()                      # the first frame pays for the scene's textures
-        frame = best_of(sim.render, repeat=5)
-    print(f"one 512×512 frame: {frame * 1e3:.0f} ms ({sim.renderer}; target < {FRAME_TARGET_S * 1e3:.0f} ms)")
+        frame = best_of(sim.render, repeat=smoke_or(5, 1))
+    print(f"one {size}×{size} frame: {frame * 1e3:.0f} ms ({sim.renderer}; target < {FRAME_TARGET_S * 1e3:.0f} ms)")
     t = time.perf_counter()
-    scripted_episode()
+    scripted_episode(size=size)
     episode = time.perf_counter() - t
-    print(f"scripted oracle episode at 512×512: {episode:.2f} s (target < {EPISODE_TARGET_S:.0f} s)")
+    print(f"scripted oracle episode at {size}×{size}: {episode:.2f} s (target < {EPISODE_TARGET_S:.0f} s)")
     return {"bench": "sim", "frame_s": frame, "episode_s": episode,
             "target": f"frame < {FRAME_TARGET_S} s, episode < {EPISODE_TARGET_S} s",
             "ok": frame < FRAME_TARGET_S and episode < EPISODE_TARGET_S}

@@ -33,6 +33,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from bench._common import smoke, smoke_or  # noqa: E402
 from recorders.engines import pool_context  # noqa: E402
 from recorders.record import RecordSpec, record_episodes  # noqa: E402
 
@@ -64,7 +65,7 @@ def run(spec: RecordSpec, out: Path, ray: str | None = None, **engine: object
     """(wall s, cores busy elsewhere just before, the files, the episodic table) of one run:
     in this process, or (`ray`: a cluster address) in a child connected to that cluster —
     a Ray driver keeps threads, and this process must stay one a pool may fork from."""
-    others = _busy_cores()
+    others = _busy_cores(smoke_or(2.0, 0.1))     # smoke: a glance, not 2 s a run
     if ray is None:
         t = time.perf_counter()
         record_episodes(spec, out, progress=False, **engine)   # type: ignore[arg-type]
@@ -168,12 +169,14 @@ def _cores() -> int:
 def main(argv: list[str] | None = None) -> dict[str, object]:
     """Run the bench (`argv`: its options; none when `bench/run_all.py` calls it)."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--episodes", type=int, default=8)
-    ap.add_argument("--size", type=int, default=512, help="head-camera width and height (px)")
-    ap.add_argument("--max-steps", type=int, default=30)
+    # smoke: 2 episodes (one per worker) of 3 steps at 64², one round, no Ray cluster
+    ap.add_argument("--episodes", type=int, default=smoke_or(8, 2))
+    ap.add_argument("--size", type=int, default=smoke_or(512, 64), help="head-camera width and height (px)")
+    ap.add_argument("--max-steps", type=int, default=smoke_or(30, 3))
     ap.add_argument("--cluster-cores", type=int, default=64, help="cores of the Ray cluster in the projection")
-    ap.add_argument("--rounds", type=int, default=2, help="alternating rounds of the 1- and 2-worker runs")
-    ap.add_argument("--no-ray", action="store_true")
+    ap.add_argument("--rounds", type=int, default=smoke_or(2, 1),
+                    help="alternating rounds of the 1- and 2-worker runs")
+    ap.add_argument("--no-ray", action="store_true", default=smoke())
     a = ap.parse_args(argv if argv is not None else [])
     spec = RecordSpec("oracle", "train", 0, a.episodes, a.max_steps, a.size, a.size)
     root = Path(tempfile.mkdtemp(prefix="bench_synth_"))
@@ -238,9 +241,9 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         if head is not None:
             _stop_ray(head, address)
     print("PASS" if ok else "FAIL: a bar is not met (see above)")
-    res["pass"] = bool(ok)
+    res["ok"] = bool(ok)
     return res
 
 
 if __name__ == "__main__":
-    sys.exit(0 if main(sys.argv[1:])["pass"] else 1)
+    sys.exit(0 if main(sys.argv[1:])["ok"] else 1)

@@ -32,7 +32,7 @@ from functools import partial
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from bench._common import compile_packages, report, synthetic_log  # noqa: E402
+from bench._common import compile_packages, report, smoke_or, synthetic_log  # noqa: E402
 
 BIN = Path(sys.executable).parent
 SAMPLE = Path(__file__).resolve().parent.parent / "sample_logs" / "demo_episode.mcap"
@@ -118,10 +118,12 @@ def sdk_write(chunks: list[object], out: Path) -> None:
 def main(argv: list[str] | None = None) -> list[dict[str, object]]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--big", action="store_true", help="also the 1,300-step (1 GB) log")
-    ap.add_argument("--rounds", type=int, default=7)
+    ap.add_argument("--rounds", type=int, default=smoke_or(7, 1))      # smoke: one round
     args = ap.parse_args(argv if argv is not None else [])
     compile_packages()
-    cases = [("demo_episode", 0, False), ("read_200", 200, False), ("view_200_noise", 200, True)] + (
+    k, side = smoke_or((200, 512), (5, 64))         # smoke: 5-step 64² synthetic logs
+    suffix = smoke_or("", f"_{side}")
+    cases = [("demo_episode", 0, False), (f"read_{k}{suffix}", k, False), (f"view_{k}_noise{suffix}", k, True)] + (
         [("big_1300_noise", 1300, True)] if args.big else [])
     results = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -134,10 +136,10 @@ def main(argv: list[str] | None = None) -> list[dict[str, object]]:
                     n = len(r)
                 label = f"the committed sample, {n} steps 512² ({log.stat().st_size / 2**20:.1f} MiB)"
             else:
-                log = synthetic_log(name, steps=steps, noise=noise)
-                label = f"{steps} steps 512² {'noise' if noise else 'flat'} ({log.stat().st_size / 2**20:.0f} MiB)"
+                log = synthetic_log(name, steps=steps, noise=noise, width=side, height=side)
+                label = f"{steps} steps {side}² {'noise' if noise else 'flat'} ({log.stat().st_size / 2**20:.0f} MiB)"
             fns: dict[str, Callable[[], object]] = {"ours": partial(ours, log, a), "base": partial(baseline, log, b)}
-            if name == "view_200_noise":
+            if name == f"view_{k}_noise{suffix}":
                 in_process(log, a)      # warm: imports, the URDF, the page cache
                 fns["lib"] = partial(in_process, log, a)
                 fns["import"] = import_rerun

@@ -19,7 +19,7 @@ from pathlib import Path
 from mcap.writer import Writer
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from bench._common import best_of, report, synthetic_log  # noqa: E402
+from bench._common import best_of, report, smoke_or, synthetic_log  # noqa: E402
 from owmm_logs import contract, rosmsg  # noqa: E402
 from owmm_logs.geometry import Transform, make_transform  # noqa: E402
 from owmm_logs.reader import EpisodeReader  # noqa: E402
@@ -112,18 +112,19 @@ def baseline(raw: list[tuple[str, int, bytes]]) -> int:
 
 
 def main() -> dict[str, object]:
-    path = synthetic_log("steps_1000", steps=1000)
+    n, side = smoke_or((1000, 512), (10, 64))      # smoke: a 10-step 64² log, one round
+    path = synthetic_log(f"steps_{n}" + smoke_or("", f"_{side}"), steps=n, width=side, height=side)
     info, steps, raw = load_payloads(path)
     raw = [m for m in raw if m[0] not in (contract.SCENE_IMAGES, contract.SCENE_POSES, contract.TF_STATIC)]
     msgs = prebuilt(raw)
     # Interleave the three, best of 7 each, so that a machine whose speed drifts during
     # the run (a shared VM) slows all of them alike.
     t_ours = t_a = t_b = float("inf")
-    for _ in range(7):
+    for _ in range(smoke_or(7, 1)):
         t_ours = min(t_ours, best_of(lambda: ours(info, steps), repeat=1))
         t_a = min(t_a, best_of(lambda: baseline_serialising(msgs), repeat=1))
         t_b = min(t_b, best_of(lambda: baseline(raw), repeat=1))
-    report("write 1000 steps vs raw mcap Writer + same CDR serialiser (A)", t_ours, t_a, "≥ 0.8×", t_a / t_ours)
+    report(f"write {n} steps vs raw mcap Writer + same CDR serialiser (A)", t_ours, t_a, "≥ 0.8×", t_a / t_ours)
     print(f"  lower bound B, raw mcap Writer with bytes already serialised: {t_b * 1e3:.1f} ms "
           f"(ratio {t_b / t_ours:.2f}×)")
     return {"bench": "write", "ours_s": t_ours, "baseline_s": t_a, "ratio": t_a / t_ours,

@@ -20,3 +20,28 @@ from bench.run_all import verdict
 ])
 def test_verdicts(result: dict[str, object], want: bool | None) -> None:
     assert verdict(result) is want
+
+
+def test_a_bench_that_raises_is_a_miss_naming_its_error(tmp_path, monkeypatch) -> None:
+    import sys
+    import types
+
+    from bench.run_all import run_bench
+    broken = types.ModuleType("bench.bench_broken_for_test")
+
+    def main() -> None:
+        raise KeyError("foxglove_msgs/msg/ImageAnnotations")
+    broken.main = main
+    monkeypatch.setitem(sys.modules, "bench.bench_broken_for_test", broken)
+    (res,) = run_bench(tmp_path / "bench_broken_for_test.py")
+    assert res["ok"] is False and verdict(res) is False and "KeyError" in res["error"]
+    broken.main = lambda: {"bench": "fine", "ratio": 1.0, "target": "≤ 2×"}
+    assert run_bench(tmp_path / "bench_broken_for_test.py") == [{"bench": "fine", "ratio": 1.0, "target": "≤ 2×"}]
+
+
+def test_smoke_mode_is_read_when_asked(monkeypatch) -> None:
+    from bench._common import smoke, smoke_or
+    monkeypatch.delenv("OWMM_BENCH_SMOKE", raising=False)
+    assert not smoke() and smoke_or(1000, 3) == 1000
+    monkeypatch.setenv("OWMM_BENCH_SMOKE", "1")
+    assert smoke() and smoke_or(1000, 3) == 3
