@@ -66,7 +66,8 @@ class ChatServer:
     def __init__(self, script: list[Reply] | None = None, *, default: Reply | None = None,
                  models: tuple[str, ...] = ("owmm-vlm",), expect_key: str | None = None,
                  port: int = 0, owned_by: str | None = None,
-                 respond: "Callable[[dict[str, Any]], Reply] | None" = None) -> None:
+                 respond: "Callable[[dict[str, Any]], Reply] | None" = None,
+                 gate: int = 0, gate_timeout_s: float = 30.0) -> None:
         self.script: deque[Reply] = deque(script or [])
         self.default = default or Reply()
         self.models = models
@@ -78,6 +79,11 @@ class ChatServer:
         self.in_flight = 0
         self.max_in_flight = 0
         self._lock = threading.Lock()
+        # gate: hold every chat request until `gate` of them have been in flight at once (or
+        # `gate_timeout_s` passed): a concurrency test then proves its width by the requests
+        # themselves, whatever the machine's speed, instead of hoping they overlap in a sleep
+        self.gate, self.gate_timeout_s = gate, gate_timeout_s
+        self._gate_open = threading.Condition(self._lock)
         self._stop = threading.Event()
         self.respond = respond              # a reply computed from the request (a fake of a model)
         self.owned_by = owned_by            # what /v1/models says serves the models (None: not said)
@@ -212,6 +218,10 @@ class ChatServer:
                     server.chat_count += 1
                     server.in_flight += 1
                     server.max_in_flight = max(server.max_in_flight, server.in_flight)
+                    server._gate_open.notify_all()
+                    if server.gate:
+                        server._gate_open.wait_for(lambda: server.max_in_flight >= server.gate,
+                                                   timeout=server.gate_timeout_s)
                 try:
                     self._chat(raw)
                 finally:

@@ -200,7 +200,10 @@ def test_an_echoed_api_key_reaches_no_file_of_a_run(log: Path, tmp_path: Path) -
     key = "sk-Fault-7d1e2c9b4a"
     script = [Reply(text='{"action": "pick", "reasoning": "my key is ' + key + '"}'),
               Reply(status=500, text=f"invalid key {key[:9]}\n   {key[9:]}"),
-              Reply(status=500, text=f"invalid key {key.upper()}")]
+              Reply(status=500, text=f"invalid key {key.upper()}"),
+              # escaped by a server's JSON encoder, or percent-encoded from a URL it echoes
+              Reply(status=500, text='{"error": "bad key ' + key.replace("-", "\\u002d") + '"}'),
+              Reply(status=500, text="bad key " + key.replace("-", "%2D").replace("7", "\\x37"))]
     run = tmp_path / "run"
     with ChatServer(script, default=Reply(status=500, text=key.swapcase()), expect_key=key) as srv:
         p = run_owmm("replay", str(log), "--model", f"openai:{srv.url}#owmm-vlm", "--model-option", "retries=0",
@@ -209,6 +212,7 @@ def test_an_echoed_api_key_reaches_no_file_of_a_run(log: Path, tmp_path: Path) -
     seen = [p.stdout, p.stderr] + [f.read_text(errors="replace") for f in run.rglob("*") if f.is_file()]
     flat = "".join("".join(t.split()).replace("\\", "").lower() for t in seen)
     assert key.lower() not in flat
+    assert "2c9b4a" not in flat                # the key's tail: in no form, however escaped before it
     assert "***" in (run / "steps.jsonl").read_text()
 
 

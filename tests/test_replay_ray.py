@@ -37,7 +37,8 @@ def test_ray_tasks_of_a_served_model_reserve_no_cpu(tmp_path: Path) -> None:
     logs = tmp_path / "logs"
     make_logs(logs, n=wide, steps=3, size=48)
     answer = format_answer("search_scene_frame", frame=1)
-    with ChatServer(default=Reply(answer, sleep=0.4)) as srv:
+    # each request is held until more than the core count are in flight at once (30 s at most)
+    with ChatServer(default=Reply(answer), gate=cpus + 1) as srv:
         res = run_owmm("replay", str(logs), "--model", f"openai:{srv.url}#owmm-vlm", "-o", str(tmp_path / "ray"),
                        "--ray", "local", "--workers", str(wide), "--max-inflight", str(wide),
                        "--model-option", "layout=interleaved", "--no-progress", timeout=300)

@@ -82,6 +82,18 @@ def test_same_log_same_content(exported: tuple[Path, Path, str], rec: Recording,
     assert read_rrd(again).recording_id == rec.recording_id
 
 
+def test_the_chunks_do_not_depend_on_the_machine_s_speed(exported: tuple[Path, Path, str], tmp_path: Path) -> None:
+    """The SDK's micro-batcher flushes on a timer by default; an export flushing every row at
+    once (as a stalled, busy machine's timer would cut them) still compares equal."""
+    log, first, _ = exported
+    hurried = tmp_path / "hurried.rrd"
+    proc = run_owmm("view", str(log), "--save", str(hurried),
+                    env={"RERUN_FLUSH_TICK_SECS": "0.000001", "RERUN_FLUSH_NUM_ROWS": "1"})
+    assert proc.returncode == 0, proc.stderr
+    cmp = rrd_compare(first, hurried)
+    assert cmp.returncode == 0, cmp.stdout[-2000:] + cmp.stderr[-2000:]
+
+
 def test_another_log_compares_different(exported: tuple[Path, Path, str], tmp_path: Path) -> None:
     """`rerun rrd compare` can fail: a recording of other content is told apart."""
     other = tmp_path / "sample.rrd"

@@ -77,3 +77,22 @@ def test_bad_images_and_checkpoints(checkpoint: Path, tmp_path: Path) -> None:
     (tmp_path / "config.json").write_text('{"model_type": "not-a-model"}')
     with pytest.raises(ModelError):
         load_model(f"hf:{tmp_path}")
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="this machine has CUDA: the device is usable")
+def test_an_unavailable_device_is_one_line_exit_2_before_loading(checkpoint: Path, tmp_path: Path) -> None:
+    from owmm_logs.errors import ModelSpecError
+    from tests.conftest import run_owmm
+    for device, words in (("cuda", "not available on this machine"), ("cuda:3", "not available"),
+                          ("tpu-ish", "unknown device")):
+        with pytest.raises(ModelSpecError, match=words):
+            load_model(f"hf:{checkpoint}", device=device)
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    from recorders.synthetic import SyntheticSpec, write_synthetic_episode
+    write_synthetic_episode(logs / "e.mcap", SyntheticSpec(episode_id="e", seed=1, steps=2, width=32, height=32))
+    r = run_owmm("replay", str(logs), "--model", f"hf:{checkpoint}", "--model-option", "device=cuda",
+                 "-o", str(tmp_path / "run"), "--no-progress")
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "device 'cuda' is not available" in r.stderr
+    assert not (tmp_path / "run" / "summary.json").exists()

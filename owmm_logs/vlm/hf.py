@@ -106,6 +106,26 @@ def _load_processor(path: str) -> Any:
                              f"{type(second).__name__}: {' '.join(str(second).split())[:200]}") from None
 
 
+def _usable_device(torch: Any, device: str) -> str:
+    """`device` when this machine has it; else a `ModelSpecError` saying so, before any weight
+    is read (a CUDA device asked of a CPU build would fail deep inside torch)."""
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, TypeError, ValueError) as exc:
+        raise ModelSpecError(f"hf: unknown device {device!r} ({' '.join(str(exc).split())[:120]})") from None
+    if dev.type == "cuda":
+        if not torch.cuda.is_available():
+            build = f"CUDA {torch.version.cuda}" if torch.version.cuda else "a CPU-only build"
+            raise ModelSpecError(f"hf: device {device!r} is not available on this machine "
+                                 f"(torch {torch.__version__}, {build}, no CUDA device); use device=cpu")
+        if dev.index is not None and dev.index >= torch.cuda.device_count():
+            raise ModelSpecError(f"hf: device {device!r} does not exist "
+                                 f"({torch.cuda.device_count()} CUDA device(s))")
+    elif dev.type == "mps" and not torch.backends.mps.is_available():
+        raise ModelSpecError(f"hf: device {device!r} is not available on this machine; use device=cpu")
+    return device
+
+
 class HFModel:
     """`Model` running a local transformers image-text-to-text checkpoint.
 
@@ -132,7 +152,7 @@ class HFModel:
         self.path = str(directory)
         self._name = name or f"{directory.resolve().name}@{_checkpoint_digest(directory)}"
         self._max_new_tokens = int(max_new_tokens)
-        self._device = device or ("cuda" if torch.cuda.is_available() else "cpu")
+        self._device = _usable_device(torch, device) if device else ("cuda" if torch.cuda.is_available() else "cpu")
         load_kwargs: dict[str, Any] = {}
         if dtype is not None:
             torch_dtype = getattr(torch, dtype, None)

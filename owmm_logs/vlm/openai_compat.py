@@ -93,6 +93,18 @@ def _parse_retry_after(value: str | None) -> float | None:
     return max(0.0, when.timestamp() - time.time())
 
 
+# what may stand between a key's characters in an echo: whitespace, backslashes, and the
+# JSON / Python escapes of a line break or tab (a wrapped key, encoded again by the server)
+_BETWEEN = r"(?:\s|\\[nrt]|\\)*"
+
+
+def _any_form(c: str) -> str:
+    """A regex of character `c` as itself or escaped (see `_Secret`); hex digits match in any
+    case under the pattern's IGNORECASE."""
+    h = f"{ord(c):02x}"
+    return rf"(?:{re.escape(c)}|\\u{ord(c):04x}|\\x{h}|%{h})"
+
+
 class _Secret:
     """Holds the API key so that no repr, str or object dump (a debugger, a traceback
     with locals, ``vars(model)``) can show it; only `reveal` gives it back."""
@@ -101,9 +113,10 @@ class _Secret:
 
     def __init__(self, value: str) -> None:
         self._value = value
-        # Any case, and whitespace or escaping backslashes between its characters: a server
-        # that wraps the key across lines, upper-cases it or JSON-escapes it still echoes it.
-        self._pattern = re.compile(r"[\s\\]*".join(re.escape(c) for c in value), re.IGNORECASE)
+        # Any case, whitespace, escaped line breaks or backslashes between its characters, and each
+        # character also as an escape (JSON's \u002d, Python's \x2d, a URL's %2D): a server
+        # that wraps the key across lines, upper-cases it or escapes it still echoes it.
+        self._pattern = re.compile(_BETWEEN.join(_any_form(c) for c in value), re.IGNORECASE)
 
     def reveal(self) -> str:
         return self._value

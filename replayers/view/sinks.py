@@ -32,10 +32,17 @@ from replayers.view.ports import process_tree_port
 Recording = rr.RecordingStream
 
 
-def new_recording(recording_id: str) -> Recording:
+def new_recording(recording_id: str, *, timed_batches: bool = True) -> Recording:
     """A recording stream of its own (not the process's default one). Its properties (the
-    name, the episode) are sent by the exporter: the SDK's own would add a wall-clock start time."""
-    return rr.RecordingStream(APPLICATION_ID, recording_id=recording_id, send_properties=False)
+    name, the episode) are sent by the exporter: the SDK's own would add a wall-clock start time.
+
+    `timed_batches` False: the SDK's micro-batcher never flushes on its own (its default
+    flushes logged rows every 200 ms, so a busy machine cuts other chunks and `rerun rrd
+    compare` tells two exports of one log apart); rows then go out when the exporter
+    flushes, after a fixed amount of data, so the same log gives the same chunks."""
+    batcher = None if timed_batches else rr.ChunkBatcherConfig.NEVER()
+    return rr.RecordingStream(APPLICATION_ID, recording_id=recording_id, send_properties=False,
+                              batcher_config=batcher)
 
 
 class Sink(Protocol):
@@ -65,7 +72,7 @@ class FileSink:
             self.partial = partial_path(self.path)
         except OSError as e:
             raise OutputError(f"{self.path}: cannot write ({e.strerror or e})") from None
-        rec = new_recording(recording_id)
+        rec = new_recording(recording_id, timed_batches=False)     # a file: the same chunks on every run
         try:
             rec.save(self.partial, default_blueprint=blueprint)
         except Exception as e:  # noqa: BLE001 - the SDK reports a file it cannot open as RuntimeError
