@@ -5,6 +5,7 @@ traceback, and no input file changed."""
 
 from __future__ import annotations
 
+import base64
 import hashlib
 import json
 import os
@@ -203,16 +204,23 @@ def test_an_echoed_api_key_reaches_no_file_of_a_run(log: Path, tmp_path: Path) -
               Reply(status=500, text=f"invalid key {key.upper()}"),
               # escaped by a server's JSON encoder, or percent-encoded from a URL it echoes
               Reply(status=500, text='{"error": "bad key ' + key.replace("-", "\\u002d") + '"}'),
-              Reply(status=500, text="bad key " + key.replace("-", "%2D").replace("7", "\\x37"))]
+              Reply(status=500, text="bad key " + key.replace("-", "%2D").replace("7", "\\x37")),
+              # a Basic auth header echoed back: the key base64-encoded after "user:"
+              Reply(status=500, text="denied: Basic " + base64.b64encode(f"user:{key}".encode()).decode())]
+    # a step for each scripted reply, and one for the default
+    log = write_synthetic_episode(tmp_path / "long.mcap", SyntheticSpec(episode_id="synth-3", seed=3,
+                                                                        steps=len(script) + 1, width=64, height=64))
     run = tmp_path / "run"
     with ChatServer(script, default=Reply(status=500, text=key.swapcase()), expect_key=key) as srv:
         p = run_owmm("replay", str(log), "--model", f"openai:{srv.url}#owmm-vlm", "--model-option", "retries=0",
-                     "-o", str(run), "--no-progress", env={"OPENAI_API_KEY": key})
+                     "--max-consecutive-errors", "10", "-o", str(run), "--no-progress", env={"OPENAI_API_KEY": key})
     assert p.returncode in (0, 1), p.stderr
+    assert srv.chat_count == len(script) + 1 and not srv.script          # every form was sent
     seen = [p.stdout, p.stderr] + [f.read_text(errors="replace") for f in run.rglob("*") if f.is_file()]
     flat = "".join("".join(t.split()).replace("\\", "").lower() for t in seen)
     assert key.lower() not in flat
     assert "2c9b4a" not in flat                # the key's tail: in no form, however escaped before it
+    assert base64.b64encode(f"user:{key}".encode()).decode()[8:24].lower() not in flat
     assert "***" in (run / "steps.jsonl").read_text()
 
 

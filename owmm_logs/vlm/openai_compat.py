@@ -105,14 +105,28 @@ def _any_form(c: str) -> str:
     return rf"(?:{re.escape(c)}|\\u{ord(c):04x}|\\x{h}|%{h})"
 
 
+def _base64_cores(key: bytes) -> list[str]:
+    """The base64 characters that encode `key` alone wherever it starts in an encoded string
+    (after 0, 1 or 2 bytes of a 3-byte group: "user:KEY" moves it), in both alphabets: the
+    characters an encoder writes for those bytes whatever comes before or after them."""
+    import base64
+    cores = []
+    for k in (0, 1, 2):
+        enc = base64.b64encode(b"\0" * k + key).decode()
+        core = enc[-(-8 * k // 6):(8 * (k + len(key))) // 6]
+        cores += [core, core.replace("+", "-").replace("/", "_")]
+    return sorted({c for c in cores if len(c) >= 8}, key=len, reverse=True)
+
+
 class _Secret:
     """Holds the API key so that no repr, str or object dump (a debugger, a traceback
     with locals, ``vars(model)``) can show it; only `reveal` gives it back."""
 
-    __slots__ = ("_value", "_pattern")
+    __slots__ = ("_value", "_pattern", "_base64")
 
     def __init__(self, value: str) -> None:
         self._value = value
+        self._base64 = re.compile("|".join(re.escape(c) for c in _base64_cores(value.encode())))
         # Any case, whitespace, escaped line breaks or backslashes between its characters, and each
         # character also as an escape (JSON's \u002d, Python's \x2d, a URL's %2D): a server
         # that wraps the key across lines, upper-cases it or escapes it still echoes it.
@@ -122,8 +136,9 @@ class _Secret:
         return self._value
 
     def redact(self, text: str) -> str:
-        """`text` with every occurrence of the key (in any of those forms) as ``***``."""
-        return self._pattern.sub("***", text)
+        """`text` with every occurrence of the key (in any of those forms, or base64-encoded
+        as in a Basic auth header, at any alignment) as ``***``."""
+        return self._base64.sub("***", self._pattern.sub("***", text))
 
     def __repr__(self) -> str:
         return "<secret>"
