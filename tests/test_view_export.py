@@ -255,3 +255,22 @@ def test_topics_in_the_contract_are_all_used(rec: Recording) -> None:
              contract.RESPONSE: E.TEXT_ANSWER, contract.REQUEST: E.TEXT_PROMPT, contract.STEP: E.TEXT_RECORD,
              contract.JOINT_STATES: E.ROBOT_JOINTS, contract.TF: E.ROBOT}
     assert all(path in rec.entities for path in shown.values())
+
+
+@pytest.mark.slow
+def test_twenty_exports_two_at_a_time_all_compare_equal(tmp_path: Path) -> None:
+    """Two `owmm view --save` of the sample log at once load the machine as a busy CI does
+    (with the SDK's timed flushes, 11 of 11 such pairs differed); every file has the first
+    one's content, chunk for chunk (plain `rerun rrd compare`, no --unordered)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    def export(i: int) -> Path:
+        out = tmp_path / f"e{i:02d}.rrd"
+        proc = run_owmm("view", str(SAMPLE), "--save", str(out))
+        assert proc.returncode == 0, proc.stderr
+        return out
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        first, *others = list(pool.map(export, range(20)))
+    for f in others:
+        cmp = rrd_compare(first, f)
+        assert cmp.returncode == 0, (f.name, cmp.stdout[-1500:] + cmp.stderr[-1500:])
