@@ -20,7 +20,7 @@ import pytest
 
 from owmm_cli.main import main
 from owmm_logs.errors import OwmmError
-from owmm_logs.files import folder_lock
+from owmm_logs.files import folder_lock, folder_locked
 from owmm_logs.procs import child_pids, is_alive
 from owmm_logs.reader import EpisodeReader
 from recorders.synthetic import SyntheticSpec, write_synthetic_episode
@@ -282,10 +282,13 @@ def test_a_killed_parallel_replay_takes_its_workers_along_and_resumes(tmp_path: 
         assert len(workers) >= 2
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
+        # every process of the run holds its folder lock (forked ones inherit it), so a free
+        # lock means none of them outlived the kill — those seen above and any started since
         deadline = time.monotonic() + 20
-        while time.monotonic() < deadline and any(is_alive(w) for w in workers):
+        while time.monotonic() < deadline and (any(is_alive(w) for w in workers) or folder_locked(run)):
             time.sleep(0.05)
         assert not any(is_alive(w) for w in workers)
+        assert folder_locked(run) is None
         with folder_lock(run):                 # a live holder: --resume refuses the folder
             p = run_owmm("replay", *args, "--resume", env=env)
         one_line_error(p.returncode, p.stderr, str(run), f"pid {os.getpid()}")
