@@ -190,8 +190,13 @@ def scenes_against(rev: str, seeds: tuple[int, ...], rounds: int) -> list[dict[s
     ratio = new_t / old_t
     print(f"scenes: textured {new_t:.2f} s · flat ({rev}) {old_t:.2f} s · ratio {ratio:.3f}× "
           f"(target ≤ {TARGET_SCENE_RATIO}×); CPU {new_c:.2f} s · {old_c:.2f} s · {new_c / old_c:.3f}×")
+    # a ratio of episodes that ended differently compares unlike work: no verdict then
+    same = all(o["new"] == o["old"] == "success" for _, _, o in rows)
+    if not same:
+        print("scenes: an episode did not succeed in both trees; the ratio is not a verdict")
     return [{"bench": f"record: textured scenes vs. {rev}'s", "new_s": new_t, "old_s": old_t, "ratio": ratio,
-             "cpu_ratio": new_c / old_c, "target": f"≤ {TARGET_SCENE_RATIO}×", "ok": ratio <= TARGET_SCENE_RATIO}]
+             "cpu_ratio": new_c / old_c, "target": f"≤ {TARGET_SCENE_RATIO}×",
+             "ok": same and ratio <= TARGET_SCENE_RATIO}]
 
 
 def main(argv: list[str] | None = None) -> list[dict[str, object]]:

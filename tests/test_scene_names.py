@@ -16,6 +16,7 @@ from owmm_logs.vlm.baseline import colour_word
 from recorders.pybullet_fetch.scenes import (OBJECTS_BY_KEY, FLOOR, generate_layout, make_scene,
                                              objects_of_split, scene_assets)
 from recorders.pybullet_fetch.scenes.catalogue import COLOURS
+from recorders.pybullet_fetch.scenes.layout import ROBOT_RADIUS
 from recorders.pybullet_fetch.scenes.naming import COLOUR_UP_FRONT
 
 SEEDS = {"train": range(60989, 61029), "test": range(60025, 60065)}
@@ -104,6 +105,11 @@ def test_receptacles_have_unique_phrasings_and_the_task_uses_them(layouts, split
 def test_splits_hold_out_instances_textures_and_layouts(layouts) -> None:
     inst = {s: {o.key for lay in layouts[s] for o in lay.objects} for s in SEEDS}
     assert not inst["train"] & inst["test"]
+    # the catalogue itself: each instance in exactly one split, and no third split
+    train, test = ({o.key for o in objects_of_split(s)} for s in ("train", "test"))
+    assert not train & test and train | test == set(OBJECTS_BY_KEY)
+    with pytest.raises(ValueError):
+        generate_layout("val", 0)
     for s in SEEDS:
         assert inst[s] <= {o.key for o in objects_of_split(s)}
         for lay in layouts[s]:
@@ -123,9 +129,19 @@ def test_light_varies_between_scenes(layouts) -> None:
         assert 0.5 <= light.ambient <= 0.8 and 0.3 <= light.diffuse <= 0.6
 
 
-def test_floor_objects_are_not_in_the_way_of_the_look_alikes(layouts) -> None:
-    for lay in layouts["test"]:
-        assert lay.objects[0].receptacle != FLOOR
+def test_floor_objects_stand_apart_and_clear_of_the_robot_s_start(layouts) -> None:
+    """The target and its look-alikes are on receptacles; the floor distractors lie ≥ 1 m
+    from one another and leave the robot room to start (see `layout.generate_layout`)."""
+    floors = 0
+    for s in SEEDS:
+        for lay in layouts[s]:
+            assert lay.objects[0].receptacle != FLOOR
+            on_floor = [(o.x, o.y) for o in lay.objects if o.receptacle == FLOOR]
+            floors += len(on_floor)
+            for i, a in enumerate(on_floor):
+                assert all(math.dist(a, b) >= 1.0 for b in on_floor[i + 1:]), lay.scene_id
+                assert math.dist(a, lay.robot_start[:2]) >= ROBOT_RADIUS + 0.3 - 0.03, lay.scene_id
+    assert floors >= 10                                  # there are floor distractors to check
 
 
 def _render(split: str, seed: int) -> tuple[bytes, dict]:

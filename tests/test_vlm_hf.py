@@ -96,3 +96,13 @@ def test_an_unavailable_device_is_one_line_exit_2_before_loading(checkpoint: Pat
     assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and "device 'cuda' is not available" in r.stderr
     assert not (tmp_path / "run" / "summary.json").exists()
+
+
+def test_a_cuda_index_beyond_the_machine_s_devices_is_refused(monkeypatch: pytest.MonkeyPatch) -> None:
+    from owmm_logs.errors import ModelSpecError
+    from owmm_logs.vlm.hf import _usable_device
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)       # a machine with one GPU
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 1)
+    assert _usable_device(torch, "cuda:0") == "cuda:0" and _usable_device(torch, "cpu") == "cpu"
+    with pytest.raises(ModelSpecError, match=r"'cuda:3' does not exist \(1 CUDA device"):
+        _usable_device(torch, "cuda:3")

@@ -136,26 +136,38 @@ def blob_box(data: bytes) -> tuple[float, float, float, float]:
     the bounding box of its largest 8-connected region (ties: the first label) is the
     answer, widened to at least `BLOB_MIN_SIDE` units. An image that does not decode,
     or has no saturated pixel, gets the centre box."""
-    import cv2
-    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR) if data else None
-    if img is None or img.size == 0:
+    hsv = _decode_hsv(data)
+    if hsv is None:
         return CENTER_BOX
-    h, w = img.shape[:2]
-    hsv = cv2.cvtColor(img, cv2.COLOR_BGR2HSV)
     sat = hsv[:, :, 1]
     mask = sat >= max(BLOB_MIN_SATURATION, float(np.percentile(sat, 90)))
     if not mask.any():
         return CENTER_BOX
     bins = (hsv[:, :, 0].astype(np.int32) * BLOB_HUE_BINS) // 180          # OpenCV hue is 0–179
     counts = np.bincount(bins[mask], minlength=BLOB_HUE_BINS)
-    colour = mask & (bins == int(np.argmax(counts)))
-    n, _, stats, _ = cv2.connectedComponentsWithStats(colour.astype(np.uint8), connectivity=8)
+    return _largest_region_box(mask & (bins == int(np.argmax(counts))))
+
+
+def _decode_hsv(data: bytes) -> np.ndarray | None:
+    """An encoded image as HSV (OpenCV's ranges), or None when it does not decode."""
+    import cv2
+    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR) if data else None
+    if img is None or img.size == 0:
+        return None
+    return cv2.cvtColor(img, cv2.COLOR_BGR2HSV)
+
+
+def _largest_region_box(mask: np.ndarray) -> tuple[float, float, float, float]:
+    """The box (xyxy, 0–1000) of `mask`'s largest 8-connected region (ties: the first label),
+    widened to at least `BLOB_MIN_SIDE`; the centre box when the mask is empty."""
+    import cv2
+    h, w = mask.shape
+    n, _, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
     if n < 2:
         return CENTER_BOX
     k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
     x, y, bw, bh = (int(v) for v in stats[k, :4])
-    x1, y1, x2, y2 = 1000.0 * x / w, 1000.0 * y / h, 1000.0 * (x + bw) / w, 1000.0 * (y + bh) / h
-    (bx1, bx2), (by1, by2) = _widen(x1, x2), _widen(y1, y2)
+    (bx1, bx2), (by1, by2) = _widen(1000.0 * x / w, 1000.0 * (x + bw) / w), _widen(1000.0 * y / h, 1000.0 * (y + bh) / h)
     return (bx1, by1, bx2, by2)
 
 
@@ -217,11 +229,9 @@ def colour_word(text: str) -> str | None:
 
 
 def _colour_mask(data: bytes, word: str) -> np.ndarray | None:
-    import cv2
-    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR) if data else None
-    if img is None or img.size == 0:
+    hsv = _decode_hsv(data)
+    if hsv is None:
         return None
-    hsv = cv2.cvtColor(img, cv2.COLOR_BGR2HSV)
     h, s, v = (hsv[:, :, i].astype(np.int32) for i in range(3))
     return np.asarray(COLOUR_WORDS[word](h, s, v), dtype=bool)
 
@@ -230,16 +240,8 @@ def colour_word_box(data: bytes, word: str | None) -> tuple[float, float, float,
     """The box (xyxy, 0–1000) of the largest 8-connected region of colour `word` in an
     encoded image, widened to at least `BLOB_MIN_SIDE`; the centre box without a word, an
     image or a pixel of that colour."""
-    import cv2
     mask = _colour_mask(data, word) if word else None
-    if mask is None or not mask.any():
-        return CENTER_BOX
-    h, w = mask.shape
-    n, _, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
-    k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-    x, y, bw, bh = (int(v) for v in stats[k, :4])
-    (bx1, bx2), (by1, by2) = _widen(1000.0 * x / w, 1000.0 * (x + bw) / w), _widen(1000.0 * y / h, 1000.0 * (y + bh) / h)
-    return (bx1, by1, bx2, by2)
+    return CENTER_BOX if mask is None else _largest_region_box(mask)
 
 
 def task_colours(task: str) -> dict[str, str | None]:

@@ -124,6 +124,12 @@ _ASSET_SCALES = (1.0, 0.8, 1.3, 0.9, 1.2)          # instance i of an asset cate
 _PALETTE = (0, 0, 1, 2, 2)                         # instance i's colour: the category's k-th drawn
 
 
+def size_word(scale: float) -> str:
+    """The word a name says for an instance's scale: "small", "large", or "" (middle-sized);
+    the uniqueness of a category's instances is checked on the same word."""
+    return "small" if scale < 0.9 else ("large" if scale > 1.12 else "")
+
+
 @dataclass(frozen=True)
 class ObjectSpec:
     """One graspable object instance (see the module docstring).
@@ -160,7 +166,7 @@ class ObjectSpec:
 
     @property
     def size_word(self) -> str:
-        return "small" if self.scale < 0.9 else ("large" if self.scale > 1.12 else "")
+        return size_word(self.scale)
 
     @property
     def pattern_word(self) -> str:
@@ -226,7 +232,7 @@ def _instances(cat: Category) -> list[ObjectSpec]:
             material = cat.materials[int(rng.integers(len(cat.materials)))]
             pattern = cat.patterns[int(rng.integers(len(cat.patterns)))]
             scale = _ASSET_SCALES[i] if cat.asset else float(round(rng.uniform(0.8, _max_scale(cat.key)), 3))
-            size = "small" if scale < 0.9 else ("large" if scale > 1.12 else "")
+            size = size_word(scale)
             if (material, colour, pattern, size) not in seen:
                 break
         seen.add((material, colour, pattern, size))
