@@ -5,7 +5,7 @@ BIN     = $(VENV)/bin
 BASE    = $(VENV)/.installed-base
 TESTENV = $(VENV)/.installed-test
 
-.PHONY: demo test test-slow test-all faults soak bench bench-smoke sample-logs gallery clean
+.PHONY: demo test test-slow test-all faults soak bench bench-smoke lint docs sample-logs gallery clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -24,7 +24,7 @@ $(BASE): $(BIN)/python pyproject.toml
 # extra resolves to it instead of pulling a multi-GB CUDA build.
 $(TESTENV): $(BASE)
 	$(BIN)/pip install -q "torch==2.13.0" || echo "torch==2.13.0 unavailable: the hf tests will skip"
-	$(BIN)/pip install -q -e ".[dev,hf,ray,foxglove,serving]"
+	$(BIN)/pip install -q -e ".[dev,hf,ray,foxglove,serving,docs]"
 	touch $(TESTENV)
 
 demo: $(BASE)
@@ -54,6 +54,18 @@ bench: $(TESTENV)
 # Every benchmark on a tiny input: that each runs and prints its figures (CI runs this).
 bench-smoke: $(TESTENV)
 	$(BIN)/python bench/run_all.py --smoke
+
+# ruff, and mypy: strict on the core library, its defaults on the rest. Zero findings.
+lint: $(TESTENV)
+	$(BIN)/ruff check .
+	$(BIN)/mypy --strict owmm_logs
+	$(BIN)/mypy owmm_cli recorders replayers bench tests
+
+# The API reference from the docstrings, with the design notes and docs/library.md
+# (mkdocs.yml), into build/docs; any warning (a broken link, a docstring that does not
+# render) fails it.
+docs: $(TESTENV)
+	$(BIN)/mkdocs build --strict
 
 sample-logs: $(BASE)
 	$(BIN)/owmm demo -o sample_logs --name demo_episode --rgb-format jpeg

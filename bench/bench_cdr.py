@@ -10,11 +10,13 @@ import subprocess
 import sys
 import time
 from collections import defaultdict
+from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
-from bench._common import best_of, smoke_or  # noqa: E402
+from bench._common import best_of, smoke_or  # noqa: E402 - after the sys.path set-up above
 
 SAMPLE = REPO / "sample_logs" / "demo_episode.mcap"
 
@@ -47,6 +49,8 @@ def _messages() -> dict[str, list[bytes]]:
     out: dict[str, list[bytes]] = defaultdict(list)
     with SAMPLE.open("rb") as f:
         for schema, _, m in make_reader(f).iter_messages():
+            if schema is None:          # a schemaless message names no type to decode
+                continue
             if len(out[schema.name]) < smoke_or(200, 5):
                 out[schema.name].append(bytes(m.data))
     return out
@@ -59,17 +63,23 @@ def _cold(which: str, types: list[str]) -> float:
     return min(runs)
 
 
+def _decode_all(decode: Callable[[bytes, str], object], msgs: list[bytes], name: str) -> list[object]:
+    return [decode(m, name) for m in msgs]
+
+
 def main() -> list[dict[str, object]]:
     from owmm_logs import cdr, rosmsg
     store = rosmsg.typestore()
-    results = []
+    results: list[dict[str, object]] = []
+    ratios: list[float] = []            # per type, in the order of its row
     for name, msgs in sorted(_messages().items()):
         if name not in cdr.DECODERS:
             continue
         store.deserialize_cdr(msgs[0], name)           # the store generates its code once
-        hand = best_of(lambda: [cdr.decode(m, name) for m in msgs]) / len(msgs)
-        base = best_of(lambda: [store.deserialize_cdr(m, name) for m in msgs]) / len(msgs)
+        hand = best_of(partial(_decode_all, cdr.decode, msgs, name)) / len(msgs)
+        base = best_of(partial(_decode_all, store.deserialize_cdr, msgs, name)) / len(msgs)
         ratio = base / hand
+        ratios.append(ratio)
         print(f"{name}: hand {hand * 1e6:.1f} µs · type store {base * 1e6:.1f} µs · ratio {ratio:.2f}×")
         results.append({"bench": f"cdr {name}", "ours_s": hand, "baseline_s": base, "ratio": ratio,
                          "target": "≥ 1.0× per message or cold"})
@@ -81,8 +91,8 @@ def main() -> list[dict[str, object]]:
     results.append({"bench": "cdr cold start", "ours_s": hand, "baseline_s": base, "ratio": base / hand,
                     "target": "≥ 1.0×"})
     cold_ok = base / hand >= 1.0
-    for r in results[:-1]:          # a type's figure is met per message, or by the cold start
-        r["ok"] = r["ratio"] >= 1.0 or cold_ok
+    for r, ratio in zip(results[:-1], ratios):   # a type's figure is met per message, or by the cold start
+        r["ok"] = ratio >= 1.0 or cold_ok
     return results
 
 

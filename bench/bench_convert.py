@@ -12,19 +12,22 @@ from __future__ import annotations
 import shutil
 import subprocess
 import sys
+from dataclasses import replace
+from functools import partial
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
-from bench._common import OUT, best_of, compile_packages, report, smoke, smoke_or  # noqa: E402
-from tests.bagmaker import BagSpec, write_bag  # noqa: E402
+from bench._common import OUT, best_of, compile_packages, report, smoke, smoke_or  # noqa: E402 - after the sys.path set-up above
+from tests.bagmaker import BagSpec, write_bag  # noqa: E402 - after the sys.path set-up above
 
-SPEC = dict(seconds=10.0, fps=15.0, width=640, height=480, rgb="rgb8", depth="16UC1", noise=True)
-SMOKE_SPEC = dict(SPEC, seconds=1.0, fps=5.0, width=64, height=48)     # 5 small frames: it only has to run
+SPEC = BagSpec(seconds=10.0, fps=15.0, width=640, height=480, rgb="rgb8", depth="16UC1", noise=True)
+SMOKE_SPEC = replace(SPEC, seconds=1.0, fps=5.0, width=64, height=48)     # 5 small frames: it only has to run
 BIN = Path(sys.executable).parent
 
 
-def spec() -> dict[str, object]:
+def spec() -> BagSpec:
+    """The bench bags' contents (their format aside)."""
     return smoke_or(SPEC, SMOKE_SPEC)
 
 
@@ -40,7 +43,7 @@ def bench_bag(fmt: str) -> Path:
         root.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(path.name + ".tmp" + (".bag" if fmt == "ros1" else ""))
         shutil.rmtree(tmp, ignore_errors=True) if tmp.is_dir() else tmp.unlink(missing_ok=True)
-        write_bag(tmp, BagSpec(fmt=fmt, **spec()))  # type: ignore[arg-type]
+        write_bag(tmp, replace(spec(), fmt=fmt))
         tmp.rename(path)
     return path
 
@@ -65,7 +68,7 @@ def baseline(bag: Path) -> None:
 def main() -> list[dict[str, object]]:
     compile_packages()
     s = spec()
-    frames = round(s["seconds"] * s["fps"])  # type: ignore[operator]
+    frames = round(s.seconds * s.fps)
     repeat = smoke_or(3, 1)                   # smoke: one run of each tool
     results = []
     for fmt in ("ros1", "ros2-mcap"):
@@ -74,10 +77,10 @@ def main() -> list[dict[str, object]]:
         assert mb >= 200 or smoke(), f"{bag} is only {mb:.0f} MB"
         if not smoke():
             ours(bag)            # warm the page cache for both
-        t_ours = best_of(lambda b=bag: ours(b), repeat)
-        t_base = best_of(lambda b=bag: baseline(b), repeat)
-        results.append(report(f"convert {fmt} bag, {mb:.0f} MB, {frames} frames {s['width']}×{s['height']} "
-                              f"{s['rgb']}+{s['depth']}", t_ours, t_base, "≤ 2.0×", t_ours / t_base))
+        t_ours = best_of(partial(ours, bag), repeat)
+        t_base = best_of(partial(baseline, bag), repeat)
+        results.append(report(f"convert {fmt} bag, {mb:.0f} MB, {frames} frames {s.width}×{s.height} "
+                              f"{s.rgb}+{s.depth}", t_ours, t_base, "≤ 2.0×", t_ours / t_base))
     return results
 
 

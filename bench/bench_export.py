@@ -30,7 +30,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-from bench._common import smoke_or  # noqa: E402
+from bench._common import smoke_or  # noqa: E402 - after the sys.path set-up above
 
 DATA = Path("/tmp/owmm_bench_export")
 RSS_BAR_MB = 300.0
@@ -130,8 +130,8 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     # 1 and 2 workers alternate, round after round (the machine's drift reaches both alike);
     # the best round of each counts.
     runs: dict[int, list[dict[str, float]]] = {1: [], 2: []}
-    for r in range(a.rounds):
-        for n in ((1, 2) if r % 2 == 0 else (2, 1)):
+    for rnd in range(a.rounds):
+        for n in ((1, 2) if rnd % 2 == 0 else (2, 1)):
             runs[n].append(export([folder], n))
     one, two = (min(runs[n], key=lambda x: x["wall_s"]) for n in (1, 2))
     speed = (two["samples"] / two["wall_s"]) / (one["samples"] / one["wall_s"])

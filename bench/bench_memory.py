@@ -17,7 +17,7 @@ import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from bench._common import smoke_or, synthetic_log  # noqa: E402
+from bench._common import smoke_or, synthetic_log
 
 TARGET_MB = 300.0
 RUNS = 3

@@ -5,12 +5,13 @@ literals …); target < 0.1 s each."""
 from __future__ import annotations
 
 import sys
+from functools import partial
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from bench._common import best_of, smoke_or  # noqa: E402
-from owmm_logs.agent.parse import parse_action  # noqa: E402
-from tests.test_agent_parse import ADVERSARIAL  # noqa: E402
+from bench._common import best_of, smoke_or
+from owmm_logs.agent.parse import parse_action
+from tests.test_agent_parse import ADVERSARIAL
 
 TARGET_S = 0.1
 
@@ -19,7 +20,7 @@ CASES = ADVERSARIAL
 
 def main() -> dict[str, object]:
     repeat = smoke_or(3, 1)     # smoke: one parse of each case shows it runs
-    times = {name: best_of(lambda text=text: parse_action(text), repeat) for name, text in CASES.items()}
+    times = {name: best_of(partial(parse_action, text), repeat) for name, text in CASES.items()}
     for name, t in times.items():
         print(f"parse {name}: {t * 1e3:.1f} ms (target < {TARGET_S * 1e3:.0f} ms)")
     worst = max(times, key=times.__getitem__)

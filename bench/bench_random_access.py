@@ -7,8 +7,8 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from bench._common import best_of, report, smoke_or, synthetic_log  # noqa: E402
-from owmm_logs.reader import EpisodeReader  # noqa: E402
+from bench._common import best_of, report, smoke_or, synthetic_log
+from owmm_logs.reader import EpisodeReader
 
 
 def access(path: Path, k: int) -> None:

@@ -19,11 +19,11 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from bench._common import report, smoke_or  # noqa: E402
-from owmm_logs.agent.parse import format_answer  # noqa: E402
-from replayers.replay import ReplayOptions, replay  # noqa: E402
-from tests.chat_server import ChatServer, Reply  # noqa: E402
-from tests.replay_support import make_logs  # noqa: E402
+from bench._common import report, smoke_or
+from owmm_logs.agent.parse import format_answer
+from replayers.replay import ReplayOptions, replay
+from tests.chat_server import ChatServer, Reply
+from tests.replay_support import make_logs
 
 EPISODES, STEPS, WORKERS, DELAY_S = 8, 12, 4, 0.1
 

@@ -13,9 +13,9 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from bench._common import best_of, report, smoke_or, synthetic_log  # noqa: E402
-from owmm_logs import contract  # noqa: E402
-from owmm_logs.reader import EpisodeReader  # noqa: E402
+from bench._common import best_of, report, smoke_or, synthetic_log
+from owmm_logs import contract
+from owmm_logs.reader import EpisodeReader
 
 
 def ours(path: Path) -> int:
@@ -35,6 +35,8 @@ def baseline(path: Path) -> int:
         for _s, channel, _m, msg in reader.iter_decoded_messages(log_time_order=False):
             if channel.topic == contract.RGB:
                 bgr = cv2.imdecode(np.frombuffer(msg.data, np.uint8), cv2.IMREAD_COLOR)
+                if bgr is None:
+                    raise ValueError(f"{path}: an undecodable camera frame")
                 cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
             elif channel.topic == contract.DEPTH:
                 np.frombuffer(msg.data, "<u2").reshape(msg.height, msg.width).astype(np.float32) * np.float32(0.001)

@@ -36,15 +36,20 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-import recorders.pybullet_fetch.agent_loop as agent_loop  # noqa: E402
-from bench._common import smoke, smoke_or  # noqa: E402
-from owmm_logs import contract  # noqa: E402
-from owmm_logs.reader import EpisodeReader  # noqa: E402
-from owmm_logs.vlm import load_model  # noqa: E402
-from owmm_logs.writer import EpisodeWriter, NullEpisodeWriter, NullStepWriter, StepWriter  # noqa: E402
+import recorders.pybullet_fetch.agent_loop as agent_loop
+from bench._common import smoke, smoke_or
+from owmm_logs import contract
+from owmm_logs.reader import EpisodeReader
+from owmm_logs.vlm import load_model
+from owmm_logs.writer import (
+    EpisodeWriter,
+    NullEpisodeWriter,
+    NullStepWriter,
+    StepWriter,
+)
 
 SEEDS = (100, 101, 102)
 TARGET_RATIO = 1.05
@@ -88,13 +93,13 @@ def skipping_sink() -> Iterator[None]:
     episode = agent_loop._Episode
     assert callable(getattr(episode, "_log_state", None)), "the agent loop logs its state elsewhere now"
     saved, saved_state = agent_loop.NullEpisodeWriter, episode._log_state
-    agent_loop.NullEpisodeWriter = SkippingEpisodeWriter      # type: ignore[misc]
-    episode._log_state = _no_state                            # type: ignore[method-assign]
+    agent_loop.NullEpisodeWriter = SkippingEpisodeWriter      # type: ignore[misc]  # patched for the measurement
+    episode._log_state = _no_state                            # type: ignore[method-assign]  # patched for the measurement
     try:
         yield
     finally:
-        agent_loop.NullEpisodeWriter = saved                 # type: ignore[misc]
-        episode._log_state = saved_state                     # type: ignore[method-assign]
+        agent_loop.NullEpisodeWriter = saved                 # type: ignore[misc]  # restoring the patch
+        episode._log_state = saved_state                     # type: ignore[method-assign]  # restoring the patch
 
 
 class PlainEpisodeWriter(EpisodeWriter):
@@ -116,11 +121,11 @@ class PlainEpisodeWriter(EpisodeWriter):
 def plain_writer() -> Iterator[None]:
     """`record_episode(..., output=path)` writes through `PlainEpisodeWriter` meanwhile."""
     saved = agent_loop.EpisodeWriter
-    agent_loop.EpisodeWriter = PlainEpisodeWriter      # type: ignore[misc]
+    agent_loop.EpisodeWriter = PlainEpisodeWriter      # type: ignore[misc]  # patched for the measurement
     try:
         yield
     finally:
-        agent_loop.EpisodeWriter = saved               # type: ignore[misc]
+        agent_loop.EpisodeWriter = saved               # type: ignore[misc]  # restoring the patch
 
 
 def _topics(path: Path) -> set[str]:
@@ -128,10 +133,17 @@ def _topics(path: Path) -> set[str]:
         return {c.topic for c in r.channels()}
 
 
+class _Tiny(TypedDict, total=False):
+    """`record_episode`'s size arguments a smoke run sets."""
+    max_steps: int
+    width: int
+    height: int
+
+
 def run(seed: int, output: Path | None) -> tuple[float, float]:
     """Wall time and this process's CPU time of one episode (the simulator renders in process)."""
     # smoke: a 64² camera and 3 steps, too few to succeed (the outcome is not checked then)
-    tiny = {"max_steps": 3, "width": 64, "height": 64} if smoke() else {}
+    tiny: _Tiny = {"max_steps": 3, "width": 64, "height": 64} if smoke() else {}
     t, c = time.perf_counter(), time.process_time()
     res = agent_loop.record_episode("test", seed, load_model("oracle"), output, **tiny)
     assert res.outcome == "success" or smoke(), res.reason
@@ -169,12 +181,12 @@ def scenes_against(rev: str, seeds: tuple[int, ...], rounds: int) -> list[dict[s
         old = Path(d) / "old"
         subprocess.run(["git", "-C", str(here), "worktree", "add", "--detach", "-q", str(old), rev], check=True)
         try:
-            rows = []
+            rows: list[tuple[int, dict[str, tuple[float, float]], dict[str, str]]] = []
             for seed in seeds:
                 for root in (here, old):
                     _child_episode(root, seed)          # warm: the asset cache, the page cache
-                best = {"new": (float("inf"),) * 2, "old": (float("inf"),) * 2}
-                outcome = {}
+                best = {"new": (float("inf"), float("inf")), "old": (float("inf"), float("inf"))}
+                outcome: dict[str, str] = {}
                 for r in range(max(1, rounds)):
                     for kind in (("new", "old") if r % 2 == 0 else ("old", "new")):
                         t, c, o = _child_episode(here if kind == "new" else old, seed)
@@ -185,8 +197,9 @@ def scenes_against(rev: str, seeds: tuple[int, ...], rounds: int) -> list[dict[s
             subprocess.run(["git", "-C", str(here), "worktree", "remove", "--force", str(old)], check=False)
     new_t, old_t = sum(b["new"][0] for _, b, _ in rows), sum(b["old"][0] for _, b, _ in rows)
     new_c, old_c = sum(b["new"][1] for _, b, _ in rows), sum(b["old"][1] for _, b, _ in rows)
-    for seed, b, o in rows:
-        print(f"  test-{seed}: textured {b['new'][0]:.2f} s ({o['new']}) · {rev} {b['old'][0]:.2f} s ({o['old']})")
+    for seed, b, outcomes in rows:
+        print(f"  test-{seed}: textured {b['new'][0]:.2f} s ({outcomes['new']}) · {rev} {b['old'][0]:.2f} s "
+              f"({outcomes['old']})")
     ratio = new_t / old_t
     print(f"scenes: textured {new_t:.2f} s · flat ({rev}) {old_t:.2f} s · ratio {ratio:.3f}× "
           f"(target ≤ {TARGET_SCENE_RATIO}×); CPU {new_c:.2f} s · {old_c:.2f} s · {new_c / old_c:.3f}×")

@@ -20,13 +20,15 @@ import shutil
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any, TypeVar
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from bench._common import OUT, smoke, smoke_or, synthetic_log  # noqa: E402
-from owmm_logs.agent.parse import parse_action  # noqa: E402
-from owmm_logs.reader import EpisodeReader  # noqa: E402
-from replayers.replay import ReplayOptions, replay  # noqa: E402
+from bench._common import OUT, smoke, smoke_or, synthetic_log
+from owmm_logs.agent.parse import parse_action
+from owmm_logs.reader import EpisodeReader
+from replayers.replay import ReplayOptions, replay
 
 EPISODES, STEPS = 8, 200          # 1,600 steps at 512² in all: long enough that starting
 #                                   the worker pool does not dominate the comparison
@@ -95,7 +97,11 @@ def baseline(paths: list[Path]) -> tuple[float, int]:
     return time.perf_counter() - t, n
 
 
-def best(fn, repeat: int = 5):  # type: ignore[no-untyped-def]
+_Timed = TypeVar("_Timed", bound=tuple[Any, ...])
+
+
+def best(fn: Callable[[], _Timed], repeat: int = 5) -> _Timed:
+    """The run of `fn` (its first value: the wall time) that took the least time."""
     return min((fn() for _ in range(smoke_or(repeat, 1))), key=lambda r: r[0])     # smoke: one run
 
 

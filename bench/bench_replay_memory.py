@@ -22,7 +22,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-from bench._common import smoke, smoke_or  # noqa: E402
+from bench._common import smoke, smoke_or  # noqa: E402 - after the sys.path set-up above
 
 DATA = Path("/tmp/owmm_bench_replay")
 RSS_BAR_MB = 300.0

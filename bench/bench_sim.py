@@ -12,8 +12,8 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from bench._common import best_of, smoke_or  # noqa: E402
-from recorders.pybullet_fetch.sim import Sim  # noqa: E402
+from bench._common import best_of, smoke_or
+from recorders.pybullet_fetch.sim import Sim
 
 FRAME_TARGET_S = 1.0
 EPISODE_TARGET_S = 30.0

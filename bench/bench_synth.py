@@ -31,11 +31,12 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import TypedDict
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from bench._common import smoke, smoke_or  # noqa: E402
-from recorders.engines import pool_context  # noqa: E402
-from recorders.record import RecordSpec, record_episodes  # noqa: E402
+from bench._common import smoke, smoke_or
+from recorders.engines import pool_context
+from recorders.record import RecordSpec, record_episodes
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -60,7 +61,13 @@ def _busy_cores(seconds: float = 2.0) -> float:
     return max(0.0, (_cpu_busy_s() - busy0) - (_own_cpu_s() - own0)) / seconds
 
 
-def run(spec: RecordSpec, out: Path, ray: str | None = None, **engine: object
+class _Engine(TypedDict, total=False):
+    """How a run records: with local workers, or on a Ray cluster (its address)."""
+    workers: int
+    ray: str
+
+
+def run(spec: RecordSpec, out: Path, ray: str | None = None, workers: int = 1
         ) -> tuple[float, float, dict[str, bytes], dict]:
     """(wall s, cores busy elsewhere just before, the files, the episodic table) of one run:
     in this process, or (`ray`: a cluster address) in a child connected to that cluster —
@@ -68,7 +75,7 @@ def run(spec: RecordSpec, out: Path, ray: str | None = None, **engine: object
     others = _busy_cores(smoke_or(2.0, 0.1))     # smoke: a glance, not 2 s a run
     if ray is None:
         t = time.perf_counter()
-        record_episodes(spec, out, progress=False, **engine)   # type: ignore[arg-type]
+        record_episodes(spec, out, progress=None, workers=workers)
         wall = time.perf_counter() - t
     else:
         p = subprocess.run([sys.executable, "-c", RAY_CHILD, ray, str(spec.episodes), str(spec.max_steps),
@@ -184,7 +191,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     res: dict[str, object] = {"bench": "synth record", "episodes": a.episodes, "size": a.size}
     head = None
     try:
-        engines: dict[str, dict[str, object]] = {"1 worker": {"workers": 1}, "2 workers": {"workers": 2}}
+        engines: dict[str, _Engine] = {"1 worker": {"workers": 1}, "2 workers": {"workers": 2}}
         if not a.no_ray:
             head, address, start = _start_ray()
             engines["ray"] = {"ray": address}

@@ -30,9 +30,13 @@ import time
 from collections.abc import Callable
 from functools import partial
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from bench._common import compile_packages, report, smoke_or, synthetic_log  # noqa: E402
+from bench._common import compile_packages, report, smoke_or, synthetic_log
+
+if TYPE_CHECKING:   # the viewer (rerun) is imported inside the functions that measure it
+    from replayers.view.columns import Chunk
 
 BIN = Path(sys.executable).parent
 SAMPLE = Path(__file__).resolve().parent.parent / "sample_logs" / "demo_episode.mcap"
@@ -88,22 +92,21 @@ def import_rerun() -> None:
     subprocess.run([sys.executable, "-c", "import rerun"], check=True, capture_output=True)
 
 
-def sent_chunks(log: Path, out: Path) -> list[object]:
+def sent_chunks(log: Path, out: Path) -> list[Chunk]:
     """The chunks `export` sends for `log`, collected instead of sent (the file gets the rest)."""
-    from replayers.view import FileSink, export
-    from replayers.view import columns
+    from replayers.view import FileSink, columns, export
 
-    chunks: list[object] = []
+    chunks: list[Chunk] = []
     send = columns.Chunk.send
-    columns.Chunk.send = lambda self, rec: chunks.append(self)  # type: ignore[method-assign]
+    columns.Chunk.send = lambda self, rec: chunks.append(self)  # type: ignore[method-assign]  # collects instead of sending, for the measurement
     try:
         export(log, FileSink(out))
     finally:
-        columns.Chunk.send = send  # type: ignore[method-assign]
+        columns.Chunk.send = send  # type: ignore[method-assign]  # restoring the patch
     return chunks
 
 
-def sdk_write(chunks: list[object], out: Path) -> None:
+def sdk_write(chunks: list[Chunk], out: Path) -> None:
     """The SDK writing an .rrd of ready chunks (rr.send_columns into a file sink, footer,
     the old file replaced): what saving the view costs rerun-sdk alone."""
     from replayers.view import FileSink, default_blueprint
@@ -111,7 +114,7 @@ def sdk_write(chunks: list[object], out: Path) -> None:
     sink = FileSink(out)
     rec = sink.open("sdk-write", default_blueprint([]))
     for chunk in chunks:
-        chunk.send(rec)     # type: ignore[attr-defined]
+        chunk.send(rec)
     sink.close(rec, "sdk-write", True)
 
 

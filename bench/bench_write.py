@@ -15,23 +15,26 @@ from __future__ import annotations
 import io
 import sys
 from pathlib import Path
+from typing import Any
 
 from mcap.writer import Writer
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from bench._common import best_of, report, smoke_or, synthetic_log  # noqa: E402
-from owmm_logs import contract, rosmsg  # noqa: E402
-from owmm_logs.geometry import Transform, make_transform  # noqa: E402
-from owmm_logs.reader import EpisodeReader  # noqa: E402
-from owmm_logs.writer import EpisodeWriter  # noqa: E402
+from bench._common import best_of, report, smoke_or, synthetic_log
+from owmm_logs import contract, rosmsg
+from owmm_logs.episode import EpisodeInfo
+from owmm_logs.geometry import Transform, make_transform
+from owmm_logs.reader import EpisodeReader
+from owmm_logs.writer import EpisodeWriter
 
 
-def load_payloads(path: Path) -> tuple[object, list[object], list[tuple[str, int, bytes]]]:
+def load_payloads(path: Path) -> tuple[EpisodeInfo, list[dict[str, Any]], list[tuple[str, int, bytes]]]:
     """Decoded steps (for our writer) and the same messages serialised (for the baseline)."""
     with EpisodeReader(path) as r:
         info = r.episode
-        steps = []
+        steps: list[dict[str, Any]] = []
         for s in r:
+            assert s.depth is not None, "every step of the synthetic log has depth"
             steps.append({
                 "start": s.start_ns, "end": s.end_ns, "record": s.record, "rgb": s.rgb_bytes,
                 "depth": (s.depth * 1000).round().astype("uint16"), "k": s.intrinsics,
@@ -42,13 +45,13 @@ def load_payloads(path: Path) -> tuple[object, list[object], list[tuple[str, int
                 "js": s.joint_states, "request": s.request, "response": s.response, "action": s.action,
                 "path": s.path, "target": s.target, "arm": s.arm_trajectory,
             })
-        raw = [(m.topic, m.log_time, m.data) for m in r.iter_raw()]
+        raw = [(m.topic, m.log_time, bytes(m.data)) for m in r.iter_raw()]
     return info, steps, raw
 
 
-def ours(info: object, steps: list[dict]) -> int:
+def ours(info: EpisodeInfo, steps: list[dict[str, Any]]) -> int:
     buf = io.BytesIO()
-    with EpisodeWriter(buf, info) as w:  # type: ignore[arg-type]
+    with EpisodeWriter(buf, info) as w:
         for s in steps:
             t = s["start"]
             with w.begin_step(t) as sw:

@@ -24,7 +24,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
-from bench._common import meets  # noqa: E402
+from bench._common import meets  # noqa: E402 - after the sys.path set-up above
 
 _VALUE_KEYS = ("ratio", "value", "ours", "worst_s")
 
@@ -61,7 +61,7 @@ def run_bench(path: Path) -> list[dict[str, object]]:
     try:
         mod = importlib.import_module(f"bench.{path.stem}")
         out = mod.main()
-    except (Exception, SystemExit) as exc:          # one broken bench must not hide the others
+    except (Exception, SystemExit) as exc:  # noqa: BLE001 - one broken bench must not hide the others
         traceback.print_exc()
         return [{"bench": path.stem, "error": f"{type(exc).__name__}: {exc}", "ok": False,
                  "target": "runs"}]

@@ -32,11 +32,12 @@ import sys
 import tempfile
 import time
 from collections import Counter
+from collections.abc import Sequence
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
-from owmm_logs.procs import child_pids, is_alive  # noqa: E402
+from owmm_logs.procs import child_pids, is_alive  # noqa: E402 - after the sys.path set-up above
 
 
 def owmm_command() -> list[str]:
@@ -64,7 +65,7 @@ class Tally:
         self.hangs = 0
         self.examples: list[str] = []
 
-    def run(self, name: str, args: list[str], inputs: list[Path] = ()) -> subprocess.CompletedProcess[str] | None:
+    def run(self, name: str, args: list[str], inputs: Sequence[Path] = ()) -> subprocess.CompletedProcess[str] | None:
         """Run `owmm ARGS`, counting its exit code and checking that `inputs` are unchanged."""
         before = {p: digest(p) for p in inputs if p.is_file()}
         try:

@@ -10,7 +10,6 @@ from owmm_cli.loading import libraries
 from owmm_cli.output import print_report
 from owmm_logs.printable import printable
 
-
 HELP = (
     "Convert a real robot recording into an episode log that `owmm check`, `replay` and `view` take.\n\n"
     "Each step is one head-camera frame with the nearest depth image, the camera info, the tf tree "
@@ -64,10 +63,12 @@ def convert_cmd(
     with libraries():
         from recorders.rosbag import ConvertOptions, convert
 
-    report = convert(list(inputs), output, ConvertOptions(
-        profile=profile, topic_map=topic_map, steps=steps, scene_frames=scene_frames, labels=labels,
-        task=task, episode_id=episode_id, scene=scene, depth_tolerance_s=depth_tolerance,
-        tf_tolerance_s=tf_tolerance, strict=strict, overwrite=overwrite))
+    from owmm_cli.progress import CONVERT, ProgressBar
+    with ProgressBar(CONVERT) as bar:
+        report = convert(list(inputs), output, ConvertOptions(
+            profile=profile, topic_map=topic_map, steps=steps, scene_frames=scene_frames, labels=labels,
+            task=task, episode_id=episode_id, scene=scene, depth_tolerance_s=depth_tolerance,
+            tf_tolerance_s=tf_tolerance, strict=strict, overwrite=overwrite), progress=bar)
     for w in report.warnings:
         typer.echo(f"owmm: warning: {printable(w)}", err=True)
     print_report(report, as_json)

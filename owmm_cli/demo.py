@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from owmm_cli.logs import print_info, log_info
+from owmm_cli.logs import log_info, print_info
 
 
 def demo_cmd(output: Path = typer.Option(Path("out/demo"), "-o", "--output", help="Folder for the episode log."),
@@ -25,13 +25,15 @@ def demo_cmd(output: Path = typer.Option(Path("out/demo"), "-o", "--output", hel
         from recorders.synthetic import SyntheticSpec, write_synthetic_episode
         write_synthetic_episode(path, SyntheticSpec(episode_id=f"{name}-{seed:04d}", seed=seed, steps=steps))
     else:
+        from owmm_logs.contract import RGB_FORMATS
         from owmm_logs.errors import OwmmError
         from owmm_logs.vlm import load_model
+        from recorders.choices import SPLITS, spoken
         from recorders.pybullet_fetch.agent_loop import record_episode
-        if split not in ("train", "test"):
-            raise OwmmError(f"--split must be train or test, not {split!r}")
-        if rgb_format not in ("png", "jpeg"):
-            raise OwmmError(f"--rgb-format must be png or jpeg, not {rgb_format!r}")
+        if split not in SPLITS:
+            raise OwmmError(f"--split must be {spoken(SPLITS)}, not {split!r}")
+        if rgb_format not in RGB_FORMATS:
+            raise OwmmError(f"--rgb-format must be {spoken(RGB_FORMATS)}, not {rgb_format!r}")
         record_episode(split, seed, load_model("oracle"), path, rgb_format=rgb_format)
     print_info(log_info(path))
     return 0

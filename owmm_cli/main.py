@@ -11,7 +11,19 @@ from typing import Any
 
 import typer
 
-from owmm_cli import compare, convert, demo, export_sft, layout, logs, record, replay, serve, synth, view
+from owmm_cli import (
+    compare,
+    convert,
+    demo,
+    export_sft,
+    layout,
+    logs,
+    record,
+    replay,
+    serve,
+    synth,
+    view,
+)
 from owmm_logs.errors import OwmmError
 from owmm_logs.printable import printable
 

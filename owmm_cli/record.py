@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Optional
+from typing import TYPE_CHECKING
 
 import typer
 
 from owmm_cli.loading import libraries
 from recorders.hops import MAX_HOP_M, MIN_HOP_M
-
 
 if TYPE_CHECKING:   # rich loads when a table is printed
     from rich.console import Console
@@ -64,7 +63,7 @@ def record_cmd(
     workers: int = typer.Option(1, "--workers", min=1, max=256, help="Record episodes in N processes (each loads "
                                 "its own model); with --ray, the most episodes in flight (default: the cluster's "
                                 "CPUs). Logs are byte-identical whatever N."),
-    ray_address: Optional[str] = typer.Option(None, "--ray", metavar="ADDRESS", help="Run the episodes on a Ray "
+    ray_address: str | None = typer.Option(None, "--ray", metavar="ADDRESS", help="Run the episodes on a Ray "
                                               "cluster: 'local' starts one on this machine, HOST:PORT joins one "
                                               "(needs the 'ray' extra)."),
     resume: bool = typer.Option(False, "--resume", help="Keep the logs in OUTPUT that are complete and valid "
@@ -82,23 +81,32 @@ def record_cmd(
     and every step is logged. Prints the episodic metrics table (strict and lenient) and
     writes it to OUTPUT/episodic.json. Exit 1 when a log fails `owmm check` or the model
     stopped answering (an episode ends after 3 model errors in a row)."""
+    from owmm_logs.contract import RGB_FORMATS
     from owmm_logs.errors import OwmmError
     from owmm_logs.vlm import parse_model_options
+    from recorders.choices import RENDERERS, SPLITS, spoken
 
     options = parse_model_options(policy, model_option)   # a mistyped option fails before the simulator loads
-    if split not in ("train", "test"):
-        raise OwmmError(f"--split must be train or test, not {split!r}")
+    if split not in SPLITS:
+        raise OwmmError(f"--split must be {spoken(SPLITS)}, not {split!r}")
     if output.exists() and not output.is_dir():
         raise OwmmError(f"{output}: exists and is not a folder")
-    if rgb_format not in ("png", "jpeg"):
-        raise OwmmError(f"--rgb-format must be png or jpeg, not {rgb_format!r}")
-    if renderer not in ("auto", "tiny", "egl"):
-        raise OwmmError(f"--renderer must be auto, tiny or egl, not {renderer!r}")
+    if rgb_format not in RGB_FORMATS:
+        raise OwmmError(f"--rgb-format must be {spoken(RGB_FORMATS)}, not {rgb_format!r}")
+    if renderer not in RENDERERS:
+        raise OwmmError(f"--renderer must be {spoken(RENDERERS)}, not {renderer!r}")
     with libraries():
-        from recorders.record import EPISODIC_JSON, RecordSpec, record_episodes   # loads the simulator
+        from recorders.record import (  # loads the simulator
+            EPISODIC_JSON,
+            RecordSpec,
+            record_episodes,
+        )
     spec = RecordSpec(policy, split, scene_seed, episodes, max_steps, width, height, hfov, max_hop, renderer=renderer,
                       model_options=options, arm_workspace=arm_workspace, rgb_format=rgb_format)
-    table = record_episodes(spec, output, overwrite=overwrite, workers=workers, ray=ray_address, resume=resume)
+    from owmm_cli.progress import RECORD, ProgressBar
+    with ProgressBar(RECORD) as bar:
+        table = record_episodes(spec, output, progress=bar, overwrite=overwrite, workers=workers, ray=ray_address,
+                                resume=resume)
     from rich.console import Console
     console = Console(highlight=False, width=None if __import__("sys").stdout.isatty() else 120)
     print_episodic(table, console)

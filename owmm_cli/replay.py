@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Optional
 
 import typer
 
@@ -15,9 +14,9 @@ from owmm_logs.printable import printable
 
 
 def replay_cmd(
-    logs: Optional[list[Path]] = typer.Argument(None, help="Episode logs (.mcap) or folders of them.",
+    logs: list[Path] | None = typer.Argument(None, help="Episode logs (.mcap) or folders of them.",
                                                 show_default=False),
-    dataset: Optional[Path] = typer.Option(None, "--dataset", metavar="DATASET_DIR", help="Score the samples "
+    dataset: Path | None = typer.Option(None, "--dataset", metavar="DATASET_DIR", help="Score the samples "
                                            "of an `owmm export-sft` dataset instead of logs."),
     model: str = typer.Option(..., "--model", "-m", help="Model spec: oracle, baseline:center, "
                               "baseline:random[?seed=N], baseline:random-frame[?seed=N], baseline:blob, "
@@ -25,15 +24,15 @@ def replay_cmd(
                               "cassette:DIR[?mode=…&model=SPEC]."),
     output: Path = typer.Option(..., "-o", "--output", help="Run folder (RUN_DIR) to write; must be new or "
                                 "empty unless --resume."),
-    baseline: Optional[Path] = typer.Option(None, "--baseline", help="A finished run folder to compare with; "
+    baseline: Path | None = typer.Option(None, "--baseline", help="A finished run folder to compare with; "
                                             "exit 1 on regression."),
     workers: int = typer.Option(1, "--workers", "-j", help="Worker processes, each streaming its own logs."),
-    ray: Optional[str] = typer.Option(None, "--ray", metavar="ADDRESS", help="Run on a Ray cluster "
+    ray: str | None = typer.Option(None, "--ray", metavar="ADDRESS", help="Run on a Ray cluster "
                                       "(ADDRESS, or 'local' to start one here), --workers tasks at a time (a served "
                                       "model's tasks reserve no CPU, so more than one per core); "
                                       "needs owmm-logs\\[ray] and the logs and RUN_DIR at the same paths on "
                                       "every node."),
-    max_inflight: Optional[int] = typer.Option(None, "--max-inflight", help="Most model requests in flight "
+    max_inflight: int | None = typer.Option(None, "--max-inflight", help="Most model requests in flight "
                                                "at once, over all workers (default: one per worker); "
                                                "fewer than --workers runs fewer workers."),
     resume: bool = typer.Option(False, "--resume", help="Continue an interrupted run in RUN_DIR: finished "
@@ -56,7 +55,7 @@ def replay_cmd(
                                "baseline:random, baseline:random-frame, baseline:blob) on the same inputs and "
                                "print their scores beside the model's (RUN_DIR/floor.json, RUN_DIR/floor/, the "
                                "'floor' section of summary.json)."),
-    floor_fit: Optional[Path] = typer.Option(None, "--floor-fit", metavar="TRAIN_DATASET", help="With --floor "
+    floor_fit: Path | None = typer.Option(None, "--floor-fit", metavar="TRAIN_DATASET", help="With --floor "
                                              "(implied): also the floors fitted on this `owmm export-sft` train "
                                              "set (baseline:constant, baseline:history ?fit=TRAIN_DATASET)."),
     max_consecutive_errors: int = typer.Option(5, "--max-consecutive-errors", min=0, metavar="K",
@@ -99,8 +98,10 @@ def replay_cmd(
         from replayers.replay.floor import check_fit
         check_fit(floor_fit)
     floor_table = None
+    from owmm_cli.progress import REPLAY, ProgressBar
     try:
-        result = replay(logs or [], opts)
+        with ProgressBar(REPLAY, enabled=progress) as bar:
+            result = replay(logs or [], opts, progress=bar)
         if floor:
             from replayers.replay.floor import replay_floor
             floor_table = replay_floor(logs or [], opts, result.summary, fit=floor_fit,

@@ -33,8 +33,8 @@ def serve_cmd(
     play: bool = typer.Option(False, "--play", help="Start playing at once instead of paused."),
 ) -> int:
     """`owmm serve` (its help is `HELP`)."""
-    from replayers.serve import Player, Timeline
     from owmm_logs.printable import printable
+    from replayers.serve import Player, Timeline
 
     with Timeline(list(logs), replay) as timeline:
         for w in timeline.warnings:

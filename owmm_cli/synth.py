@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any
 
 import typer
 
@@ -19,7 +19,7 @@ def synth_cmd(
                                 "DIR/manifest.json."),
     workers: int = typer.Option(1, "--workers", min=1, max=256, help="Record in N processes; with --ray, the "
                                 "most episodes in flight (default: the cluster's CPUs)."),
-    ray_address: Optional[str] = typer.Option(None, "--ray", metavar="ADDRESS", help="Run on a Ray cluster: "
+    ray_address: str | None = typer.Option(None, "--ray", metavar="ADDRESS", help="Run on a Ray cluster: "
                                               "'local' or HOST:PORT (needs the 'ray' extra)."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Redo every episode, also when DIR holds a run of "
                                    "another spec, and remove what that run wrote that this spec does not make "
@@ -36,10 +36,17 @@ def synth_cmd(
     `owmm export-sft DIR/manifest.json -o DATASET` (the spec's [export] rules apply).
     Exit 1 when a log fails `owmm check`, 2 on a bad spec."""
     from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
 
     with libraries():
-        from recorders.synth import load_spec, synthesize   # loads the simulator
+        from recorders.synthesis_run import load_spec, synthesize  # loads the simulator
     spec = load_spec(spec_file)
     console = Console(stderr=True)
     bar = Progress(TextColumn("[bold]synth[/bold]"), BarColumn(), MofNCompleteColumn(),

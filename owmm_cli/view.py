@@ -54,7 +54,13 @@ def view_cmd(
 ) -> int:
     """`owmm view` (its help is `HELP`): pick the sink, export, report."""
     with libraries():
-        from replayers.view import FileSink, SpawnSink, ViewOptions, WebSink, default_output
+        from replayers.view import (
+            FileSink,
+            SpawnSink,
+            ViewOptions,
+            WebSink,
+            default_output,
+        )
         from replayers.view.errors import ViewError
 
     if sum((save is not None, serve_web, spawn)) > 1:
@@ -94,7 +100,13 @@ def _run(log: Path, sink: Sink, options: ViewOptions) -> ViewReport:
     if not sys.stderr.isatty():       # no bar to draw: do not load rich for it
         return export(log, sink, options)
     from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeRemainingColumn,
+    )
 
     console = Console(stderr=True)
     with Progress(TextColumn("[bold]view[/bold] {task.description}"), BarColumn(), MofNCompleteColumn(),

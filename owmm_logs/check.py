@@ -9,16 +9,17 @@ from __future__ import annotations
 import json
 import os
 from collections import defaultdict
-from dataclasses import dataclass
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
-from mcap.records import Schema
+from mcap.records import Channel, Schema
 from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap_ros2.decoder import DecoderFactory
 
 from owmm_logs import contract, rosmsg
 from owmm_logs.digest import is_sha256_hex, sha256_hex
+from owmm_logs.episode import RawMessage
 from owmm_logs.errors import CorruptLogError
 from owmm_logs.reader import EpisodeReader
 
@@ -63,159 +64,221 @@ def check_log(path: str | os.PathLike[str]) -> list[Violation]:
 
 
 def _check(r: EpisodeReader) -> list[Violation]:
+    """Every violation of `r` against the contract, in the order `owmm check` lists them."""
     v = _Collector()
-    s = r.summary
-    ep = r.episode
+    _check_episode_records(v, r)
+    for ch in r.summary.channels.values():
+        _check_channel(v, ch, r.summary.schemas.get(ch.schema_id))
+    has_agent = _check_required_topics(v, r)
+    messages = _MessagePass(v, contract.step_required_topics(r.episode.source, has_agent), _allowed_gaps(r))
+    for msg in r.iter_raw():
+        messages.feed(msg)
+    messages.finish()
+    foreign = [ch for ch in r.summary.channels.values() if ch.topic not in contract.TOPICS]
+    if foreign:  # foreign topics decode with their own schemas
+        _check_foreign(v, r, foreign)
+    _check_index(v, r, messages.ranges)
+    if not messages.ranges:
+        v.add("step", "the log has no steps")
+    return v.items
 
-    # --- episode-level records ---------------------------------------------
+
+def _check_episode_records(v: _Collector, r: EpisodeReader) -> None:
+    """The owmm.episode record, the result and record topics, and the summary records."""
     md = r.metadata[contract.EPISODE_METADATA]
     for key in contract.EPISODE_REQUIRED_KEYS:
         if key not in md:
             v.add("episode", f"owmm.episode lacks '{key}'")
     if md.get("schema") != contract.EPISODE_SCHEMA:
         v.add("episode", f"owmm.episode schema is {md.get('schema')!r}, expected {contract.EPISODE_SCHEMA!r}")
-    if not contract.is_readable_version(ep.contract_version):
-        v.add("episode", f"contract version {ep.contract_version} is not one this version reads "
+    if not contract.is_readable_version(r.episode.contract_version):
+        v.add("episode", f"contract version {r.episode.contract_version} is not one this version reads "
                          f"({', '.join(contract.READABLE_VERSIONS)})")
     if contract.RESULT_METADATA not in r.metadata:
         v.add("result", "no owmm.result metadata record (the episode did not finish)")
     _check_record_topics(v, r)
-    if s.statistics is None:
+    if r.summary.statistics is None:
         v.add("summary", "no statistics record")
-    if not s.chunk_indexes:
+    if not r.summary.chunk_indexes:
         v.add("summary", "no chunk indexes")
 
-    # --- channels -------------------------------------------------------------
-    typename_of: dict[int, str] = {}
-    for cid, ch in s.channels.items():
-        schema = s.schemas.get(ch.schema_id)
-        if schema is None:
-            v.add("channel", f"{ch.topic}: no schema")
-            continue
-        typename_of[cid] = schema.name
-        if ch.message_encoding != contract.MESSAGE_ENCODING:
-            v.add("channel", f"{ch.topic}: message encoding {ch.message_encoding!r}, expected 'cdr'")
-        if schema.encoding != contract.SCHEMA_ENCODING:
-            v.add("channel", f"{ch.topic}: schema encoding {schema.encoding!r}, expected 'ros2msg'")
-        spec = contract.TOPICS.get(ch.topic)
-        if spec is not None and schema.name != spec.type:
-            v.add("channel", f"{ch.topic}: type {schema.name}, the contract says {spec.type}")
-        if "offered_qos_profiles" not in ch.metadata:
-            v.add("channel", f"{ch.topic}: no offered_qos_profiles in channel metadata")
-        text = schema.data.decode("utf-8", "replace")
-        missing = _missing_sections(schema.name, text)
-        if missing:
-            v.add("schema", f"{ch.topic}: schema {schema.name} is not a complete ros2msg definition "
-                            f"(no section for {', '.join(missing)})")
-        else:
-            try:
-                ros2msg_decoder(schema.name, text)
-            except Exception as e:  # noqa: BLE001 - any failure means an unusable definition
-                v.add("schema", f"{ch.topic}: schema {schema.name} is not a valid ros2msg definition ({e})"[:200])
 
-    topics = {ch.topic for ch in s.channels.values()}
+def _check_channel(v: _Collector, ch: Channel, schema: Schema | None) -> None:
+    """A channel's encodings, contract type, QoS metadata and schema definition."""
+    if schema is None:
+        v.add("channel", f"{ch.topic}: no schema")
+        return
+    if ch.message_encoding != contract.MESSAGE_ENCODING:
+        v.add("channel", f"{ch.topic}: message encoding {ch.message_encoding!r}, expected 'cdr'")
+    if schema.encoding != contract.SCHEMA_ENCODING:
+        v.add("channel", f"{ch.topic}: schema encoding {schema.encoding!r}, expected 'ros2msg'")
+    spec = contract.TOPICS.get(ch.topic)
+    if spec is not None and schema.name != spec.type:
+        v.add("channel", f"{ch.topic}: type {schema.name}, the contract says {spec.type}")
+    if "offered_qos_profiles" not in ch.metadata:
+        v.add("channel", f"{ch.topic}: no offered_qos_profiles in channel metadata")
+    _check_schema_definition(v, ch.topic, schema)
+
+
+def _check_schema_definition(v: _Collector, topic: str, schema: Schema) -> None:
+    """The schema is a complete ros2msg definition that third-party decoders accept."""
+    text = schema.data.decode("utf-8", "replace")
+    missing = _missing_sections(schema.name, text)
+    if missing:
+        v.add("schema", f"{topic}: schema {schema.name} is not a complete ros2msg definition "
+                        f"(no section for {', '.join(missing)})")
+        return
+    try:
+        ros2msg_decoder(schema.name, text)
+    except Exception as e:  # noqa: BLE001 - any failure means an unusable definition
+        v.add("schema", f"{topic}: schema {schema.name} is not a valid ros2msg definition ({e})"[:200])
+
+
+def _check_required_topics(v: _Collector, r: EpisodeReader) -> bool:
+    """Report the contract's required topics the log lacks; returns whether it has agent topics."""
+    topics = {ch.topic for ch in r.summary.channels.values()}
     has_agent = contract.REQUEST in topics
-    for t in contract.required_topics(ep.source, has_agent):
+    for t in contract.required_topics(r.episode.source, has_agent):
         if t not in topics:
             v.add("topic", f"required topic {t} is missing")
+    return has_agent
 
+
+def _allowed_gaps(r: EpisodeReader) -> set[int] | None:
+    """The step indexes that may be missing; None: any (a replay layer)."""
     # Step indexes run 0, 1, 2 …; a gap is allowed where the result says steps were lost
     # (`owmm recover` of a damaged file) and in replay layers of a key-step dataset.
     result_extra = (r.result or {}).get("extra") or {}
-    allowed_gaps = set(result_extra.get("missing_steps") or []) if isinstance(result_extra, dict) else set()
-    any_gap = ep.source == "replay"
+    allowed = set(result_extra.get("missing_steps") or []) if isinstance(result_extra, dict) else set()
+    return None if r.episode.source == "replay" else allowed
 
-    # --- one streaming pass over the messages -----------------------------------
-    last_log: dict[str, int] = {}
-    last_stamp: dict[str, int] = {}
-    image_digests: dict[tuple[str, int], str] = {}
-    step_topics: set[str] = set()
-    step_requests: list[dict[str, Any]] = []
-    expected_index = 0
-    prev_end: int | None = None
-    pending_in_step = 0
-    ranges: list[tuple[int, int]] = []
-    per_step_topics = {t for t, spec in contract.TOPICS.items() if spec.per_step} - {contract.STEP}
 
-    for msg in r.iter_raw():
+_PER_STEP_TOPICS = frozenset(t for t, spec in contract.TOPICS.items() if spec.per_step) - {contract.STEP}
+_IMAGE_TOPICS = (contract.RGB, contract.SCENE_IMAGES)
+
+
+class _MessagePass:
+    """The one streaming pass over the messages; each step is checked when its record arrives."""
+
+    def __init__(self, v: _Collector, need: tuple[str, ...], allowed_gaps: set[int] | None) -> None:
+        self.v = v
+        self.need = need                       # the topics every step must have
+        self.allowed_gaps = allowed_gaps
+        self.last_log: dict[str, int] = {}
+        self.last_stamp: dict[str, int] = {}
+        self.image_digests: dict[tuple[str, int], str] = {}
+        self.step_topics: set[str] = set()
+        self.step_requests: list[dict[str, Any]] = []
+        self.expected_index = 0
+        self.prev_end: int | None = None
+        self.pending_in_step = 0
+        self.ranges: list[tuple[int, int]] = []   # each step record's (start_ns, end_ns)
+
+    def feed(self, msg: RawMessage) -> None:
+        """Check one message, in file order."""
         topic = msg.topic
-        if topic in last_log and msg.log_time < last_log[topic]:
-            v.add("time", f"{topic}: log time goes back at {msg.log_time} ns")
-        last_log[topic] = msg.log_time
-        typename = contract.TOPICS[topic].type if topic in contract.TOPICS else None
-        try:
-            if typename is not None:
-                decoded = rosmsg.deserialize(msg.data, typename)
-            else:
-                decoded = None  # foreign topic: decoded below with its own schema
-        except Exception as e:  # noqa: BLE001
-            v.add("decode", f"{topic} at {msg.log_time} ns does not decode as {typename} ({type(e).__name__})")
-            continue
-        stamp = rosmsg.stamp_of(decoded) if decoded is not None else None
-        if stamp is not None:
-            if topic in last_stamp and stamp < last_stamp[topic]:
-                v.add("time", f"{topic}: header.stamp goes back at {stamp} ns")
-            last_stamp[topic] = stamp
-
-        if topic in (contract.RGB, contract.SCENE_IMAGES):
-            image_digests[(topic, msg.log_time)] = sha256_hex(bytes(decoded.data))
-
+        self._check_log_time(topic, msg.log_time)
+        decodes, decoded = self._decode(msg)
+        if not decodes:
+            return
+        self._check_stamp(topic, decoded)
+        if topic in _IMAGE_TOPICS:
+            self.image_digests[(topic, msg.log_time)] = sha256_hex(bytes(decoded.data))
         if topic in contract.JSON_TOPICS:
-            try:
-                payload = json.loads(decoded.data)
-            except ValueError:
-                v.add("json", f"{topic} at {msg.log_time} ns is not JSON")
-                continue
-            want = contract.JSON_TOPICS[topic]
-            if not isinstance(payload, dict) or payload.get("schema") != want:
-                v.add("json", f"{topic} at {msg.log_time} ns: schema is not {want!r}")
-                continue
+            payload = self._json_payload(msg, decoded)
+            if payload is None:
+                return
             if topic == contract.REQUEST:
-                step_requests.append(payload)
+                self.step_requests.append(payload)
             if topic == contract.STEP:
-                expected_index, prev_end = _check_step_record(
-                    v, payload, expected_index, prev_end, step_topics,
-                    contract.step_required_topics(ep.source, has_agent), None if any_gap else allowed_gaps)
-                try:
-                    ranges.append((int(payload["start_ns"]), int(payload["end_ns"])))
-                except (KeyError, ValueError, TypeError):
-                    pass   # reported by _check_step_record
-                for req in step_requests:
-                    _check_request(v, req, image_digests, expected_index - 1)
-                step_topics, step_requests, pending_in_step = set(), [], 0
-                continue
-        if topic in per_step_topics:
-            step_topics.add(topic)
-            pending_in_step += 1
-            if prev_end is not None and msg.log_time <= prev_end:
-                v.add("step", f"{topic} at {msg.log_time} ns lies inside an ended step")
+                self._close_step(payload)
+                return
+        if topic in _PER_STEP_TOPICS:
+            self._note_step_message(topic, msg.log_time)
 
-    if pending_in_step:
-        v.add("step", f"{pending_in_step} message(s) after the last step record belong to no complete step")
+    def finish(self) -> None:
+        """Report the messages after the last step record."""
+        if self.pending_in_step:
+            self.v.add("step", f"{self.pending_in_step} message(s) after the last step record belong to no "
+                               "complete step")
 
-    # --- foreign topics decode with their own schemas ---------------------------
-    foreign = [ch for ch in s.channels.values() if ch.topic not in contract.TOPICS]
-    if foreign:
-        _check_foreign(v, r, foreign)
+    def _check_log_time(self, topic: str, log_time: int) -> None:
+        """A topic's log times never go back."""
+        if topic in self.last_log and log_time < self.last_log[topic]:
+            self.v.add("time", f"{topic}: log time goes back at {log_time} ns")
+        self.last_log[topic] = log_time
 
-    # --- the index record -------------------------------------------------------
+    def _decode(self, msg: RawMessage) -> tuple[bool, Any]:
+        """(True, the message as its contract type, None for a foreign topic) or (False, None): reported."""
+        # A foreign topic is decoded later with its own schema (`_check_foreign`).
+        typename = contract.TOPICS[msg.topic].type if msg.topic in contract.TOPICS else None
+        if typename is None:
+            return True, None
+        try:
+            return True, rosmsg.deserialize(msg.data, typename)
+        except Exception as e:  # noqa: BLE001 - any failure is a message that does not decode
+            self.v.add("decode", f"{msg.topic} at {msg.log_time} ns does not decode as {typename} "
+                                 f"({type(e).__name__})")
+            return False, None
+
+    def _check_stamp(self, topic: str, decoded: Any) -> None:
+        """A topic's header stamps never go back."""
+        stamp = rosmsg.stamp_of(decoded) if decoded is not None else None
+        if stamp is None:
+            return
+        if topic in self.last_stamp and stamp < self.last_stamp[topic]:
+            self.v.add("time", f"{topic}: header.stamp goes back at {stamp} ns")
+        self.last_stamp[topic] = stamp
+
+    def _json_payload(self, msg: RawMessage, decoded: Any) -> dict[str, Any] | None:
+        """The JSON object a JSON topic carries, or None (reported) when it is not of the topic's schema."""
+        try:
+            payload = json.loads(decoded.data)
+        except ValueError:
+            self.v.add("json", f"{msg.topic} at {msg.log_time} ns is not JSON")
+            return None
+        want = contract.JSON_TOPICS[msg.topic]
+        if not isinstance(payload, dict) or payload.get("schema") != want:
+            self.v.add("json", f"{msg.topic} at {msg.log_time} ns: schema is not {want!r}")
+            return None
+        return payload
+
+    def _close_step(self, record: dict[str, Any]) -> None:
+        """A step record: check it and the step's requests, and start the next step."""
+        self.expected_index, self.prev_end = _check_step_record(
+            self.v, record, self.expected_index, self.prev_end, self.step_topics, self.need, self.allowed_gaps)
+        try:
+            self.ranges.append((int(record["start_ns"]), int(record["end_ns"])))
+        except (KeyError, ValueError, TypeError):
+            pass   # reported by _check_step_record
+        for req in self.step_requests:
+            _check_request(self.v, req, self.image_digests, self.expected_index - 1)
+        self.step_topics, self.step_requests, self.pending_in_step = set(), [], 0
+
+    def _note_step_message(self, topic: str, log_time: int) -> None:
+        """A per-step message: it belongs to the step in progress, after the previous one's end."""
+        self.step_topics.add(topic)
+        self.pending_in_step += 1
+        if self.prev_end is not None and log_time <= self.prev_end:
+            self.v.add("step", f"{topic} at {log_time} ns lies inside an ended step")
+
+
+def _check_index(v: _Collector, r: EpisodeReader, ranges: list[tuple[int, int]]) -> None:
+    """The owmm.index record lists exactly the step records' ranges."""
     idx = r.metadata.get(contract.INDEX_METADATA)
     if idx is None:
         # A log whose metadata a ROS tool dropped keeps its facts on the record topics;
         # the index is derived data there, rebuilt from the step records by every reader.
         if r.record_sources.get(contract.EPISODE_METADATA) == "metadata":
             v.add("index", "no owmm.index metadata (random access falls back to scanning)")
-    else:
-        try:
-            listed = [tuple(map(int, x)) for x in json.loads(idx["steps"])]
-        except (KeyError, ValueError, TypeError):
-            listed = None
-        if listed != ranges:
-            v.add("index", f"owmm.index lists {len(listed) if listed is not None else '?'} step ranges "
-                           f"that do not match the {len(ranges)} step records")
-    if not ranges:
-        v.add("step", "the log has no steps")
-    return v.items
+        return
+    try:
+        listed: list[tuple[int, ...]] | None = [tuple(map(int, x)) for x in json.loads(idx["steps"])]
+    except (KeyError, ValueError, TypeError):
+        listed = None
+    if listed != ranges:
+        v.add("index", f"owmm.index lists {len(listed) if listed is not None else '?'} step ranges "
+                       f"that do not match the {len(ranges)} step records")
 
 
 def _check_record_topics(v: _Collector, r: EpisodeReader) -> None:
@@ -290,10 +353,10 @@ def _check_request(v: _Collector, req: dict[str, Any], digests: dict[tuple[str, 
         if not isinstance(im, dict) or not is_sha256_hex(im.get("sha256")):
             v.add("digest", f"step {step}: request image {i + 1} has no sha256")
             continue
-        key = (im.get("topic"), im.get("stamp_ns"))
-        logged = digests.get(key)  # type: ignore[arg-type]
+        ref: tuple[Any, Any] = (im.get("topic"), im.get("stamp_ns"))   # JSON values: a wrong type finds nothing
+        logged = digests.get(ref)
         if logged is None:
-            v.add("digest", f"step {step}: request image {i + 1} refers to {key[0]} at {key[1]} ns, "
+            v.add("digest", f"step {step}: request image {i + 1} refers to {ref[0]} at {ref[1]} ns, "
                             "which is not in the log")
         elif logged != im["sha256"]:
             v.add("digest", f"step {step}: request image {i + 1} digest differs from the logged bytes")

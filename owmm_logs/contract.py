@@ -69,6 +69,11 @@ _TRANSIENT_LOCAL = 1
 _VOLATILE = 2
 
 
+RGB_FORMATS: tuple[str, ...] = ("png", "jpeg")
+"""How a log may store its colour frames (`sensor_msgs/CompressedImage.format`): lossless
+PNG (the authors' frames), or JPEG at `owmm_logs.images.JPEG_QUALITY` (as a robot's
+compressed image topic; textured frames ~8× smaller)."""
+
 @dataclass(frozen=True)
 class TopicSpec:
     topic: str

@@ -228,7 +228,7 @@ def image_annotations(stamp_ns: int, k: Intrinsics, action: Mapping[str, Any] | 
 
     if action is not None:
         if action.get("valid"):
-            target = action.get("target") if isinstance(action.get("target"), Mapping) else {}
+            target = _target(action)
             draw("model", MODEL, action.get("kind"), action.get("box"), action.get("frame"), target.get("pixel"))
         else:
             line(f"model: invalid ({str(action.get('error') or 'unparseable')[:80]})", MODEL)
@@ -237,8 +237,15 @@ def image_annotations(stamp_ns: int, k: Intrinsics, action: Mapping[str, Any] | 
     return _encode_annotations(stamp_ns, circles, boxes, texts)
 
 
+def _target(action: Mapping[str, Any]) -> Mapping[str, Any]:
+    """An action's `target` record; empty when it has none (or not a record)."""
+    target = action.get("target")
+    return target if isinstance(target, Mapping) else {}
+
+
 def _xyz(v: Any) -> XYZ | None:
-    return _numbers(v, 3)  # type: ignore[return-value]
+    xyz = _numbers(v, 3)
+    return None if xyz is None else (xyz[0], xyz[1], xyz[2])
 
 
 def _frustum(pose: np.ndarray, k: Intrinsics, depth: float = FRUSTUM_DEPTH_M) -> tuple[XYZ, ...]:
@@ -260,7 +267,7 @@ def marker_array(stamp_ns: int, k: Intrinsics | None, action: Mapping[str, Any] 
     """CDR of the step's MarkerArray in `map` (see the module's docstring), stamped `stamp_ns`."""
     markers = [_Marker("", 0, _SPHERE, _CLEAR, action=_DELETEALL)]
     if action is not None and action.get("valid"):
-        target = action.get("target") if isinstance(action.get("target"), Mapping) else {}
+        target = _target(action)
         point = _xyz(target.get("point"))
         if target.get("valid") and point is not None:
             markers.append(_Marker("target", 0, _SPHERE, MODEL, point, 0.12))
@@ -285,7 +292,7 @@ def marker_array(stamp_ns: int, k: Intrinsics | None, action: Mapping[str, Any] 
     return _encode_markers(stamp_ns, contract.MAP_FRAME, markers)
 
 
-def _above(xyz: Sequence[float], dz: float = 0.15) -> XYZ:
+def _above(xyz: Sequence[float] | np.ndarray, dz: float = 0.15) -> XYZ:
     return (float(xyz[0]), float(xyz[1]), float(xyz[2]) + dz)
 
 

@@ -19,7 +19,8 @@ from owmm_logs.agent.types import GroundTruth
 from owmm_logs.digest import dumps, sha256_hex
 from owmm_logs.errors import CorruptLogError, MessageDecodeError
 from owmm_logs.geometry import Intrinsics
-from owmm_logs.images import decode_image  # noqa: F401  (part of this module's API)
+from owmm_logs.images import decode_image
+from owmm_logs.records import RequestRecord, StepRecord
 from owmm_logs.tf import TfBuffer
 
 
@@ -45,7 +46,7 @@ class EpisodeInfo:
         }
 
     @classmethod
-    def from_metadata(cls, md: dict[str, str]) -> "EpisodeInfo":
+    def from_metadata(cls, md: dict[str, str]) -> EpisodeInfo:
         """Raises KeyError / ValueError on a malformed record (the reader words the error)."""
         return cls(episode_id=md["episode_id"], task=md["task"], scene=md["scene"],
                    split=md["split"], seed=int(md["seed"]), robot=md["robot"],
@@ -79,7 +80,7 @@ class JointSample:
     efforts: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @classmethod
-    def of(cls, stamp_ns: int, msg: Any) -> "JointSample":
+    def of(cls, stamp_ns: int, msg: Any) -> JointSample:
         """From a decoded sensor_msgs/JointState (ROS 1 or ROS 2), stamped `stamp_ns`."""
         def arr(v: Any) -> np.ndarray:
             return np.asarray(v, dtype=np.float64)
@@ -112,30 +113,35 @@ class Step:
         self.source = source            # the log's path, for error messages
 
     # --- identity ----------------------------------------------------------
+    @cached_property
+    def step_record(self) -> StepRecord:
+        """The step record, its shape checked once (`MalformedRecordError` names the field)."""
+        return StepRecord.from_json(self.record, self.source or "log")
+
     @property
     def index(self) -> int:
-        return int(self.record["index"])
+        return self.step_record.index
 
     @property
     def start_ns(self) -> int:
-        return int(self.record["start_ns"])
+        return self.step_record.start_ns
 
     @property
     def end_ns(self) -> int:
-        return int(self.record["end_ns"])
+        return self.step_record.end_ns
 
     @property
     def model(self) -> str | None:
-        return self.record.get("model")
+        return self.step_record.model
 
     @property
     def outcome(self) -> str | None:
-        return self.record.get("outcome")
+        return self.step_record.outcome
 
     @cached_property
     def ground_truth(self) -> GroundTruth | None:
         """Parsed once: the view's camera, world, text and score layers all read it."""
-        return GroundTruth.from_json(self.record.get("ground_truth"))
+        return GroundTruth.from_json(self.step_record.ground_truth)
 
     def topic_messages(self, topic: str) -> list[RawMessage]:
         return [m for m in self.messages if m.topic == topic]
@@ -247,6 +253,12 @@ class Step:
     @cached_property
     def request(self) -> dict[str, Any] | None:
         return self._json(contract.REQUEST)
+
+    @cached_property
+    def request_record(self) -> RequestRecord | None:
+        """`request` typed, its shape checked (`MalformedRecordError` names the field)."""
+        record = self.request
+        return None if record is None else RequestRecord.from_json(record, self.source or "log")
 
     @cached_property
     def response(self) -> str | None:

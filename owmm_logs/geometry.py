@@ -7,12 +7,13 @@ parent frame (`T_parent_child`), as tf does. Quaternions are (x, y, z, w), ROS o
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 
-def _rotation_rows(q: "np.ndarray | tuple[float, float, float, float]") -> list[list[float]] | None:
+def _rotation_rows(q: np.ndarray | Sequence[float]) -> list[list[float]] | None:
     """The rows of the rotation of quaternion `q` (x, y, z, w), normalised; None for zero."""
     x, y, z, w = (float(v) for v in q)
     n = math.sqrt(x * x + y * y + z * z + w * w)
@@ -24,7 +25,7 @@ def _rotation_rows(q: "np.ndarray | tuple[float, float, float, float]") -> list[
             [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]]
 
 
-def quat_to_matrix(q: "np.ndarray | tuple[float, float, float, float]") -> np.ndarray:
+def quat_to_matrix(q: np.ndarray | tuple[float, float, float, float]) -> np.ndarray:
     """3×3 rotation from a quaternion (x, y, z, w); normalises it first."""
     rows = _rotation_rows(q)
     return np.eye(3) if rows is None else np.array(rows)
@@ -52,7 +53,8 @@ def matrix_to_quat(r: np.ndarray) -> tuple[float, float, float, float]:
     return (float(x), float(y), float(z), float(w))
 
 
-def make_transform(translation=(0.0, 0.0, 0.0), quaternion=(0.0, 0.0, 0.0, 1.0)) -> np.ndarray:
+def make_transform(translation: Sequence[float] | np.ndarray = (0.0, 0.0, 0.0),
+                   quaternion: Sequence[float] | np.ndarray = (0.0, 0.0, 0.0, 1.0)) -> np.ndarray:
     rows = _rotation_rows(quaternion) or [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
     tx, ty, tz = (float(v) for v in np.asarray(translation, dtype=float).reshape(3))
     return np.array([[*rows[0], tx], [*rows[1], ty], [*rows[2], tz], [0.0, 0.0, 0.0, 1.0]])
@@ -96,7 +98,7 @@ class Transform:
     def quaternion(self) -> tuple[float, float, float, float]:
         return matrix_to_quat(self.matrix[:3, :3])
 
-    def __iter__(self):  # type: ignore[no-untyped-def]
+    def __iter__(self) -> Iterator[str | np.ndarray]:
         """Unpacks as ``parent, child, matrix``."""
         return iter((self.parent, self.child, self.matrix))
 
@@ -112,7 +114,7 @@ class Intrinsics:
     cy: float
 
     @classmethod
-    def from_fov(cls, width: int, height: int, hfov_deg: float) -> "Intrinsics":
+    def from_fov(cls, width: int, height: int, hfov_deg: float) -> Intrinsics:
         """Square pixels, principal point at the centre, `hfov_deg` horizontal field of view."""
         fx = (width / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
         return cls(width, height, fx, fx, width / 2.0, height / 2.0)

@@ -24,11 +24,11 @@ from mcap.stream_reader import CRCValidationError
 try:
     import zstandard
 except ImportError:  # pragma: no cover - mcap's own optional dependency
-    zstandard = None  # type: ignore[assignment]
+    zstandard = None  # type: ignore[assignment]  # None marks it missing; checked before each use
 try:
-    import lz4.frame as lz4
-except ImportError:  # pragma: no cover
-    lz4 = None  # type: ignore[assignment]
+    import lz4.frame as lz4  # type: ignore[import-untyped]  # lz4 ships no type information (no stubs, no py.typed)
+except ImportError:  # pragma: no cover - mcap's own optional dependency
+    lz4 = None
 
 MESSAGE = 0x05
 _RECORD = struct.Struct("<BQ")          # opcode, body length

@@ -1,4 +1,4 @@
-"""What the worker pools and Ray runs of `owmm record` and `owmm replay` share.
+"""The pieces of the job engine (`owmm_logs/jobs.py`) that start and stop its workers.
 
 * `fork_is_safe`, `pool_context`: whether workers may be forks of this process, and the
   multiprocessing context a pool starts them with (else a fork server).
@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import logging
+import multiprocessing
 import os
 import signal
 import sys
@@ -24,7 +25,6 @@ from contextlib import contextmanager
 from typing import Any
 
 from owmm_logs.errors import OwmmError
-
 
 FORK_UNSAFE_MODULES = ("torch", "tensorflow", "jax", "ray")
 """Libraries whose thread pools, device contexts or connections a forked child inherits
@@ -88,6 +88,19 @@ def _start_worker(pids: WorkerPids, initializer: Callable[..., None], initargs: 
     initializer(*initargs)
 
 
+def _stop_workers(pids: WorkerPids, before: set[int]) -> None:
+    """Stop every worker of a pool now: those that reported (`pids`), and any child process
+    started since the pool was made (`before`: the children alive then) that has not
+    reported yet. A worker stopped while idle may take the call queue's lock with it, and a
+    late one left running would wait on that lock forever (and `shutdown` on it). Python
+    offers no public way to list a pool's processes before 3.14's ``terminate_workers``;
+    `multiprocessing.active_children` lists this process's children."""
+    pids.terminate()
+    for process in multiprocessing.active_children():
+        if process.pid not in before and process.is_alive():
+            process.terminate()
+
+
 @contextmanager
 def worker_pool(workers: int, ctx: Any, initializer: Callable[..., None], initargs: tuple[Any, ...],
                 error: type[OwmmError], after: str) -> Iterator[ProcessPoolExecutor]:
@@ -96,6 +109,7 @@ def worker_pool(workers: int, ctx: Any, initializer: Callable[..., None], initar
     other exception) stops them first; a worker that died is `error`, whose one line
     ends with `after` (what is kept, what to do)."""
     pids = WorkerPids(ctx)
+    before = {p.pid for p in multiprocessing.active_children() if p.pid is not None}
     pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_start_worker,
                                initargs=(pids, initializer, initargs))
     try:
@@ -103,7 +117,7 @@ def worker_pool(workers: int, ctx: Any, initializer: Callable[..., None], initar
     except BrokenProcessPool:
         raise error(f"a worker process died (killed, or out of memory?); {after}") from None
     except BaseException:
-        pids.terminate()          # interrupted: stop the workers now, not after their tasks
+        _stop_workers(pids, before)   # interrupted: stop the workers now, not after their tasks
         raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)

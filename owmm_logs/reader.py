@@ -20,13 +20,23 @@ from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
 from mcap.records import Channel, Chunk
+from mcap.summary import Summary
 
 from owmm_logs import contract, rosmsg
 from owmm_logs.episode import EpisodeInfo, RawMessage, SceneFrame, Step
-from owmm_logs.errors import (CorruptLogError, LogNotFoundError, MessageDecodeError, NotAnMcapError,
-                              NotARegularFileError, NotRos2ProfileError, StepIndexError, TruncatedLogError)
+from owmm_logs.errors import (
+    CorruptLogError,
+    LogNotFoundError,
+    MessageDecodeError,
+    NotAnMcapError,
+    NotARegularFileError,
+    NotRos2ProfileError,
+    StepIndexError,
+    TruncatedLogError,
+)
 from owmm_logs.input_files import regular_file
 from owmm_logs.mcap_chunks import ChunkMessage, chunk_messages
+from owmm_logs.records import ResultRecord
 from owmm_logs.tf import TfBuffer
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -116,8 +126,9 @@ class EpisodeReader:
         self._validate_crcs = validate_crcs
         self.path, self._f, self._mcap = open_mcap_checked(path)
         try:
-            self._summary = self._mcap.get_summary()
-            assert self._summary is not None
+            summary = self._mcap.get_summary()
+            assert summary is not None       # open_mcap_checked refuses a file without one
+            self._summary: Summary = summary
             self.metadata = self._read_metadata()
             self._topics = {c.topic: c for c in self._summary.channels.values()}
             # Where each episode-level record came from: "metadata", or "topic" for a log
@@ -150,7 +161,7 @@ class EpisodeReader:
     def close(self) -> None:
         self._f.close()
 
-    def __enter__(self) -> "EpisodeReader":
+    def __enter__(self) -> EpisodeReader:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -201,7 +212,15 @@ class EpisodeReader:
         return out
 
     @property
+    def result_record(self) -> ResultRecord | None:
+        """`result` typed, its shape checked (`MalformedRecordError` names the field)."""
+        result = self.result
+        return None if result is None else ResultRecord.from_json(result, str(self.path))
+
+    @property
     def summary(self) -> Any:
+        """The MCAP summary (an `mcap.summary.Summary`; typed Any for callers that read its
+        schemas without a None check)."""
         return self._summary
 
     def channels(self) -> list[ChannelInfo]:
@@ -290,10 +309,12 @@ class EpisodeReader:
         frames = []
         # Poses pair with images by order of writing (each image is written with its pose).
         for i, (idx, stamp, img) in enumerate(images):
-            pose = rosmsg.matrix_of_pose(poses[i][1].pose) if i < len(poses) else None
-            if pose is None:
-                pose = self.static_tf.lookup(contract.MAP_FRAME, contract.scene_frame_id(idx))
-            frames.append(SceneFrame(idx, bytes(img.data), str(img.format), pose, stamp))
+            frame_pose = rosmsg.matrix_of_pose(poses[i][1].pose) if i < len(poses) else None
+            if frame_pose is None:
+                frame_pose = self.static_tf.lookup(contract.MAP_FRAME, contract.scene_frame_id(idx))
+            frames.append(SceneFrame(idx, bytes(img.data), str(img.format),
+                                     frame_pose,  # type: ignore[arg-type]  # None for a frame with neither a pose nor tf (a foreign log): kept as read; SceneFrame's readers expect a pose
+                                     stamp))
         self._scene_frames = sorted(frames, key=lambda f: f.index)
 
     def episode_messages(self, topic: str) -> list[RawMessage]:
@@ -327,7 +348,7 @@ class EpisodeReader:
     def __len__(self) -> int:
         return len(self._step_ranges())
 
-    def _make_step(self, messages: list[RawMessage], record_data: bytes) -> Step:
+    def _make_step(self, messages: list[RawMessage], record_data: bytes | memoryview) -> Step:
         try:
             record = json.loads(rosmsg.deserialize(record_data, "std_msgs/msg/String").data)
         except ValueError as e:

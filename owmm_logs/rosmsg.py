@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import struct
 from collections.abc import Iterable, Sequence
-from functools import lru_cache
+from functools import cache, lru_cache
 from typing import Any
 
 import numpy as np
@@ -19,7 +19,6 @@ import numpy as np
 from owmm_logs import cdr
 from owmm_logs.errors import MessageDecodeError
 from owmm_logs.geometry import Intrinsics, Transform, matrix_to_quat
-
 
 # foxglove_msgs (Foxglove's ROS package, ros-<distro>-foxglove-msgs): the types Foxglove's
 # Image panel draws as annotations. The Humble store lacks them, so their .msg text is
@@ -47,7 +46,8 @@ FOXGLOVE_MSGS: dict[str, str] = {
 @lru_cache(maxsize=1)
 def typestore() -> Any:
     """The rosbags ROS 2 Humble type store with `FOXGLOVE_MSGS`, loaded on first use:
-    importing it costs a tenth of a second, and reading a log mostly does without it (`cdr`)."""
+    importing it costs a tenth of a second, and reading a log mostly does without it (`cdr`).
+    Typed Any: rosbags types the messages it decodes as `object`, and callers read their fields."""
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
     store = get_typestore(Stores.ROS2_HUMBLE)
     types: dict[str, Any] = {}
@@ -57,33 +57,34 @@ def typestore() -> Any:
     return store
 
 
-@lru_cache(maxsize=None)
+@cache
 def store_class(typename: str) -> Any:
     """The type store's message class of `typename` (``sensor_msgs/msg/CameraInfo`` …)."""
     return typestore().types[typename]
 
 
-def _new(cls: type, **fields: Any) -> Any:
+def _new(cls: type[cdr.Message], **fields: Any) -> Any:
     """A type-store message of the type of `cls` (a `cdr` message class), from its fields."""
-    return store_class(cls.__msgtype__)(**fields)  # type: ignore[attr-defined]
+    return store_class(cls.__msgtype__)(**fields)
 
 
 _F64 = np.float64
 
 
-@lru_cache(maxsize=None)
+@cache
 def message_definition(typename: str) -> str:
     """The full concatenated ros2msg definition of `typename`, as rosbag2 writes it."""
-    text, _ = typestore().generate_msgdef(typename, ros_version=2)
+    text: str = typestore().generate_msgdef(typename, ros_version=2)[0]   # (definition, md5)
     return text
 
 
 def serialize(msg: Any, typename: str) -> memoryview:
     """CDR bytes of `msg` (a view of a fresh buffer: no second copy of large images)."""
-    return typestore().serialize_cdr(msg, typename)
+    data: memoryview = typestore().serialize_cdr(msg, typename)
+    return data
 
 
-def deserialize(data: bytes | memoryview, typename: str) -> Any:
+def deserialize(data: bytes | bytearray | memoryview, typename: str) -> Any:
     """The message in `data` (CDR): the contract's types through `cdr`, everything else
     through the type store. MessageDecodeError when it does not decode."""
     try:
@@ -181,7 +182,7 @@ def tf_message(stamp_ns: int, transforms: Iterable[Transform]) -> Any:
         for tr in transforms])
 
 
-def tf_poses(data: bytes | memoryview) -> list[tuple[int, str, str, tuple[float, ...]]]:
+def tf_poses(data: bytes | memoryview) -> list[cdr.TfPose]:
     """The transforms of a TFMessage's CDR bytes as (stamp ns, parent, child, (tx, ty, tz,
     qx, qy, qz, qw)); MessageDecodeError when they do not decode."""
     try:
@@ -206,10 +207,10 @@ def point_stamped(stamp_ns: int, frame_id: str, xyz: Sequence[float]) -> Any:
                 point=_new(cdr.Point, x=float(xyz[0]), y=float(xyz[1]), z=float(xyz[2])))
 
 
-def joint_state(stamp_ns: int, names: Sequence[str], positions: Sequence[float],
-                velocities: Sequence[float] | None = None,
-                efforts: Sequence[float] | None = None) -> Any:
-    def arr(v: Sequence[float] | None) -> np.ndarray:
+def joint_state(stamp_ns: int, names: Sequence[str], positions: Sequence[float] | np.ndarray,
+                velocities: Sequence[float] | np.ndarray | None = None,
+                efforts: Sequence[float] | np.ndarray | None = None) -> Any:
+    def arr(v: Sequence[float] | np.ndarray | None) -> np.ndarray:
         return np.asarray(v if v is not None else [], dtype=_F64)
     return _new(cdr.JointState, header=header(stamp_ns, ""), name=list(names), position=arr(positions),
                 velocity=arr(velocities), effort=arr(efforts))

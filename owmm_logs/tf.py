@@ -11,6 +11,7 @@ import bisect
 from collections import defaultdict
 
 import numpy as np
+import numpy.typing as npt
 
 from owmm_logs.geometry import Transform, invert, make_transform, matrix_to_quat
 
@@ -19,11 +20,13 @@ def _slerp(q0: np.ndarray, q1: np.ndarray, a: float) -> np.ndarray:
     d = float(np.dot(q0, q1))
     if d < 0.0:
         q1, d = -q1, -d
+    # numpy's stubs type arithmetic on dtype-less arrays as Any: the results are float64 quaternions.
     if d > 0.9995:
-        q = q0 + a * (q1 - q0)
+        q: npt.NDArray[np.float64] = q0 + a * (q1 - q0)
         return q / np.linalg.norm(q)
     th = np.arccos(d)
-    return (np.sin((1 - a) * th) * q0 + np.sin(a * th) * q1) / np.sin(th)
+    slerped: npt.NDArray[np.float64] = (np.sin((1 - a) * th) * q0 + np.sin(a * th) * q1) / np.sin(th)
+    return slerped
 
 
 def interpolate(t0: np.ndarray, t1: np.ndarray, a: float) -> np.ndarray:
@@ -62,7 +65,7 @@ class TfBuffer:
         self._stamps: dict[str, list[int]] = defaultdict(list)        # child → sorted stamps
         self._samples: dict[str, list[_Sample]] = defaultdict(list)
 
-    def with_static_of(self, other: "TfBuffer") -> "TfBuffer":
+    def with_static_of(self, other: TfBuffer) -> TfBuffer:
         """This buffer, also holding `other`'s static edges (a step's tf over the log's)."""
         self._static.update(other._static)
         return self
@@ -143,4 +146,5 @@ class TfBuffer:
         root_t, t_root_target = self._to_root(target, stamp_ns)
         if root_t != root_s:
             return None
-        return invert(t_root_target) @ t_root_source
+        t_target_source: npt.NDArray[np.float64] = invert(t_root_target) @ t_root_source
+        return t_target_source

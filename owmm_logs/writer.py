@@ -31,6 +31,7 @@ from owmm_logs.episode import EpisodeInfo
 from owmm_logs.errors import WriterError
 from owmm_logs.files import named_errors
 from owmm_logs.geometry import Intrinsics, Transform
+from owmm_logs.records import StepRecord
 
 LIBRARY = f"owmm-logs {__version__}"
 # A chunk closes at every step end; this bound only splits unusually large steps.
@@ -98,7 +99,7 @@ class EpisodeWriter:
         self._closed = False
 
     # --- context manager ----------------------------------------------------
-    def __enter__(self) -> "EpisodeWriter":
+    def __enter__(self) -> EpisodeWriter:
         return self
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
@@ -111,11 +112,17 @@ class EpisodeWriter:
 
     # --- self-description (/robot_description, the decision overlay) ---------
     def _self_description(self, urdf: str | bool, overlay: bool) -> None:
-        if urdf is True:
-            urdf = (FETCH_URDF.read_text() if self.episode.robot == "fetch" and self.episode.source != "replay"
-                    else False)
-        self._urdf: str | None = urdf or None
+        self._urdf: str | None = self._robot_description(urdf)
         self._decisions = decisions.DecisionState() if overlay else None
+
+    def _robot_description(self, urdf: str | bool) -> str | None:
+        """The URDF to latch: `urdf` itself (none for ""), none for False, and for True the
+        bundled Fetch model when the episode is a Fetch's own (not a replay)."""
+        if isinstance(urdf, str):
+            return urdf or None
+        if urdf and self.episode.robot == "fetch" and self.episode.source != "replay":
+            return FETCH_URDF.read_text()
+        return None
 
     def add_robot_description(self, urdf: str) -> None:
         """Latch `urdf` on /robot_description instead of the default (a bag's own model)."""
@@ -133,7 +140,7 @@ class EpisodeWriter:
             self._commit(pre)
         self._preamble = None
 
-    def _decide(self, step: "StepWriter", ground_truth: dict[str, Any] | None) -> None:
+    def _decide(self, step: StepWriter, ground_truth: dict[str, Any] | None) -> None:
         if self._decisions is not None:
             for topic, stamp, msg in decisions.step_messages(step._inputs, ground_truth, self._decisions,
                                                              self.episode.extra):
@@ -225,10 +232,11 @@ class EpisodeWriter:
                 raise WriterError(f"{topic}: time goes back ({log_time} < {last} ns)")
             last_time[topic] = log_time
             cid = channels.get(topic)
-            add(self._channel(topic) if cid is None else cid, log_time=log_time, data=data,
+            add(self._channel(topic) if cid is None else cid, log_time=log_time,
+                data=data,  # type: ignore[arg-type]  # mcap types it bytes; it takes len() and writes it, as of a memoryview
                 publish_time=log_time)
         items.clear()
-        self._mcap.flush()
+        self._mcap.flush()  # type: ignore[no-untyped-call, unused-ignore]  # mcap's Writer.flush has no annotations (only --strict flags it)
         if self._fsync:
             os.fsync(self._stream.fileno())
 
@@ -257,7 +265,7 @@ class EpisodeWriter:
         self._put(self._pending(), contract.TF_STATIC, stamp_ns, rosmsg.tf_message(stamp_ns, transforms))
 
     # --- steps --------------------------------------------------------------
-    def begin_step(self, start_ns: int, index: int | None = None) -> "StepWriter":
+    def begin_step(self, start_ns: int, index: int | None = None) -> StepWriter:
         """Open the next step. `index` (default: the count of steps so far) may skip ahead,
         for layers that mirror some steps of another log (a replay of a key-step dataset)."""
         if self._step is not None:
@@ -273,14 +281,14 @@ class EpisodeWriter:
         self._step = StepWriter(self, k, int(start_ns))
         return self._step
 
-    def _end_step(self, step: "StepWriter", record: dict[str, Any]) -> None:
+    def _end_step(self, step: StepWriter, record: dict[str, Any]) -> None:
         self._put(step._pending, contract.STEP, step.end_ns, dumps(record))
         self._commit(step._pending)
         self._steps.append((step.start_ns, step.end_ns))
         self._next_index = step.index + 1
         self._step = None
 
-    def _abort_step(self, step: "StepWriter") -> None:
+    def _abort_step(self, step: StepWriter) -> None:
         step._pending.items.clear()
         self._step = None
 
@@ -340,7 +348,7 @@ class EpisodeWriter:
             self._mcap.add_metadata(contract.RESULT_METADATA, result)
         self._mcap.add_metadata(contract.INDEX_METADATA, {
             "schema": contract.INDEX_SCHEMA, "steps": dumps([list(s) for s in self._steps])})
-        self._mcap.finish()
+        self._mcap.finish()  # type: ignore[no-untyped-call, unused-ignore]  # mcap's Writer.finish has no annotations (only --strict flags it)
         self._stream.flush()
         if self._fsync and hasattr(self._stream, "fileno"):
             os.fsync(self._stream.fileno())
@@ -354,6 +362,10 @@ class StepWriter:
 
     def __init__(self, writer: EpisodeWriter, index: int, start_ns: int) -> None:
         self._w = writer
+        self._begin(index, start_ns)
+
+    def _begin(self, index: int, start_ns: int) -> None:
+        """The state of a step just begun (a `NullStepWriter`'s too)."""
         self.index = index
         self.start_ns = start_ns
         self.end_ns = start_ns
@@ -361,7 +373,7 @@ class StepWriter:
         self._done = False
         self._inputs: dict[str, tuple[int, Any]] = {}    # the decision overlay's inputs
 
-    def __enter__(self) -> "StepWriter":
+    def __enter__(self) -> StepWriter:
         return self
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
@@ -440,9 +452,9 @@ class StepWriter:
         if end < self.end_ns:
             raise WriterError(f"step {self.index}: end {end} ns is before its last message {self.end_ns} ns")
         self.end_ns = end
-        record = {"schema": contract.STEP_SCHEMA, "index": self.index, "start_ns": self.start_ns,
-                  "end_ns": end, "model": model, "latency_s": latency_s, "outcome": outcome,
-                  "ground_truth": ground_truth, **extra}
+        record = StepRecord(index=self.index, start_ns=self.start_ns, end_ns=end, model=model,
+                            latency_s=latency_s, outcome=outcome, ground_truth=ground_truth,
+                            extra=extra).to_json()
         self._done = True
         self._w._decide(self, ground_truth)
         self._w._end_step(self, record)
@@ -455,7 +467,12 @@ class StepWriter:
 
 
 class NullStepWriter(StepWriter):
-    """A step that keeps nothing (see `NullEpisodeWriter`)."""
+    """A step that keeps nothing (see `NullEpisodeWriter`): it reports to its null writer,
+    never to an `EpisodeWriter`."""
+
+    def __init__(self, writer: NullEpisodeWriter, index: int, start_ns: int) -> None:
+        self._null = writer
+        self._begin(index, start_ns)
 
     def _put(self, topic: str, stamp_ns: int, msg: Any) -> None:
         if stamp_ns < self.start_ns:
@@ -466,11 +483,11 @@ class NullStepWriter(StepWriter):
     def end(self, end_ns: int | None = None, **_: Any) -> None:
         self.end_ns = self.end_ns if end_ns is None else max(self.end_ns, int(end_ns))
         self._done = True
-        self._w._null_end(self)
+        self._null._null_end(self)
 
     def abort(self) -> None:
         self._done = True
-        self._w._null_end(self, keep=False)
+        self._null._null_end(self, keep=False)
 
 
 class NullEpisodeWriter:
@@ -481,7 +498,7 @@ class NullEpisodeWriter:
         self._steps: list[tuple[int, int]] = []
         self._step: NullStepWriter | None = None
 
-    def __enter__(self) -> "NullEpisodeWriter":
+    def __enter__(self) -> NullEpisodeWriter:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -511,7 +528,7 @@ class NullEpisodeWriter:
         if self._steps and start_ns <= self._steps[-1][1]:
             raise WriterError(f"step {len(self._steps)} starts at {start_ns} ns, "
                               f"not after the previous step's end {self._steps[-1][1]} ns")
-        self._step = NullStepWriter(self, len(self._steps), int(start_ns))  # type: ignore[arg-type]
+        self._step = NullStepWriter(self, len(self._steps), int(start_ns))
         return self._step
 
     def _null_end(self, step: NullStepWriter, keep: bool = True) -> None:

@@ -17,21 +17,32 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
-
 from owmm_logs.check import check_log
 from owmm_logs.digest import dumps
 from owmm_logs.errors import LogError
-from owmm_logs.files import PARTIAL_SUFFIX, atomic_output, folder_lock, refuse_output, write_atomic
-from owmm_logs.metrics import (EPISODE_FACT_KEYS, EPISODIC_LABELS, EPISODIC_ORDER, EPISODIC_TOLERANCES,
-                                episodic_cell, episodic_rates)
+from owmm_logs.files import (
+    PARTIAL_SUFFIX,
+    atomic_output,
+    folder_lock,
+    refuse_output,
+    write_atomic,
+)
+from owmm_logs.jobs import ProgressCallback, ProgressMeter
+from owmm_logs.metrics import (
+    EPISODE_FACT_KEYS,
+    EPISODIC_LABELS,
+    EPISODIC_ORDER,
+    EPISODIC_TOLERANCES,
+    episodic_cell,
+    episodic_rates,
+)
 from owmm_logs.reader import EpisodeReader
 from owmm_logs.vlm import answering_options, recorded_model_options
 from owmm_logs.vlm.base import Model
 
 from .engines import run_jobs
-from .pybullet_fetch.agent_loop import episode_id, record_episode
 from .hops import MAX_HOP_M
+from .pybullet_fetch.agent_loop import episode_id, record_episode
 from .pybullet_fetch.scenes import DEFAULT_VARIETY, Variety
 from .pybullet_fetch.sensors import renderer_choice
 
@@ -157,9 +168,9 @@ def _stale_partials(path: Path) -> list[Path]:
     return sorted(path.parent.glob(f"{path.name}.*{PARTIAL_SUFFIX}"))
 
 
-def record_episodes(spec: RecordSpec, out_dir: Path, model: Model | None = None, progress: bool = True,
-                    overwrite: bool = False, *, workers: int = 1, ray: str | None = None,
-                    resume: bool = False) -> dict[str, Any]:
+def record_episodes(spec: RecordSpec, out_dir: Path, model: Model | None = None,
+                    progress: ProgressCallback | None = None, overwrite: bool = False, *, workers: int = 1,
+                    ray: str | None = None, resume: bool = False) -> dict[str, Any]:
     """Record `spec.episodes` episodes (scene seeds scene_seed, scene_seed + 1, …) into
     `out_dir`, check every file, and write the episodic table to out_dir/episodic.json.
 
@@ -170,7 +181,8 @@ def record_episodes(spec: RecordSpec, out_dir: Path, model: Model | None = None,
     episodes in progress under .partial names (`owmm recover`, or `resume`, which redoes
     them: the same job gives the same bytes). `workers` > 1 records in that many
     processes, `ray` (an address, or "local") on a Ray cluster; `model` is for serial
-    runs only."""
+    runs only. `progress` gets the run's progress in episodes (its detail: "N success");
+    a bool (as older callers pass) reports none."""
     if model is not None and (workers > 1 or ray is not None):
         raise ValueError("a model object runs in this process only: pass workers=1 and no ray")
     with folder_lock(out_dir):
@@ -207,25 +219,26 @@ def plan_jobs(spec: RecordSpec, out_dir: Path, overwrite: bool, resume: bool, mo
     return todo, kept
 
 
-def _record_locked(spec: RecordSpec, out_dir: Path, model: Model | None, progress: bool, overwrite: bool,
-                   workers: int, ray: str | None, resume: bool) -> dict[str, Any]:
+def _record_locked(spec: RecordSpec, out_dir: Path, model: Model | None, progress: ProgressCallback | None,
+                   overwrite: bool, workers: int, ray: str | None, resume: bool) -> dict[str, Any]:
     todo, kept = plan_jobs(spec, out_dir, overwrite, resume, model)
     rows = [r for r, _ in kept]
     policies = [p for _, p in kept]
     successes = sum(r["outcome"] == "success" for r in rows)
-    bar = Progress(TextColumn("[bold]record[/bold] {task.description}"), BarColumn(), MofNCompleteColumn(),
-                   TextColumn("episodes · {task.fields[success]} success"), TimeElapsedColumn(),
-                   TextColumn("ETA"), TimeRemainingColumn(), disable=not progress, transient=True)
-    task = bar.add_task(spec.split, total=spec.episodes, completed=len(rows), success=successes)
-    try:      # the bar's refresh thread starts once the workers are forked (see run_jobs)
-        for row, model_id in run_jobs(todo, record_job, spec.policy, workers=workers, ray=ray, model=model,
-                                      options=spec.model_options, on_start=bar.start):
-            rows.append(row)
-            policies.append(model_id)
-            successes += row["outcome"] == "success"
-            bar.update(task, advance=1, success=successes)
-    finally:
-        bar.stop()
+    meter = ProgressMeter(progress if callable(progress) else None, spec.episodes, completed=len(rows),
+                          description=spec.split, detail=f"{successes} success")
+
+    def detail(done: tuple[dict[str, Any], str]) -> str:
+        nonlocal successes
+        successes += done[0]["outcome"] == "success"
+        return f"{successes} success"
+
+    # the meter starts (and a live bar its thread) once the workers are forked (see run_jobs)
+    for row, model_id in run_jobs(todo, record_job, spec.policy, workers=workers, ray=ray, model=model,
+                                  options=spec.model_options, meter=meter, detail=detail):
+        rows.append(row)
+        policies.append(model_id)
+    meter.done()
     policy = model.model_id if model is not None else (policies[0] if policies else spec.policy)
     return write_episodic(out_dir, spec, rows, policy)
 

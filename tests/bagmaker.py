@@ -20,7 +20,8 @@ from typing import Any
 import cv2
 import numpy as np
 from rosbags.rosbag1 import Writer as Writer1
-from rosbags.rosbag2 import StoragePlugin, Writer as Writer2
+from rosbags.rosbag2 import StoragePlugin
+from rosbags.rosbag2 import Writer as Writer2
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from owmm_logs.geometry import make_transform, matrix_to_quat, rpy_to_quat
@@ -231,8 +232,9 @@ def _depth_message(o: _Out, spec: BagSpec, k: int, t: int) -> tuple[str, str, An
         t, CAMERA_FRAME, "32FC1; compressedDepth png", compressed_depth(None, mm.astype(np.float32) / 1000))
 
 
-def write_bag(path: Path, spec: BagSpec = BagSpec()) -> Path:
+def write_bag(path: Path, spec: BagSpec | None = None) -> Path:
     """Write the bag `spec` describes to `path` (a .bag file or a ROS 2 bag directory)."""
+    spec = spec or BagSpec()
     o = _Out(path, spec.fmt)
     events: list[tuple[int, int, str, str, Any]] = []      # (log time, order, topic, type, msg)
 

@@ -66,7 +66,7 @@ class ChatServer:
     def __init__(self, script: list[Reply] | None = None, *, default: Reply | None = None,
                  models: tuple[str, ...] = ("owmm-vlm",), expect_key: str | None = None,
                  port: int = 0, owned_by: str | None = None,
-                 respond: "Callable[[dict[str, Any]], Reply] | None" = None,
+                 respond: Callable[[dict[str, Any]], Reply] | None = None,
                  gate: int = 0, gate_timeout_s: float = 30.0) -> None:
         self.script: deque[Reply] = deque(script or [])
         self.default = default or Reply()
@@ -102,7 +102,7 @@ class ChatServer:
     def url(self) -> str:
         return f"http://127.0.0.1:{self.port}/v1"
 
-    def __enter__(self) -> "ChatServer":
+    def __enter__(self) -> ChatServer:
         self._thread.start()
         return self
 

@@ -6,7 +6,9 @@ import os
 import shutil
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from types import ModuleType
 
 import pytest
 
@@ -28,6 +30,45 @@ def synthetic_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from recorders.synthetic import SyntheticSpec, write_synthetic_episode
     path = tmp_path_factory.mktemp("logs") / "synthetic.mcap"
     return write_synthetic_episode(path, SyntheticSpec(episode_id="synth-7", seed=7, steps=8, width=128, height=128))
+
+
+@pytest.fixture(scope="session")
+def torch() -> ModuleType:
+    """torch, or the test skips. A fixture, not a module-level importorskip: torch and
+    transformers take seconds to import, paid only when a test that needs them runs."""
+    return pytest.importorskip("torch")
+
+
+@pytest.fixture(scope="session")
+def transformers(torch: ModuleType) -> ModuleType:
+    """transformers (with torch and PIL), or the test skips."""
+    pytest.importorskip("PIL")
+    return pytest.importorskip("transformers")
+
+
+@pytest.fixture(scope="session")
+def expert_logs(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A folder of oracle-driven simulated episodes (160×160; tests/export_support.py lists
+    them), recorded once per test session. Read it; never write into it."""
+    from tests.export_support import record_expert_logs
+    return record_expert_logs(tmp_path_factory.mktemp("expert_logs"))
+
+
+@pytest.fixture(scope="session")
+def synthetic_logs(tmp_path_factory: pytest.TempPathFactory) -> Callable[..., Path]:
+    """`synthetic_logs(n=3, steps=8, size=96)`: a folder of `n` seeded synthetic episodes
+    (`tests/replay_support.py::make_logs`), written once per test session for each shape.
+    Read it; never write into it."""
+    from tests.replay_support import make_logs
+    made: dict[tuple[int, int, int], Path] = {}
+
+    def folder(n: int = 3, steps: int = 8, size: int = 96) -> Path:
+        key = (n, steps, size)
+        if key not in made:
+            made[key] = tmp_path_factory.mktemp(f"synthetic_{n}x{steps}_{size}")
+            make_logs(made[key], n=n, steps=steps, size=size)
+        return made[key]
+    return folder
 
 
 def run_owmm(*args: str, cwd: Path | None = None, env: dict[str, str] | None = None,

@@ -5,35 +5,33 @@ from __future__ import annotations
 import hashlib
 import json
 from pathlib import Path
-from typing import Any
-
-import pytest
+from typing import Any, TypedDict
 
 from owmm_logs.agent.types import GroundTruth
 from owmm_logs.vlm.base import ModelAnswer, ModelRequest
 from owmm_logs.vlm.oracle import OracleModel
 
-SMALL = {"width": 160, "height": 160}
+
+class _Size(TypedDict):
+    width: int
+    height: int
+
+
+SMALL: _Size = {"width": 160, "height": 160}
 # (split, seed, step limit). Train 19 and 20 stop at a step limit before the goal (before the
 # place, before the pick); train 5 runs to its end with three steps whose labelled point left
 # the view (dropped by the key-step rules). The others run to their end.
 EPISODES = (("train", 5, 30), ("train", 19, 9), ("train", 20, 4), ("test", 0, 30), ("test", 1, 30))
 
-_CACHE: dict[str, Path] = {}
-
-
-def expert_logs(factory: pytest.TempPathFactory) -> Path:
-    """A folder of oracle-driven episode logs (160×160), recorded once per test session."""
-    key = str(factory.getbasetemp())
-    if key not in _CACHE:
-        from owmm_logs.vlm import load_model
-        from recorders.pybullet_fetch.agent_loop import record_episode
-        folder = factory.mktemp("expert_logs")
-        for split, seed, limit in EPISODES:
-            record_episode(split, seed, load_model("oracle"), folder / f"{split}-{seed:06d}.mcap", max_steps=limit,
-                           **SMALL)
-        _CACHE[key] = folder
-    return _CACHE[key]
+def record_expert_logs(folder: Path) -> Path:
+    """Record the `EPISODES` with the oracle into `folder` (160×160): the session fixture
+    `expert_logs` (tests/conftest.py) does it once per test session."""
+    from owmm_logs.vlm import load_model
+    from recorders.pybullet_fetch.agent_loop import record_episode
+    for split, seed, limit in EPISODES:
+        record_episode(split, seed, load_model("oracle"), folder / f"{split}-{seed:06d}.mcap", max_steps=limit,
+                       **SMALL)
+    return folder
 
 
 def tree_bytes(root: Path) -> dict[str, bytes]:

@@ -46,8 +46,13 @@ def _save(model_cls: Any, cfg: Any, proc: Any, out: Path) -> None:
 def build_tiny_llava(out: Path) -> None:
     """LLaVA: a 32-pixel CLIP vision tower and a two-layer Llama; `<image>` per image."""
     import transformers
-    from transformers import (CLIPVisionConfig, LlamaConfig, LlavaConfig, LlavaForConditionalGeneration,
-                              LlavaProcessor)
+    from transformers import (
+        CLIPVisionConfig,
+        LlamaConfig,
+        LlavaConfig,
+        LlavaForConditionalGeneration,
+        LlavaProcessor,
+    )
     # transformers 5: the PIL image processor, which needs no torchvision; 4: the slow one is PIL's
     image_processor_cls = getattr(transformers, "CLIPImageProcessorPil", None) or transformers.CLIPImageProcessor
     tk = tokenizer(["<pad>", "<s>", "</s>", "<image>"], {"image_token": "<image>"})
@@ -69,8 +74,14 @@ def build_tiny_llava(out: Path) -> None:
 def build_tiny_internvl(out: Path) -> None:
     """InternVL (the paper's family) through transformers' native classes: a 28-pixel
     InternViT, one Qwen2 layer, one context token per image."""
-    from transformers import (GotOcr2ImageProcessorPil, InternVLConfig, InternVLForConditionalGeneration,
-                              InternVLProcessor, InternVLVisionConfig, Qwen2Config)
+    from transformers import (
+        GotOcr2ImageProcessorPil,
+        InternVLConfig,
+        InternVLForConditionalGeneration,
+        InternVLProcessor,
+        InternVLVisionConfig,
+        Qwen2Config,
+    )
 
     from owmm_logs.vlm.hf import without_video
     named = {"start_image_token": "<img>", "end_image_token": "</img>", "context_image_token": "<IMG_CONTEXT>",
@@ -91,8 +102,12 @@ def build_tiny_internvl(out: Path) -> None:
 def build_tiny_qwen25_vl(out: Path) -> None:
     """Qwen2.5-VL: a one-block vision tower with windowed attention, one Qwen2 layer with
     M-RoPE; 28² pixels per image (one merged token)."""
-    from transformers import (Qwen2_5_VLConfig, Qwen2_5_VLForConditionalGeneration, Qwen2_5_VLProcessor,
-                              Qwen2VLImageProcessorPil)
+    from transformers import (
+        Qwen2_5_VLConfig,
+        Qwen2_5_VLForConditionalGeneration,
+        Qwen2_5_VLProcessor,
+        Qwen2VLImageProcessorPil,
+    )
 
     from owmm_logs.vlm.hf import without_video
     named = {"image_token": "<|image_pad|>", "video_token": "<|video_pad|>"}

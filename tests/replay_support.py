@@ -38,12 +38,12 @@ def rewrite_log(src: Path, dst: Path, edit: Edit, episode: Callable[[Any], Any] 
         step = 0
         for m in r.iter_raw():
             if preamble is not None and m.topic in _static:
-                preamble.append((m.topic, m.log_time, m.data))
+                preamble.append((m.topic, m.log_time, bytes(m.data)))
                 continue
             if preamble is not None:
                 w.copy_messages(preamble)
                 preamble = None
-            data = m.data
+            data = bytes(m.data)
             if m.topic in (contract.REQUEST, contract.ACTION, contract.STEP):
                 rec = json.loads(rosmsg.deserialize(data, "std_msgs/msg/String").data)
                 data = bytes(cdr.encode_string(dumps(edit(step, m.topic, rec))))

@@ -151,7 +151,7 @@ def test_box_edges_are_clamped_into_the_image():
 
 def test_malformed_coordinates_give_an_invalid_target():
     for bad in [(1, 2, 3), (float("nan"), 2), ("a", "b"), None]:
-        t = back_project(bad, WALL, K, T)                       # type: ignore[arg-type]
+        t = back_project(bad, WALL, K, T)
         assert not t.valid and t.reason
 
 

@@ -151,8 +151,8 @@ def test_xywh_is_opt_in():
 
 
 def test_non_text_input_is_an_invalid_action():
-    assert not parse_action(None).valid                       # type: ignore[arg-type]
-    assert parse_action(b'{"action": "search_scene_frame", "action_information": 1}').frame == 1  # type: ignore[arg-type]
+    assert not parse_action(None).valid
+    assert parse_action(b'{"action": "search_scene_frame", "action_information": 1}').frame == 1
 
 
 def test_center_and_json_round_trip():
@@ -222,6 +222,7 @@ def _valid_actions(draw):
 
 
 def _answer(a: Action) -> str:
+    assert a.kind is not None and a.reasoning is not None and a.summarization is not None
     return format_answer(a.kind, box=a.box, frame=a.frame, reasoning=a.reasoning,
                          summarization=a.summarization)
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 import pytest
@@ -17,6 +18,15 @@ from owmm_logs.vlm import load_model
 from replayers.replay import ReplayOptions, replay
 from replayers.sft import ExportOptions, export_sft
 from replayers.sft.arm_variant import passes_checks, relabelled
+
+_T = TypeVar("_T")
+
+
+def _present(value: _T | None) -> _T:
+    """`value`, which the log must hold (a failed assertion when it does not)."""
+    assert value is not None
+    return value
+
 
 SIZE = 192
 
@@ -54,13 +64,13 @@ def test_every_log_records_the_reachable_points_and_an_arm_log_shows_them(record
     for x, y in zip(hs, as_):
         # the same episode: the same points, the same labels; only what the model saw differs
         assert x.record["green_points"] == y.record["green_points"]
-        assert x.ground_truth.to_json() == y.ground_truth.to_json()
-        assert ARM_WORKSPACE_PARAGRAPH in _text(y.request) and ARM_WORKSPACE_PARAGRAPH not in _text(x.request)
+        assert _present(x.ground_truth).to_json() == _present(y.ground_truth).to_json()
+        assert ARM_WORKSPACE_PARAGRAPH in _text(_present(y.request)) and ARM_WORKSPACE_PARAGRAPH not in _text(_present(x.request))
         if x.record["green_points"]:
             green = np.all(y.rgb == (0, 255, 0), axis=-1) & ~np.all(x.rgb == (0, 255, 0), axis=-1)
             assert green.any()
     # pick frames: the arm reaches the object, so points lie on it
-    picks = [s for s in hs if s.ground_truth.action == "pick"]
+    picks = [s for s in hs if _present(s.ground_truth).action == "pick"]
     assert any(s.record["green_points"] for s in picks)
 
 

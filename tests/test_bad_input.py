@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TypeVar
 
 import pytest
 from mcap.reader import make_reader
@@ -11,6 +12,14 @@ from mcap.writer import Writer
 
 from owmm_cli.main import main
 from tests.conftest import run_owmm
+
+_T = TypeVar("_T")
+
+
+def _present(value: _T | None) -> _T:
+    """`value`, which the log must hold (a failed assertion when it does not)."""
+    assert value is not None
+    return value
 
 
 def _cli(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
@@ -83,6 +92,7 @@ def test_check_reports_truncation_and_recover_salvages_every_complete_step(
     data = synthetic_log.read_bytes()
     with open(synthetic_log, "rb") as f:
         summary = make_reader(f).get_summary()
+    assert summary is not None
     chunks = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
     code, out, _ = _cli(capsys, "info", str(synthetic_log), "--json")
     steps = json.loads(out)["steps"]
@@ -153,7 +163,9 @@ def test_recover_refuses_to_overwrite_its_input(synthetic_log: Path, capsys: pyt
 def _flip_inside_chunk(src: Path, dst: Path, k: int) -> None:
     data = bytearray(src.read_bytes())
     with open(src, "rb") as f:
-        chunks = sorted(make_reader(f).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    chunks = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
     c = chunks[k]
     data[c.chunk_start_offset + c.chunk_length // 2] ^= 0xFF
     dst.write_bytes(bytes(data))
@@ -177,7 +189,7 @@ def test_a_damaged_chunk_is_one_line_everywhere_and_recover_skips_only_it(
     from owmm_logs.reader import EpisodeReader
     with EpisodeReader(fixed) as r:
         assert [s.index for s in r] == [0, 1, 3, 4, 5, 6, 7]
-        assert r.result["extra"]["missing_steps"] == [2]
+        assert _present(r.result)["extra"]["missing_steps"] == [2]
     code, out, _ = _cli(capsys, "check", str(fixed))
     assert code == 0, out
 

@@ -31,11 +31,11 @@ def test_a_bench_that_raises_is_a_miss_naming_its_error(tmp_path, monkeypatch) -
 
     def main() -> None:
         raise KeyError("foxglove_msgs/msg/ImageAnnotations")
-    broken.main = main
+    monkeypatch.setattr(broken, "main", main, raising=False)
     monkeypatch.setitem(sys.modules, "bench.bench_broken_for_test", broken)
     (res,) = run_bench(tmp_path / "bench_broken_for_test.py")
-    assert res["ok"] is False and verdict(res) is False and "KeyError" in res["error"]
-    broken.main = lambda: {"bench": "fine", "ratio": 1.0, "target": "≤ 2×"}
+    assert res["ok"] is False and verdict(res) is False and "KeyError" in str(res["error"])
+    monkeypatch.setattr(broken, "main", lambda: {"bench": "fine", "ratio": 1.0, "target": "≤ 2×"})
     assert run_bench(tmp_path / "bench_broken_for_test.py") == [{"bench": "fine", "ratio": 1.0, "target": "≤ 2×"}]
 
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 import hashlib
 import json
 from pathlib import Path
+from typing import TypeVar
 
 import pytest
 
@@ -21,6 +22,15 @@ from owmm_logs.reader import EpisodeReader
 from owmm_logs.vlm import load_model
 from replayers.replay import ReplayOptions, replay
 from replayers.sft import ExportOptions, export_sft
+
+_T = TypeVar("_T")
+
+
+def _present(value: _T | None) -> _T:
+    """`value`, which the log must hold (a failed assertion when it does not)."""
+    assert value is not None
+    return value
+
 
 EPISODES = 20
 MIN_SUCCESS = 0.95
@@ -47,7 +57,7 @@ def _episode_shape(logs: Path) -> dict[str, float]:
     for f in files:
         with EpisodeReader(f) as r:
             for st in r:
-                counts[st.ground_truth.action] += 1
+                counts[_present(st.ground_truth).action] += 1
     return {k: v / len(files) for k, v in counts.items()}
 
 

@@ -61,7 +61,8 @@ def test_the_loaded_model_carries_its_box_format(spec: str) -> None:
     for value in ("xywh", "xyxy", None):
         model = load_model(spec, **({} if value is None else {"box_format": value}))
         try:
-            assert model.box_format == model_box_format(model) == value         # None: the input's
+            # None: the input's
+            assert model.box_format == model_box_format(model) == value  # type: ignore[attr-defined]  # load_model sets box_format on the backend it opens
             assert CircuitBreaker(model).box_format == value
         finally:
             model.close()
@@ -73,10 +74,11 @@ def test_a_cassette_carries_it_in_both_modes(tmp_path: Path) -> None:
     rec = load_model(f"cassette:{tmp_path}", mode="record-new", model="oracle", box_format="xywh")
     answer = rec.answer(ModelRequest(PROMPT, "e:0", PICK, "xywh"))
     rec.close()
-    assert rec.box_format == "xywh" and _info(answer.text) == [100, 201, 200, 250]
+    assert rec.box_format == "xywh" and _info(answer.text) == [100, 201, 200, 250]  # type: ignore[attr-defined]  # load_model sets box_format on the backend it opens
     again = load_model(f"cassette:{tmp_path}", box_format="xywh")
-    assert again.box_format == "xywh" and again.answer(ModelRequest(PROMPT, "e:0", PICK)).text == answer.text
-    assert load_model(f"cassette:{tmp_path}").box_format is None
+    assert again.box_format == "xywh"  # type: ignore[attr-defined]  # load_model sets box_format on the backend it opens
+    assert again.answer(ModelRequest(PROMPT, "e:0", PICK)).text == answer.text
+    assert load_model(f"cassette:{tmp_path}").box_format is None  # type: ignore[attr-defined]  # load_model sets box_format on the backend it opens
 
 
 @pytest.mark.parametrize("command", ["replay", "record"])
@@ -121,7 +123,8 @@ def test_an_answerer_built_on_the_oracle_writes_the_step_convention() -> None:
 
 class _Planner:
     """A planner that answers a box (xyxy, as the prompt asks) and a grounder that points."""
-    model_id, decoding = "planner", {}
+    model_id = "planner"
+    decoding: dict[str, Any] = {}
 
     def answer(self, request: ModelRequest) -> ModelAnswer:
         return ModelAnswer(format_answer("pick", box=(10, 10, 20, 20), reasoning="r"), self.model_id)
@@ -140,7 +143,8 @@ class _Grounder(_Planner):
 def test_a_modular_answer_is_written_in_the_convention_it_is_parsed_in() -> None:
     from owmm_logs.vlm.modular import ModularModel
     model = ModularModel(_Planner(), "robopoint", _Grounder())
-    model.planner.box_format = "xyxy"                      # the planner answers as the prompt shows
+    # the planner answers as the prompt shows
+    model.planner.box_format = "xyxy"  # type: ignore[attr-defined]  # the option load_model would set
     for fmt in ("xyxy", "xywh"):
         text = model.answer(ModelRequest(PROMPT, "e:1", None, fmt)).text
         action = parse_action(text, box_format=fmt)
@@ -153,7 +157,9 @@ class _Fixed:
     """A served model stand-in that always answers one text."""
 
     def __init__(self, text: str) -> None:
-        self.text, self.model_id, self.decoding = text, "fixed", {}
+        self.text, self.model_id = text, "fixed"
+        self.decoding: dict[str, Any] = {}
+        self.box_format: str | None = None     # no option: the input's convention
 
     def answer(self, request: ModelRequest) -> ModelAnswer:
         return ModelAnswer(self.text, self.model_id)
@@ -202,7 +208,7 @@ def test_the_model_option_overrides_the_input(logs: tuple[Path, Path], tmp_path:
         step = next(iter(r))
         as_log = replay_step(ctx, step, "", _Fixed(xyxy_text))[0]          # read as the log's xywh: wrong
         fixed = _Fixed(xyxy_text)
-        fixed.box_format = "xyxy"                                           # type: ignore[attr-defined]
+        fixed.box_format = "xyxy"
         as_model = replay_step(ctx, step, "", fixed)[0]
     assert as_log["answer"]["box_format"] == "xywh" and not as_log["action"]["valid"]
     assert as_model["answer"]["box_format"] == "xyxy" and as_model["action"]["box"] == [600, 200, 900, 400]

@@ -6,7 +6,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import struct
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import pytest
@@ -17,7 +17,9 @@ from owmm_logs import cdr, rosmsg
 from owmm_logs.errors import CdrError, MessageDecodeError, OwmmError
 from owmm_logs.geometry import Intrinsics, Transform, make_transform
 
-names = st.text(alphabet=st.characters(blacklist_categories=("Cs",), blacklist_characters="\x00"), max_size=12)
+#: Unicode surrogates cannot be encoded: no string holds one.
+SURROGATES: tuple[Literal["Cs"]] = ("Cs",)
+names = st.text(alphabet=st.characters(blacklist_categories=SURROGATES, blacklist_characters="\x00"), max_size=12)
 floats = st.floats(-1e6, 1e6, allow_nan=False)
 stamps = st.integers(0, 2**40)
 vec3 = st.tuples(floats, floats, floats)
@@ -76,7 +78,7 @@ def test_joint_state(stamp: int, joints: list, with_vel: bool) -> None:
 
 
 @settings(max_examples=60, deadline=None)
-@given(text=st.text(alphabet=st.characters(blacklist_categories=("Cs",), blacklist_characters="\x00"), max_size=300))
+@given(text=st.text(alphabet=st.characters(blacklist_categories=SURROGATES, blacklist_characters="\x00"), max_size=300))
 def test_string(text: str) -> None:
     roundtrip(rosmsg.string(text), "std_msgs/msg/String")
     assert rosmsg.deserialize(cdr.encode_string(text), "std_msgs/msg/String").data == text
@@ -204,7 +206,7 @@ def test_joint_state_bytes_equal_the_type_store(stamp: int, joints: list, with_v
 
 
 @settings(max_examples=60, deadline=None)
-@given(text=st.text(alphabet=st.characters(blacklist_categories=("Cs",), blacklist_characters="\x00"), max_size=300))
+@given(text=st.text(alphabet=st.characters(blacklist_categories=SURROGATES, blacklist_characters="\x00"), max_size=300))
 def test_string_bytes_equal_the_type_store(text: str) -> None:
     assert cdr.encode_string(text) == bytes(rosmsg.serialize(rosmsg.string(text), "std_msgs/msg/String"))
 
@@ -216,5 +218,5 @@ def test_repeated_joint_names_decode_like_fresh_ones(first: list, second: list, 
     for joints in (first, first, second, first):
         data = cdr.encode_joint_state(7, joints, np.zeros(len(joints)), None, None, frame_id=frame)
         msg = cdr.decode(data, "sensor_msgs/msg/JointState")
-        assert msg.name == joints
+        assert msg is not None and msg.name == joints
         msg.name.append("changed by the caller")        # the next decode does not see it

@@ -72,7 +72,7 @@ def test_channel_level_violations(tmp_path: Path) -> None:
         w.add_message(cid, 1, b"\x00\x01\x00\x00", 1)
         sid2 = w.register_schema("std_msgs/msg/String", "ros2msg", rosmsg.message_definition("std_msgs/msg/String").encode())
         cid2 = w.register_channel(contract.STEP, "json", sid2, {"offered_qos_profiles": ""})
-        w.add_message(cid2, 2, rosmsg.serialize(rosmsg.string("{}"), "std_msgs/msg/String"), 2)
+        w.add_message(cid2, 2, bytes(rosmsg.serialize(rosmsg.string("{}"), "std_msgs/msg/String")), 2)
         w.finish()
     text = "\n".join(str(v) for v in check_log(path))
     assert f"{contract.RGB}: type sensor_msgs/msg/Image, the contract says sensor_msgs/msg/CompressedImage" in text
@@ -112,7 +112,7 @@ def test_killed_writer_loses_at_most_the_step_in_progress(tmp_path: Path) -> Non
                             text=True, cwd=REPO)
     assert proc.stdout is not None
     done = 0
-    for line in proc.stdout:
+    for _line in proc.stdout:
         done += 1
         if done == 5:
             os.kill(proc.pid, signal.SIGKILL)
@@ -128,4 +128,5 @@ def test_killed_writer_loses_at_most_the_step_in_progress(tmp_path: Path) -> Non
     assert done <= report["steps_kept"] <= done + 1
     with EpisodeReader(fixed) as r:
         assert [s.response for s in r] == [f"answer {i}" for i in range(report["steps_kept"])]
+        assert r.result is not None
         assert r.result["outcome"] == "truncated"

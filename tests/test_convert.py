@@ -5,21 +5,41 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TypeVar
 
 import cv2
 import numpy as np
 import pytest
 
+from owmm_cli.main import main
 from owmm_logs import contract, rosmsg
 from owmm_logs.check import check_log
-from owmm_cli.main import main
 from owmm_logs.digest import sha256_hex
 from owmm_logs.reader import EpisodeReader
 from recorders.rosbag import ConvertOptions, convert
-from tests.bagmaker import (AGENT_FRAMES, CAMERA_FRAME, NS, T0, BagSpec, camera_pose, depth_mm, jpeg_of,
-                            rgb_pixels, write_bag)
+from tests.bagmaker import (
+    AGENT_FRAMES,
+    CAMERA_FRAME,
+    NS,
+    T0,
+    BagSpec,
+    camera_pose,
+    depth_mm,
+    jpeg_of,
+    rgb_pixels,
+    write_bag,
+)
 from tests.conftest import run_owmm
 from tests.view_support import rrd_verify
+
+_T = TypeVar("_T")
+
+
+def _present(value: _T | None) -> _T:
+    """`value`, which the log must hold (a failed assertion when it does not)."""
+    assert value is not None
+    return value
+
 
 FORMATS = ("ros1", "ros2-mcap", "ros2-sqlite3")
 
@@ -29,12 +49,12 @@ def bag_path(tmp: Path, name: str, fmt: str) -> Path:
 
 
 def make(tmp: Path, name: str, **kw: object) -> Path:
-    spec = BagSpec(**kw)  # type: ignore[arg-type]
+    spec = BagSpec(**kw)  # type: ignore[arg-type]  # the tests give BagSpec's own fields
     return write_bag(bag_path(tmp, name, spec.fmt), spec)
 
 
-def conv(bag: Path | list[Path], out: Path, **opts: object):  # type: ignore[no-untyped-def]
-    return convert(bag if isinstance(bag, list) else [bag], out, ConvertOptions(progress=False, **opts))  # type: ignore[arg-type]
+def conv(bag: Path | list[Path], out: Path, **opts: object):
+    return convert(bag if isinstance(bag, list) else [bag], out, ConvertOptions(progress=False, **opts))  # type: ignore[arg-type]  # the tests give ConvertOptions' own fields
 
 
 def frame_of(stamp_ns: int, fps: float = 5.0) -> int:
@@ -59,16 +79,16 @@ def test_every_bag_format_converts_to_a_conforming_log(fmt: str, tmp_path: Path)
         assert r.episode.source == "rosbag" and r.episode.robot == "fetch"
         assert len(r) == report.steps == 6
         for step in r:
-            t = step.rgb_stamp_ns
+            t = _present(step.rgb_stamp_ns)
             k = frame_of(t, 3.0)
             assert k == 3 * step.index and step.outcome == "keyframe"       # one frame a second
-            assert np.array_equal(step.rgb, rgb_pixels(k, 64, 48))            # lossless PNG of frame k
+            assert np.array_equal(_present(step.rgb), rgb_pixels(k, 64, 48))            # lossless PNG of frame k
             assert step.rgb_format == "png"
-            assert np.allclose(step.depth, depth_mm(k, 64, 48) / 1000.0)      # the depth of the same instant
+            assert np.allclose(_present(step.depth), depth_mm(k, 64, 48) / 1000.0)      # the depth of the same instant
             assert step.intrinsics is not None and step.intrinsics.fx == 32.0
             assert step.camera_frame == CAMERA_FRAME
             # The pose is tf interpolated at the image stamp: the true camera pose.
-            assert np.allclose(step.camera_pose, camera_pose((t - T0) / NS), atol=1e-9)
+            assert np.allclose(_present(step.camera_pose), camera_pose((t - T0) / NS), atol=1e-9)
             js = step.joint_state
             assert js is not None and js.names[0] == "torso_lift_joint"
             assert step.record["sync"]["depth_skew_ns"] == 0
@@ -96,14 +116,14 @@ def test_raw_rgb_encodings_become_lossless_png(encoding: str, tmp_path: Path) ->
     conv(make(tmp_path, "r", rgb=encoding), out, steps="every:2")
     with EpisodeReader(out) as r:
         for step in r:
-            k = frame_of(step.rgb_stamp_ns)
+            k = frame_of(_present(step.rgb_stamp_ns))
             want = rgb_pixels(k, 64, 48)
-            assert step.rgb_format == "png" and step.rgb_bytes.startswith(b"\x89PNG")
+            assert step.rgb_format == "png" and _present(step.rgb_bytes).startswith(b"\x89PNG")
             if encoding == "mono8":
                 gray = cv2.cvtColor(want, cv2.COLOR_RGB2GRAY)
-                assert np.array_equal(step.rgb, np.dstack([gray] * 3))
+                assert np.array_equal(_present(step.rgb), np.dstack([gray] * 3))
             else:
-                assert np.array_equal(step.rgb, want)
+                assert np.array_equal(_present(step.rgb), want)
 
 
 @pytest.mark.parametrize("fmt", ["jpeg", "png"])
@@ -113,7 +133,7 @@ def test_compressed_rgb_is_kept_byte_for_byte(fmt: str, tmp_path: Path) -> None:
     assert report.topics["rgb"] == "/head_camera/rgb/image_raw/compressed"
     with EpisodeReader(out) as r:
         for step in r:
-            k = frame_of(step.rgb_stamp_ns)
+            k = frame_of(_present(step.rgb_stamp_ns))
             want = rgb_pixels(k, 64, 48)
             ok, enc = cv2.imencode(".jpg" if fmt == "jpeg" else ".png", cv2.cvtColor(want, cv2.COLOR_RGB2BGR))
             assert step.rgb_format == fmt and step.rgb_bytes == enc.tobytes()
@@ -131,11 +151,11 @@ def test_depth_encodings_reach_the_contract_units(depth: str, encoding: str, ato
         for step in r:
             m = rosmsg.deserialize(step.topic_messages(contract.DEPTH)[0].data, "sensor_msgs/msg/Image")
             assert m.encoding == encoding
-            want = depth_mm(frame_of(step.rgb_stamp_ns), 64, 48)
+            want = depth_mm(frame_of(_present(step.rgb_stamp_ns)), 64, 48)
             if encoding == "16UC1":     # millimetres, exactly
                 assert np.array_equal(np.frombuffer(bytes(m.data), "<u2").reshape(48, 64), want)
             else:
-                assert np.allclose(step.depth, want / 1000.0, atol=atol, rtol=0)
+                assert np.allclose(_present(step.depth), want / 1000.0, atol=atol, rtol=0)
 
 
 def test_each_frame_takes_the_nearest_depth_and_counts_violations(tmp_path: Path) -> None:
@@ -165,13 +185,13 @@ def test_odometry_stands_in_for_missing_odom_tf_and_a_missing_map_frame_is_odom(
     conv(make(tmp_path, "odom", odom_in_tf=False), out, steps="every:2")
     with EpisodeReader(out) as r:
         for step in r:
-            assert np.allclose(step.camera_pose, camera_pose((step.rgb_stamp_ns - T0) / NS), atol=1e-9)
+            assert np.allclose(_present(step.camera_pose), camera_pose((_present(step.rgb_stamp_ns) - T0) / NS), atol=1e-9)
     report = conv(make(tmp_path, "nomap", map_frame=False), out, steps="every:2", overwrite=True)
     assert any("tf has no 'map' frame" in w for w in report.warnings)
     with EpisodeReader(out) as r:
         step = r.step(0)
         from tests.bagmaker import T_BASE_CAMERA, base_pose
-        assert np.allclose(step.camera_pose, base_pose(0.0) @ T_BASE_CAMERA, atol=1e-9)
+        assert np.allclose(_present(step.camera_pose), base_pose(0.0) @ T_BASE_CAMERA, atol=1e-9)
 
 
 def test_steps_at_listed_times_and_scene_frames_from_the_tour(tmp_path: Path) -> None:
@@ -183,7 +203,7 @@ def test_steps_at_listed_times_and_scene_frames_from_the_tour(tmp_path: Path) ->
     assert report.counts["skipped_step_times"] == 1             # 99 s is past the end
     with EpisodeReader(tmp_path / "o.mcap") as r:
         # The recording starts 0.1 s before the first frame (tf is recorded from T0 - 0.5 s).
-        starts = [s.rgb_stamp_ns for s in r]
+        starts = [_present(s.rgb_stamp_ns) for s in r]
         assert [frame_of(t) for t in starts] == [0, 8, 20]
         assert [frame_of(f.stamp_ns) for f in r.scene_frames] == [0, 12, 25]
     report = conv(bag, tmp_path / "p.mcap", steps="every:0.6", scene_frames="spread:3")
@@ -202,9 +222,9 @@ def test_labels_become_step_ground_truth(tmp_path: Path) -> None:
     with EpisodeReader(out) as r:
         assert r.episode.task.startswith("Move the red mug") and r.episode.episode_id == "lab_0001"
         gts = [s.ground_truth for s in r]
-        assert gts[0].action == "search_scene_frame" and gts[0].frame == 3
-        assert gts[1].action == "pick" and gts[1].box == (100.0, 200.0, 300.0, 400.0)
-        assert gts[1].extra == {"note": "mug"}
+        assert _present(gts[0]).action == "search_scene_frame" and _present(gts[0]).frame == 3
+        assert _present(gts[1]).action == "pick" and _present(gts[1]).box == (100.0, 200.0, 300.0, 400.0)
+        assert _present(gts[1]).extra == {"note": "mug"}
 
 
 def test_json_labels_by_index(tmp_path: Path) -> None:
@@ -259,17 +279,17 @@ def test_agent_topics_recorded_on_the_robot_make_the_steps(tmp_path: Path) -> No
     assert report.steps == 3 and report.scene_frames == 8 and not report.warnings
     assert check_log(out) == []          # incl. the request digests against the logged bytes
     with EpisodeReader(out) as r:
-        assert len(r.scene_frames) == 8 and r.scene_frames[0].data == jpeg_of(31, BagSpec(**spec))  # type: ignore[arg-type]
+        assert len(r.scene_frames) == 8 and r.scene_frames[0].data == jpeg_of(31, BagSpec(**spec))  # type: ignore[arg-type]  # spec holds BagSpec's own fields
         for step, k in zip(r, AGENT_FRAMES):
-            assert frame_of(step.rgb_stamp_ns) == k                   # the frame the request names
+            assert frame_of(_present(step.rgb_stamp_ns)) == k                   # the frame the request names
             assert step.request is not None and step.response and step.action is not None
             ego = step.request["images"][-1]     # points at the logged frame, same bytes
             rgb_msg = step.topic_messages(contract.RGB)[0]
             assert (ego["topic"], ego["stamp_ns"]) == (contract.RGB, rgb_msg.log_time)
-            assert ego["sha256"] == sha256_hex(step.rgb_bytes)
+            assert ego["sha256"] == sha256_hex(_present(step.rgb_bytes))
             assert step.model == "owmm-vlm-8b" and step.record["latency_s"] == 0.5
             assert step.record["recorded"] == {"battery": 80}
-        assert r.step(0).action["kind"] == "search_scene_frame"
+        assert _present(r.step(0).action)["kind"] == "search_scene_frame"
 
 
 def test_agent_steps_are_asked_for_but_absent(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -301,13 +321,15 @@ def test_progress_bar_shows_on_a_terminal(tmp_path: Path) -> None:
 
     from rich.console import Console
 
+    from owmm_cli.progress import CONVERT, ProgressBar
     from recorders.rosbag.bag import open_bag
     from recorders.rosbag.index import build_index
     from recorders.rosbag.progress import Bar
     from recorders.rosbag.topicmap import FETCH
     buf = io.StringIO()
-    with open_bag([make(tmp_path, "r")]) as bag, Bar(True, Console(file=buf, force_terminal=True, width=100)) as bar:
-        ix = build_index(bag, FETCH, bar)
+    with open_bag([make(tmp_path, "r")]) as bag, \
+            ProgressBar(CONVERT, console=Console(file=buf, force_terminal=True, width=100)) as shown:
+        ix = build_index(bag, FETCH, Bar(shown))
     assert ix.rgb is not None and len(ix.rgb.frames) == 30
     assert "reading" in buf.getvalue()
 

@@ -15,10 +15,22 @@ from rosbags.typesys import Stores, get_typestore
 from owmm_logs.geometry import Transform, make_transform
 from recorders.rosbag import images
 from recorders.rosbag.bag import header_of
-from recorders.rosbag.errors import LabelsError, ScheduleError, TopicMapError, UnsupportedImageError
+from recorders.rosbag.errors import (
+    LabelsError,
+    ScheduleError,
+    TopicMapError,
+    UnsupportedImageError,
+)
 from recorders.rosbag.labels import load_labels
 from recorders.rosbag.poses import TfStore
-from recorders.rosbag.schedule import TimePoint, nearest, parse_scene_frames, parse_steps, pick, read_times
+from recorders.rosbag.schedule import (
+    TimePoint,
+    nearest,
+    parse_scene_frames,
+    parse_steps,
+    pick,
+    read_times,
+)
 from recorders.rosbag.topicmap import FETCH, load_topic_map
 from tests.bagmaker import compressed_depth
 
@@ -26,7 +38,7 @@ NS = 1_000_000_000
 R1, R2 = get_typestore(Stores.ROS1_NOETIC), get_typestore(Stores.ROS2_HUMBLE)
 
 
-def _image(store, **kw):  # type: ignore[no-untyped-def]
+def _image(store, **kw):
     T = store.types
     hdr = dict(stamp=T["builtin_interfaces/msg/Time"](sec=1_700_000_123, nanosec=456), frame_id="cam_optical")
     if store is R1:
@@ -34,7 +46,7 @@ def _image(store, **kw):  # type: ignore[no-untyped-def]
     return T["sensor_msgs/msg/Image"](header=T["std_msgs/msg/Header"](**hdr), **kw)
 
 
-def _raw(arr: np.ndarray, encoding: str, step: int | None = None, big: bool = False):  # type: ignore[no-untyped-def]
+def _raw(arr: np.ndarray, encoding: str, step: int | None = None, big: bool = False):
     h, w = arr.shape[:2]
     row = arr.nbytes // h
     step = step or row
@@ -44,7 +56,7 @@ def _raw(arr: np.ndarray, encoding: str, step: int | None = None, big: bool = Fa
 
 
 @pytest.mark.parametrize("store,ros1", [(R1, True), (R2, False)])
-def test_header_is_read_from_the_serialised_bytes(store, ros1: bool) -> None:  # type: ignore[no-untyped-def]
+def test_header_is_read_from_the_serialised_bytes(store, ros1: bool) -> None:
     msg = _image(store, height=1, width=1, encoding="mono8", is_bigendian=0, step=1, data=np.zeros(1, np.uint8))
     typ = "sensor_msgs/msg/Image"
     raw = store.serialize_ros1(msg, typ) if ros1 else store.serialize_cdr(msg, typ)
@@ -57,7 +69,8 @@ def test_padded_rows_and_big_endian_depth() -> None:
     px = np.arange(4 * 5 * 3, dtype=np.uint8).reshape(4, 5, 3)
     data, fmt = images.rgb_frame(_raw(px, "rgb8", step=20), images.IMAGE)
     assert fmt == "png"
-    assert np.array_equal(cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)[..., ::-1], px)
+    decoded = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    assert decoded is not None and np.array_equal(decoded[..., ::-1], px)
     mm = np.array([[1, 2, 3], [1000, 2000, 65535]], np.uint16)
     out = images.depth_frame(_raw(mm.astype(">u2"), "16UC1", step=8, big=True), images.IMAGE)
     assert out.dtype == np.uint16 and np.array_equal(out, mm)
@@ -69,7 +82,7 @@ def test_padded_rows_and_big_endian_depth() -> None:
 def test_compressed_depth_variants() -> None:
     T = R2.types
 
-    def comp(fmt: str, data: bytes):  # type: ignore[no-untyped-def]
+    def comp(fmt: str, data: bytes):
         return T["sensor_msgs/msg/CompressedImage"](header=_image(R2, height=0, width=0, encoding="", is_bigendian=0,
                                                                   step=0, data=np.zeros(0, np.uint8)).header,
                                                     format=fmt, data=np.frombuffer(data, np.uint8))
@@ -148,6 +161,7 @@ def test_tf_store_interpolates_and_measures_extrapolation() -> None:
     s.finish()
     assert s.chain("cam") == ["cam", "base", "odom", "map"] and s.root("cam") == "map"
     look = s.lookup("map", "cam", NS // 2)
+    assert look.matrix is not None
     assert look.gap_ns == 0 and np.allclose(look.matrix[:3, 3], [0.5, 0, 1.0])
     yaw = math.atan2(look.matrix[1, 0], look.matrix[0, 0])
     assert yaw == pytest.approx(0.25)                       # slerp half-way between 0 and 0.5 rad

@@ -32,27 +32,22 @@ from replayers.sft import (
     export_sft,
     iter_dataset_steps,
 )
-from tests.export_support import NoisyModel, expert_logs, lines
+from tests.export_support import NoisyModel, lines
 
 SCORE_KEYS = ("decision", "retrieval", "grounding", "grounding_kind", "distance")
 
 
 @pytest.fixture(scope="module")
-def logs(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return expert_logs(tmp_path_factory)
-
-
-@pytest.fixture(scope="module")
-def test_split(logs: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+def test_split(expert_logs: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("sft") / "test"
-    export_sft([logs], ExportOptions(output=out, split="test", rules=Rules(all_steps=True), shuffle_frames=None))
+    export_sft([expert_logs], ExportOptions(output=out, split="test", rules=Rules(all_steps=True), shuffle_frames=None))
     return out
 
 
 @pytest.fixture(scope="module")
-def key_steps(logs: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+def key_steps(expert_logs: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("sft") / "train"
-    export_sft([logs], ExportOptions(output=out, split="train", shuffle_frames=None))
+    export_sft([expert_logs], ExportOptions(output=out, split="train", shuffle_frames=None))
     return out
 
 
@@ -78,8 +73,8 @@ def score_dataset(dataset: Path, model: Model) -> list[dict[str, Any]]:
     return records
 
 
-def replay_logs(logs: list[Path], spec: str, run: Path, **options: Any) -> list[dict[str, Any]]:
-    replay([str(p) for p in logs], ReplayOptions(model=spec, run_dir=run, progress=False, model_options=options))
+def replay_logs(expert_logs: list[Path], spec: str, run: Path, **options: Any) -> list[dict[str, Any]]:
+    replay([str(p) for p in expert_logs], ReplayOptions(model=spec, run_dir=run, progress=False, model_options=options))
     return lines(run / "steps.jsonl")
 
 
@@ -99,10 +94,10 @@ def _summary(records: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 @pytest.mark.parametrize("spec", ["oracle", "cassette"])
-def test_an_exported_test_split_scores_like_its_logs(spec: str, logs: Path, test_split: Path, cassette: Path,
+def test_an_exported_test_split_scores_like_its_logs(spec: str, expert_logs: Path, test_split: Path, cassette: Path,
                                                      tmp_path: Path) -> None:
     model_spec = "oracle" if spec == "oracle" else f"cassette:{cassette}"
-    from_logs = replay_logs(sorted(logs.glob("test-*.mcap")), model_spec, tmp_path / "run", **_options(spec))
+    from_logs = replay_logs(sorted(expert_logs.glob("test-*.mcap")), model_spec, tmp_path / "run", **_options(spec))
     model = load_model(model_spec, **_options(spec))
     try:
         from_set = score_dataset(test_split, model)
@@ -128,10 +123,10 @@ def test_an_exported_test_split_scores_like_its_logs(spec: str, logs: Path, test
         assert ours["metrics"]["decision_making"]["rate"] < 1.0        # the scores say something
 
 
-def test_key_step_samples_score_like_the_same_steps_of_the_logs(logs: Path, key_steps: Path, cassette: Path,
+def test_key_step_samples_score_like_the_same_steps_of_the_logs(expert_logs: Path, key_steps: Path, cassette: Path,
                                                                 tmp_path: Path) -> None:
     from_logs = {(r["episode_id"], r["step"]): r
-                 for r in replay_logs(sorted(logs.glob("train-*.mcap")), f"cassette:{cassette}", tmp_path / "run",
+                 for r in replay_logs(sorted(expert_logs.glob("train-*.mcap")), f"cassette:{cassette}", tmp_path / "run",
                                       box_format="xyxy")}
     model = load_model(f"cassette:{cassette}", box_format="xyxy")
     try:
@@ -161,14 +156,14 @@ def test_a_damaged_image_shows_as_drift(test_split: Path, tmp_path: Path) -> Non
     assert recs[0]["fingerprint"]["drift"] == ["image 9"]
 
 
-def test_owmm_replay_dataset_scores_the_exported_split(logs: Path, test_split: Path, cassette: Path,
+def test_owmm_replay_dataset_scores_the_exported_split(expert_logs: Path, test_split: Path, cassette: Path,
                                                        tmp_path: Path) -> None:
     from tests.conftest import run_owmm
     spec = f"cassette:{cassette}"
     r = run_owmm("replay", "--dataset", str(test_split), "--model", spec, "-o", str(tmp_path / "ds"), "-j", "2",
                  "--model-option", "box_format=xyxy", "--no-progress")
     assert r.returncode == 0, r.stderr
-    s = run_owmm("replay", *[str(p) for p in sorted(logs.glob("test-*.mcap"))], "--model", spec,
+    s = run_owmm("replay", *[str(p) for p in sorted(expert_logs.glob("test-*.mcap"))], "--model", spec,
                  "-o", str(tmp_path / "logs"), "--no-progress")
     assert s.returncode == 0, s.stderr
     ours = json.loads((tmp_path / "ds" / "summary.json").read_text())
@@ -190,20 +185,20 @@ def test_owmm_replay_dataset_scores_the_exported_split(logs: Path, test_split: P
     (["{logs}", "--dataset", "{set}"], "not both"),
     ([], "Missing argument"),
 ])
-def test_replay_dataset_bad_input(args: list[str], message: str, logs: Path, test_split: Path,
+def test_replay_dataset_bad_input(args: list[str], message: str, expert_logs: Path, test_split: Path,
                                   tmp_path: Path) -> None:
     from tests.conftest import run_owmm
-    args = [a.format(tmp=tmp_path, logs=logs, set=test_split) for a in args]
+    args = [a.format(tmp=tmp_path, logs=expert_logs, set=test_split) for a in args]
     r = run_owmm("replay", *args, "--model", "oracle", "-o", str(tmp_path / "run"))
     assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr
 
 
-def test_replay_layer_of_a_key_step_dataset_keeps_every_replayed_step(logs: Path, tmp_path: Path) -> None:
+def test_replay_layer_of_a_key_step_dataset_keeps_every_replayed_step(expert_logs: Path, tmp_path: Path) -> None:
     """Key-step datasets skip steps; the replay layer must keep the source's indexes, gaps and all."""
     from owmm_logs.check import check_log
     from owmm_logs.reader import EpisodeReader
     sampled = tmp_path / "sampled"        # one pick / place frame: gaps between the kept steps
-    export_sft([logs], ExportOptions(output=sampled, split="train", rules=Rules(nav_per_phase=1, manip_frames=1)))
+    export_sft([expert_logs], ExportOptions(output=sampled, split="train", rules=Rules(nav_per_phase=1, manip_frames=1)))
     run = tmp_path / "run"
     replay([], ReplayOptions(model="oracle", run_dir=run, dataset=sampled, progress=False))
     by_episode: dict[str, list[int]] = {}

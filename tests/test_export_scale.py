@@ -16,30 +16,25 @@ from recorders.synthetic import SyntheticSpec, write_synthetic_episode
 from replayers.sft import ExportOptions, export_sft, iter_dataset_steps
 from replayers.sft.extract import image_size
 from tests.conftest import REPO, run_owmm
-from tests.export_support import expert_logs, tree_bytes
+from tests.export_support import tree_bytes
 
 
 @pytest.fixture(scope="module")
-def logs(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return expert_logs(tmp_path_factory)
-
-
-@pytest.fixture(scope="module")
-def serial(logs: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+def serial(expert_logs: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("serial") / "all"
-    export_sft([logs], ExportOptions(output=out))
+    export_sft([expert_logs], ExportOptions(output=out))
     return out
 
 
-def test_workers_give_the_same_dataset_bytes(logs: Path, serial: Path, tmp_path: Path) -> None:
-    p = run_owmm("export-sft", str(logs), "-o", str(tmp_path / "two"), "--workers", "2", "--no-progress")
+def test_workers_give_the_same_dataset_bytes(expert_logs: Path, serial: Path, tmp_path: Path) -> None:
+    p = run_owmm("export-sft", str(expert_logs), "-o", str(tmp_path / "two"), "--workers", "2", "--no-progress")
     assert p.returncode == 0, p.stderr
     assert tree_bytes(tmp_path / "two") == tree_bytes(serial)
 
 
-def test_shards_are_datasets_whose_stats_add_up(logs: Path, serial: Path, tmp_path: Path) -> None:
+def test_shards_are_datasets_whose_stats_add_up(expert_logs: Path, serial: Path, tmp_path: Path) -> None:
     out = tmp_path / "sharded"
-    result = export_sft([logs], ExportOptions(output=out, shard_size=2, workers=2))
+    result = export_sft([expert_logs], ExportOptions(output=out, shard_size=2, workers=2))
     whole = json.loads((serial / "stats.json").read_text())
     agg = json.loads((out / "stats.json").read_text())
     assert agg == result.stats

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 import pytest
@@ -11,10 +12,18 @@ import pytest
 from owmm_logs.agent.backproject import project
 from owmm_logs.episode import EpisodeInfo, Step
 from owmm_logs.reader import EpisodeReader
-from replayers.sft.logs_to_dataset import same_receptacle
 from replayers.sft.extract import EpisodeInputs, extract
+from replayers.sft.logs_to_dataset import same_receptacle
 from replayers.sft.select import Rules, StepFacts, select
-from tests.export_support import expert_logs
+
+_T = TypeVar("_T")
+
+
+def _present(value: _T | None) -> _T:
+    """`value`, which the log must hold (a failed assertion when it does not)."""
+    assert value is not None
+    return value
+
 
 S, N, P, L = "search_scene_frame", "nav_to_point", "pick", "place"
 
@@ -101,8 +110,6 @@ def test_waypoints_are_sampled_evenly_per_phase(k: int, kept: list[int]) -> None
 def test_rules_reject_nonsense() -> None:
     with pytest.raises(ValueError):
         Rules(nav_per_phase=0)
-    with pytest.raises(ValueError):
-        Rules(depth_tolerance_m=0.0)
 
 
 def test_same_receptacle_compares_names() -> None:
@@ -114,8 +121,8 @@ def test_same_receptacle_compares_names() -> None:
 
 # --- visibility and prompt checks on logged steps ---------------------------------------
 @pytest.fixture(scope="module")
-def logged(tmp_path_factory: pytest.TempPathFactory) -> tuple[EpisodeInputs, list[Step], EpisodeReader]:
-    path: Path = expert_logs(tmp_path_factory) / "test-000000.mcap"
+def logged(expert_logs: Path) -> tuple[EpisodeInputs, list[Step], EpisodeReader]:
+    path = expert_logs / "test-000000.mcap"
     reader = EpisodeReader(path)
     return EpisodeInputs.of(reader.episode, reader.scene_frames), list(reader), reader
 
@@ -126,21 +133,22 @@ def _with_gt(step: Step, reader: EpisodeReader, **changes: object) -> Step:
 
 
 def _box_step(steps: list[Step], action: str) -> Step:
-    return next(s for s in steps if s.ground_truth.action == action)
+    return next(s for s in steps if _present(s.ground_truth).action == action)
 
 
 def test_logged_expert_steps_are_visible_with_the_logged_prompt(logged) -> None:
     ep, steps, _ = logged
     hidden = 0
     for st in steps:
-        c = extract(ep, st, 0.25)
+        c = extract(ep, st)
         assert c.facts.problem is None and c.facts.executed_gt
         assert c.sample is not None and c.sample.prompt.fingerprint == st.request["input_fingerprint"]
         if c.facts.visibility is not None:
             # only the reaching arm of a staged pick / place may hide its target: the view's
             # depth at the target is then nearer than the target
             assert c.facts.visibility == "not_visible" and st.ground_truth.action in ("pick", "place")
-            u, v, z = project(st.ground_truth.point, st.intrinsics, st.camera_pose)
+            u, v, z = _present(project(_present(st.ground_truth).point, _present(st.intrinsics),
+                                       _present(st.camera_pose)))
             assert st.depth[int(v), int(u)] < z - 0.25
             hidden += 1
     assert hidden <= sum(st.ground_truth.action in ("pick", "place") for st in steps) // 2
@@ -150,20 +158,20 @@ def test_logged_expert_steps_are_visible_with_the_logged_prompt(logged) -> None:
 def test_a_target_behind_the_view_is_not_visible_and_one_behind_furniture_is_kept(logged, action: str) -> None:
     ep, steps, reader = logged
     st = _box_step(steps, action)
-    pose = st.camera_pose
+    pose = _present(st.camera_pose)
     forward = pose[:3, 2]
-    behind = (np.asarray(st.ground_truth.point) - 3.0 * forward).tolist()
-    assert extract(ep, _with_gt(st, reader, point=behind), 0.25).facts.visibility == "not_visible"
+    behind = (np.asarray(_present(st.ground_truth).point) - 3.0 * forward).tolist()
+    assert extract(ep, _with_gt(st, reader, point=behind)).facts.visibility == "not_visible"
     # as the authors label: a point in the image counts whatever the depth sees there
-    farther = (np.asarray(st.ground_truth.point) + 1.0 * forward).tolist()
-    assert extract(ep, _with_gt(st, reader, point=farther), 0.25).facts.visibility is None
+    farther = (np.asarray(_present(st.ground_truth).point) + 1.0 * forward).tolist()
+    assert extract(ep, _with_gt(st, reader, point=farther)).facts.visibility is None
 
 
 def test_a_box_without_depth_is_an_invalid_backprojection(logged) -> None:
     ep, steps, reader = logged
     st = _box_step(steps, "nav_to_point")
     no_depth = Step(st.record, [m for m in st.messages if m.topic != "/head_camera/depth/image_raw"], reader.static_tf)
-    assert extract(ep, no_depth, 0.25).facts.visibility == "invalid_backprojection"
+    assert extract(ep, no_depth).facts.visibility == "invalid_backprojection"
 
 
 def test_an_edited_question_or_a_missing_label_is_a_problem(logged) -> None:
@@ -174,11 +182,11 @@ def test_an_edited_question_or_a_missing_label_is_a_problem(logged) -> None:
     ep, steps, reader = logged
     st = steps[1]
     no_request = Step(st.record, [m for m in st.messages if m.topic != REQUEST], reader.static_tf)
-    assert extract(ep, no_request, 0.25).facts.problem == "no_request"
+    assert extract(ep, no_request).facts.problem == "no_request"
     edited = cdr.encode_string(dumps(dict(st.request, history="something else happened")))
     msgs = [RawMessage(m.topic, m.log_time, edited) if m.topic == REQUEST else m for m in st.messages]
-    assert extract(ep, Step(st.record, msgs, reader.static_tf), 0.25).facts.problem == "prompt_drift"
+    assert extract(ep, Step(st.record, msgs, reader.static_tf)).facts.problem == "prompt_drift"
     unlabelled = Step({**st.record, "ground_truth": None}, st.messages, reader.static_tf)
-    assert extract(ep, unlabelled, 0.25).facts.problem == "no_ground_truth"
+    assert extract(ep, unlabelled).facts.problem == "no_ground_truth"
     off = _with_gt(_box_step(steps, "pick"), reader, box=[0, 0, 2000, 10])
-    assert extract(ep, off, 0.25).facts.problem == "bad_ground_truth"
+    assert extract(ep, off).facts.problem == "bad_ground_truth"

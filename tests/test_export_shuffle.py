@@ -14,20 +14,15 @@ from replayers.replay import ReplayOptions, replay
 from replayers.sft import ExportOptions, export_sft, iter_dataset_steps
 from replayers.sft.shuffle import frame_order
 from tests.conftest import run_owmm
-from tests.export_support import NoisyModel, expert_logs, lines, tree_bytes
+from tests.export_support import NoisyModel, lines, tree_bytes
 
 
 @pytest.fixture(scope="module")
-def logs(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return expert_logs(tmp_path_factory)
-
-
-@pytest.fixture(scope="module")
-def sets(logs: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+def sets(expert_logs: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     root = tmp_path_factory.mktemp("shuffle")
     plain, mixed = root / "plain", root / "mixed"
-    export_sft([logs], ExportOptions(output=plain, split="train", shuffle_frames=None))
-    export_sft([logs], ExportOptions(output=mixed, split="train", shuffle_frames=3))
+    export_sft([expert_logs], ExportOptions(output=plain, split="train", shuffle_frames=None))
+    export_sft([expert_logs], ExportOptions(output=mixed, split="train", shuffle_frames=3))
     return plain, mixed
 
 
@@ -72,7 +67,7 @@ def test_the_ground_truth_frame_still_shows_the_same_image(sets: tuple[Path, Pat
 
 
 def test_samples_describe_the_shuffled_question_and_the_export_is_deterministic(sets: tuple[Path, Path],
-                                                                                logs: Path, tmp_path: Path) -> None:
+                                                                                expert_logs: Path, tmp_path: Path) -> None:
     plain, mixed = sets
     logged = {s["id"]: s for s in lines(plain / "samples.jsonl")}
     for s in iter_dataset_steps(mixed):
@@ -86,15 +81,15 @@ def test_samples_describe_the_shuffled_question_and_the_export_is_deterministic(
     assert json.loads((plain / "meta.json").read_text())["owmm_sft_train"]["shuffle_frames"] is None
     assert all(s["scene_order"] is None for s in logged.values())
     again = tmp_path / "again"
-    export_sft([logs], ExportOptions(output=again, split="train", shuffle_frames=3))
+    export_sft([expert_logs], ExportOptions(output=again, split="train", shuffle_frames=3))
     assert tree_bytes(again) == tree_bytes(mixed)
 
 
 @pytest.fixture(scope="module")
-def shuffled_test_split(logs: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+def shuffled_test_split(expert_logs: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The test split exported with the defaults: every split is shuffled (seed 0), xywh labels."""
     out = tmp_path_factory.mktemp("shuffled") / "test"
-    r = run_owmm("export-sft", str(logs), "-o", str(out), "--split", "test", "--all-steps", "--no-progress")
+    r = run_owmm("export-sft", str(expert_logs), "-o", str(out), "--split", "test", "--all-steps", "--no-progress")
     assert r.returncode == 0, r.stderr
     return out
 
@@ -132,13 +127,13 @@ def test_an_imperfect_model_on_a_shuffled_export_is_scored_not_drifted(shuffled_
     assert any(r["scores"]["retrieval"] is False for r in recs) and any(r["scores"]["retrieval"] for r in recs)
 
 
-def test_no_shuffle_keeps_the_logged_order(logs: Path, sets: tuple[Path, Path], tmp_path: Path) -> None:
+def test_no_shuffle_keeps_the_logged_order(expert_logs: Path, sets: tuple[Path, Path], tmp_path: Path) -> None:
     plain, _ = sets
-    r = run_owmm("export-sft", str(logs), "-o", str(tmp_path / "t"), "--split", "train", "--no-shuffle",
+    r = run_owmm("export-sft", str(expert_logs), "-o", str(tmp_path / "t"), "--split", "train", "--no-shuffle",
                  "--no-progress")
     assert r.returncode == 0, r.stderr
     assert tree_bytes(tmp_path / "t") == tree_bytes(plain)
-    s = run_owmm("export-sft", str(logs), "-o", str(tmp_path / "seeded"), "--split", "train",
+    s = run_owmm("export-sft", str(expert_logs), "-o", str(tmp_path / "seeded"), "--split", "train",
                  "--shuffle-frames", "3", "--no-progress")
     assert s.returncode == 0, s.stderr
     assert tree_bytes(tmp_path / "seeded") == tree_bytes(sets[1])
@@ -148,9 +143,9 @@ def test_no_shuffle_keeps_the_logged_order(logs: Path, sets: tuple[Path, Path], 
     (["--no-shuffle", "--shuffle-frames", "1"], "contradict"),
     (["--box-format", "cxcywh"], "--box-format must be xywh or xyxy"),
 ])
-def test_contradicting_or_unknown_options_are_one_line_exit_2(args: list[str], message: str, logs: Path,
+def test_contradicting_or_unknown_options_are_one_line_exit_2(args: list[str], message: str, expert_logs: Path,
                                                               tmp_path: Path) -> None:
-    r = run_owmm("export-sft", str(logs), "-o", str(tmp_path / "t"), *args)
+    r = run_owmm("export-sft", str(expert_logs), "-o", str(tmp_path / "t"), *args)
     assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "t").exists()
@@ -201,13 +196,13 @@ def test_an_old_unshuffled_xyxy_export_still_reads(sets: tuple[Path, Path], tmp_
     assert all(g["mean"] > 0.999 for g in run.summary["metrics"]["grounding"].values() if g["count"])
 
 
-def test_a_synthesis_specs_export_rules_choose_them_too(logs: Path, tmp_path: Path) -> None:
+def test_a_synthesis_specs_export_rules_choose_them_too(expert_logs: Path, tmp_path: Path) -> None:
     """``[export] box_format = "xyxy"`` / ``shuffle = false`` / ``shuffle_frames = N`` in an
     `owmm synth` spec apply as the options would; the command line wins."""
-    from recorders.synth import SynthSpecError, parse_spec
+    from recorders.synthesis_run import SynthSpecError, parse_spec
     shard = tmp_path / "run" / "shard-00000"
     shard.mkdir(parents=True)
-    (shard / "test-000000.mcap").write_bytes((logs / "test-000000.mcap").read_bytes())
+    (shard / "test-000000.mcap").write_bytes((expert_logs / "test-000000.mcap").read_bytes())
 
     def manifest(export: dict) -> Path:
         path = tmp_path / "run" / "manifest.json"

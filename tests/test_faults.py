@@ -123,7 +123,7 @@ def test_view_file_sink_interrupted_while_writing_the_rest_leaves_nothing(tmp_pa
 
     def interrupted(**_: object) -> None:
         raise KeyboardInterrupt
-    rec.flush = interrupted         # type: ignore[method-assign]
+    rec.flush = interrupted         # type: ignore[method-assign]  # a Ctrl-C inside the flush, simulated
     with pytest.raises(KeyboardInterrupt):
         sink.close(rec, "a", ok=True)
     assert list(tmp_path.iterdir()) == []
@@ -338,7 +338,7 @@ def test_view_of_a_flipped_bit_in_a_json_record_is_one_line(tmp_path: Path,
     src = write_synthetic_episode(tmp_path / "z.mcap", SyntheticSpec(episode_id="s-1", seed=1, steps=2,
                                                                       width=64, height=64))
     with EpisodeReader(src) as r, EpisodeWriter(plain, r.episode, compression="none") as w:
-        w.copy_messages([(m.topic, m.log_time, m.data) for m in r.iter_raw()])
+        w.copy_messages([(m.topic, m.log_time, bytes(m.data)) for m in r.iter_raw()])
     bad = _flip(plain, tmp_path / "bad.mcap", b'"input_fingerprint":')      # ':' becomes '>'
 
     out = tmp_path / "bad.rrd"
@@ -389,7 +389,7 @@ def test_export_of_an_image_format_a_dataset_cannot_hold(log: Path, tmp_path: Pa
             m = rosmsg.deserialize(data, contract.TOPICS[topic].type)
             img = rosmsg.compressed_image(rosmsg.from_time(m.header.stamp), m.header.frame_id, "tiff", bytes(m.data))
             return bytes(rosmsg.serialize(img, contract.TOPICS[topic].type))
-        w.copy_messages([(m.topic, m.log_time, edit(m.topic, m.data)) for m in r.iter_raw()])
+        w.copy_messages([(m.topic, m.log_time, edit(m.topic, bytes(m.data))) for m in r.iter_raw()])
     out = tmp_path / "ds"
     code, _, err = _cli(capsys, "export-sft", str(tiff), "-o", str(out))
     assert "Traceback" not in err
@@ -403,6 +403,7 @@ def test_export_of_an_image_format_a_dataset_cannot_hold(log: Path, tmp_path: Pa
 
 
 def test_an_export_that_fails_midway_leaves_no_folder(tmp_path: Path) -> None:
+    from owmm_logs.jobs import ProgressEvent
     from replayers.sft import ExportOptions, Rules, export_sft
     logs = tmp_path / "logs"
     for seed in (1, 2):
@@ -410,10 +411,9 @@ def test_an_export_that_fails_midway_leaves_no_folder(tmp_path: Path) -> None:
                                                                       width=64, height=64))
     out = tmp_path / "ds"
 
-    def tick_then_fail(total: int):  # type: ignore[no-untyped-def]
-        def tick(n: int) -> None:
+    def tick_then_fail(event: ProgressEvent) -> None:
+        if event.kind == "advance":       # Ctrl-C after the first log was read
             raise KeyboardInterrupt
-        return tick
     with pytest.raises(KeyboardInterrupt):
         export_sft([logs], ExportOptions(output=out, split=None, rules=Rules(all_steps=True)), progress=tick_then_fail)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["logs"]
@@ -499,7 +499,7 @@ def test_escape_sequences_in_a_log_never_reach_the_terminal(log: Path, tmp_path:
         info = dataclasses.replace(r.episode, episode_id="ep" + HOSTILE, task="Move" + HOSTILE,
                                    scene="scene" + HOSTILE, split="test" + HOSTILE)
         with EpisodeWriter(bad, info) as w:
-            w.copy_messages([(m.topic, m.log_time, m.data) for m in r.iter_raw()])
+            w.copy_messages([(m.topic, m.log_time, bytes(m.data)) for m in r.iter_raw()])
             w.set_result("success", reason="done" + HOSTILE)
     runs = [run_owmm("info", str(bad)), run_owmm("check", str(bad)),
             run_owmm("replay", str(bad), "--model", "oracle", "-o", str(tmp_path / "run"), "--no-progress"),

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -18,7 +19,13 @@ from owmm_logs.metrics import DIAG, score_step
 from owmm_logs.vlm import load_model, parse_spec
 from owmm_logs.vlm.base import ModelRequest
 from owmm_logs.vlm.baseline import CENTER_BOX, blob_box
-from owmm_logs.vlm.floor_fit import constant_point, fit_floors, history_table, load_fit, majority
+from owmm_logs.vlm.floor_fit import (
+    constant_point,
+    fit_floors,
+    history_table,
+    load_fit,
+    majority,
+)
 from tests.chat_server import make_prompt
 from tests.conftest import run_owmm
 
@@ -37,7 +44,16 @@ def box(cx: float, cy: float, half: float = 10) -> list[float]:
     return [cx - half, cy - half, cx + half, cy + half]
 
 
-HAND = [({"action": "search_scene_frame", "frame": 3}, ""),
+def _truth(record: dict[str, Any]) -> GroundTruth:
+    """The ground truth a hand-made label record describes."""
+    gt = GroundTruth.from_json(record)
+    assert gt is not None
+    return gt
+
+
+#: Hand-made labels and the histories they follow.
+HAND: list[tuple[dict[str, Any], str]] = [
+        ({"action": "search_scene_frame", "frame": 3}, ""),
         ({"action": "search_scene_frame", "frame": 5}, ""),
         ({"action": "nav_to_point", "box": box(200, 200)}, ""),
         ({"action": "search_scene_frame", "frame": 3}, "after pick"),
@@ -62,7 +78,8 @@ def test_constant_point_is_the_geometric_median() -> None:
     rng = np.random.default_rng(3)
     pts = [tuple(p) for p in rng.uniform(0, 1000, (60, 2)) * [1.0, 0.4] + [0, 500]]
     best = constant_point(pts)
-    mean_d = lambda p: sum(math.hypot(p[0] - x, p[1] - y) for x, y in pts) / len(pts)
+    def mean_d(p: tuple[float, float]) -> float:
+        return sum(math.hypot(p[0] - x, p[1] - y) for x, y in pts) / len(pts)
     grid = min(mean_d((x, y)) for x in range(0, 1001, 10) for y in range(0, 1001, 10))
     assert mean_d(best) <= grid + 1e-9
 
@@ -79,7 +96,7 @@ def test_history_table_is_the_most_frequent_action_per_exact_history() -> None:
 
 
 def test_fit_of_hand_made_labels_and_its_dataset_reader(tmp_path: Path) -> None:
-    fit = fit_floors([(GroundTruth.from_json(gt), h) for gt, h in HAND])
+    fit = fit_floors([(_truth(gt), h) for gt, h in HAND])
     # place: two labels, every point between them is as good; the iteration stays at their mean
     assert fit.points == {"nav_to_point": (300, 300), "pick": (300, 500), "place": (205, 205)}
     assert fit.frame == 3 and fit.samples == 12
@@ -312,7 +329,7 @@ def test_in_sample_floors_by_hand() -> None:
     from replayers.sft.validity import ValidityStats
     v = ValidityStats()
     for gt, h in HAND:
-        v.add_label(GroundTruth.from_json(gt), h)
+        v.add_label(_truth(gt), h)
     out = v.to_json()["fitted_floors_in_sample"]
     pick = out["constant_point"]["object"]
     assert pick["point"] == [300, 500]
@@ -339,8 +356,8 @@ def test_floor_fit_user_errors_are_one_line_exit_2(exports: dict[str, Path], tmp
         assert not (tmp_path / "run").exists()              # nothing ran
 
 
-def test_samples_file_names_agree_with_the_export_layout() -> None:
+def test_samples_file_names_agree_with_the_export_s_files() -> None:
     from owmm_logs.vlm import floor_fit
-    from replayers.sft import layout
-    assert (floor_fit.SAMPLES, floor_fit.META, floor_fit.SAMPLE_SCHEMA) == (layout.SAMPLES, layout.META,
-                                                                             layout.SAMPLE_SCHEMA)
+    from replayers.sft import dataset_files
+    assert (floor_fit.SAMPLES, floor_fit.META, floor_fit.SAMPLE_SCHEMA) == (
+        dataset_files.SAMPLES, dataset_files.META, dataset_files.SAMPLE_SCHEMA)

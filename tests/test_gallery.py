@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-
 import numpy as np
 from PIL import Image
 
@@ -22,7 +21,8 @@ def test_a_tile_draws_the_box_in_the_thousand_grid_and_a_caption() -> None:
     assert abs(cols.min() - TILE // 4) <= 2 and abs(cols.max() - 3 * TILE // 4) <= 2
     assert abs(rows.min() - TILE // 2) <= 2                     # the box's top edge at y = 500/1000
     caption = tile[TILE:]
-    assert (caption < 128).any(axis=2)[CAPTION_H // 2:].any()  # the long caption wrapped to a second line
+    dark_rows = np.asarray((caption < 128).any(axis=2))
+    assert dark_rows[CAPTION_H // 2:].any()  # the long caption wrapped to a second line
     assert not green[TILE:].any()
 
 

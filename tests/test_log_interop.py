@@ -33,7 +33,8 @@ def test_mcap_ros2_decodes_every_message(synthetic_log: Path) -> None:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         assert reader.get_header().profile == "ros2"
         summary = reader.get_summary()
-        assert summary.statistics is not None and summary.chunk_indexes
+        assert summary is not None and summary.statistics is not None and summary.chunk_indexes
+        statistics = summary.statistics
         for ch in summary.channels.values():
             assert ch.message_encoding == "cdr"
             assert "offered_qos_profiles" in ch.metadata
@@ -43,7 +44,7 @@ def test_mcap_ros2_decodes_every_message(synthetic_log: Path) -> None:
             if channel.topic == contract.CAMERA_INFO:
                 assert decoded.width == 128 and len(decoded.k) == 9
             n += 1
-    assert n == sum(summary.statistics.channel_message_counts.values())
+    assert n == sum(statistics.channel_message_counts.values())
 
 
 def _rerun_binary() -> str:

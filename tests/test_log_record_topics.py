@@ -49,11 +49,12 @@ def test_the_writer_repeats_its_records_on_latched_topics(synthetic_log: Path) -
             if channel.topic == contract.STEP and first_step_ns is None:
                 first_step_ns = json.loads(decoded.data)["start_ns"]
             if channel.topic in RECORDS:
-                assert schema.name == "std_msgs/msg/String"
+                assert schema is not None and schema.name == "std_msgs/msg/String"
                 seen.setdefault(channel.topic, []).append((message.log_time, json.loads(decoded.data)))
     for topic, name in RECORDS.items():
         assert "durability: 1" in qos[topic]          # transient local: late joiners get it
         assert [rec for _, rec in seen[topic]] == [md[name]]     # once, key for key the record
+    assert first_step_ns is not None
     assert seen[contract.EPISODE_TOPIC][0][0] <= first_step_ns  # with the preamble, before step 0
     with EpisodeReader(synthetic_log) as r:
         assert seen[contract.RESULT_TOPIC][0][0] == r.step(-1).end_ns   # after the last step
@@ -65,7 +66,7 @@ def test_rosbags_anyreader_reads_the_record_topics(synthetic_log: Path) -> None:
         conns = [c for c in reader.connections if c.topic in RECORDS]
         assert {c.topic for c in conns} == set(RECORDS)
         assert all(c.msgtype == "std_msgs/msg/String" for c in conns)
-        got = {conn.topic: json.loads(reader.deserialize(raw, conn.msgtype).data)
+        got = {conn.topic: json.loads(reader.deserialize(raw, conn.msgtype).data)  # type: ignore[attr-defined]  # rosbags types a message as object
                for conn, _t, raw in reader.messages(connections=conns)}
     assert got == {t: md[name] for t, name in RECORDS.items()}
     assert EpisodeInfo.from_metadata(got[contract.EPISODE_TOPIC]).episode_id == "synth-7"
@@ -79,6 +80,7 @@ def copy_mcap(src: Path, dst: Path, *, metadata: bool = True,
     with open(src, "rb") as f, open(dst, "wb") as out:
         reader = make_reader(f)
         summary = reader.get_summary()
+        assert summary is not None
         w = Writer(out)
         w.start(profile="ros2", library="test")
         schemas = {sid: w.register_schema(s.name, s.encoding, s.data) for sid, s in summary.schemas.items()}
@@ -121,7 +123,9 @@ def test_check_holds_1_1_logs_to_their_record_topics_and_accepts_1_0(synthetic_l
     def other_task(topic: str, data: bytes) -> bytes:
         if topic != contract.EPISODE_TOPIC:
             return data
-        rec = json.loads(cdr.decode(data, "std_msgs/msg/String").data)
+        msg = cdr.decode(data, "std_msgs/msg/String")
+        assert msg is not None
+        rec = json.loads(msg.data)
         return bytes(cdr.encode_string(dumps({**rec, "task": "Move y from the c to the d."})))
 
     differs = copy_mcap(synthetic_log, tmp_path / "differs.mcap", edit=other_task)
@@ -192,7 +196,9 @@ def test_recover_of_a_cut_rosbags_copy_finds_the_episode_on_its_topic(synthetic_
     storage = next(copy.glob("*.mcap"))
     assert contract.EPISODE_METADATA not in _metadata(storage)
     with open(storage, "rb") as f:
-        last = max(make_reader(f).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    last = max(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
     cut = tmp_path / "cut.mcap"          # the copy's summary and footer are gone
     cut.write_bytes(storage.read_bytes()[: last.chunk_start_offset + last.chunk_length + 7])
     out = tmp_path / "out.mcap"
@@ -200,7 +206,7 @@ def test_recover_of_a_cut_rosbags_copy_finds_the_episode_on_its_topic(synthetic_
     with EpisodeReader(out) as r, EpisodeReader(synthetic_log) as a:
         assert report.steps_kept == len(a) and report.had_result     # the result rode on its topic
         assert r.episode == a.episode and r.record_sources[contract.EPISODE_METADATA] == "metadata"
-        assert r.result is not None and r.result["outcome"] == a.result["outcome"]
+        assert r.result is not None and a.result is not None and r.result["outcome"] == a.result["outcome"]
 
 
 def test_only_the_writer_writes_the_record_topics(tmp_path: Path) -> None:

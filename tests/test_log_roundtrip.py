@@ -86,6 +86,7 @@ def test_round_trip(tmp_path: Path, steps: list[dict], n_frames: int) -> None:
         assert [(f.index, f.data) for f in r.scene_frames] == [(i, d) for i, d, _ in frames]
         for f, (_, _, pose) in zip(r.scene_frames, frames):
             np.testing.assert_allclose(f.pose, pose, atol=1e-9)
+        assert r.result is not None
         assert r.result["outcome"] == "success" and r.result["metrics"] == {"x": 1.5}
         seq = list(r)
         assert len(seq) == len(steps)
@@ -98,6 +99,7 @@ def test_round_trip(tmp_path: Path, steps: list[dict], n_frames: int) -> None:
                 want_depth = depth.astype(np.float32) * np.float32(0.001) if s["mm"] else depth
                 np.testing.assert_array_equal(got.depth, want_depth)
                 assert got.intrinsics == intr
+                assert got.base_pose is not None and got.camera_pose is not None and got.joint_state is not None
                 np.testing.assert_allclose(got.base_pose, base, atol=1e-9)
                 np.testing.assert_allclose(got.camera_pose, base @ make_transform((0, 0, 1.2)), atol=1e-9)
                 assert list(got.joint_state.names) == names
@@ -155,6 +157,7 @@ def test_exception_in_episode_still_closes_the_file(tmp_path: Path) -> None:
             raise ValueError("model server went away")
     with EpisodeReader(path) as r:
         assert len(r) == 1
+        assert r.result is not None
         assert r.result["outcome"] == "error"
         assert "model server went away" in r.result["reason"]
 
@@ -176,6 +179,7 @@ def test_metadata_and_json_payloads(synthetic_log: Path) -> None:
         idx = json.loads(r.metadata[contract.INDEX_METADATA]["steps"])
         assert [tuple(x) for x in idx] == [(s.start_ns, s.end_ns) for s in r]
         for s in r:
+            assert s.request is not None
             assert s.request["schema"] == contract.REQUEST_SCHEMA
             assert s.ground_truth is not None
 

@@ -35,7 +35,9 @@ def embedded(log: Path) -> dict[str, str]:
 
 def test_the_logs_embed_what_the_writer_defines(synthetic_log: Path) -> None:
     with open(SAMPLE, "rb") as f:
-        sample_topics = {c.topic for c in make_reader(f).get_summary().channels.values()}
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    sample_topics = {c.topic for c in summary.channels.values()}
     # The committed sample is what the writer writes today (`make sample-logs` regenerates it).
     assert {contract.ROBOT_DESCRIPTION, contract.ANNOTATIONS, contract.MARKERS, contract.EPISODE_TOPIC,
             contract.RESULT_TOPIC} <= sample_topics
@@ -84,6 +86,7 @@ def test_a_store_built_from_the_embedded_text_decodes_like_our_own(log_name: str
     seen: set[str] = set()
     with open(log, "rb") as f:
         for schema, channel, message in make_reader(f).iter_messages(log_time_order=False):
+            assert schema is not None
             theirs = ts.deserialize_cdr(message.data, schema.name)
             _same(rosmsg.deserialize(message.data, schema.name), theirs, f"{channel.topic}@{message.log_time}")
             seen.add(channel.topic)

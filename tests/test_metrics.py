@@ -8,8 +8,17 @@ import pytest
 
 from owmm_logs.agent.parse import Action, format_answer, parse_action
 from owmm_logs.agent.types import GroundTruth
-from owmm_logs.metrics import (DIAG, EPISODE_FACT_KEYS, EPISODIC_TOLERANCES, MetricsError, StepScore,
-                               episode_passes, episodic_rates, score_step, single_step_metrics)
+from owmm_logs.metrics import (
+    DIAG,
+    EPISODE_FACT_KEYS,
+    EPISODIC_TOLERANCES,
+    MetricsError,
+    StepScore,
+    episode_passes,
+    episodic_rates,
+    score_step,
+    single_step_metrics,
+)
 
 PICK_GT = GroundTruth("pick", box=(100, 200, 300, 400))          # centre (200, 300)
 
@@ -73,7 +82,8 @@ def test_aggregate_counts_rates_and_population_std() -> None:
         score_step(parse_action("nonsense"), PICK_GT),                                       # s = 0
     ]
     m = single_step_metrics(scores)
-    paper = lambda d, keys: {k: d[k] for k in keys}      # the paper's keys, as before
+    def paper(d, keys):                                  # the paper's keys, as before
+        return {k: d[k] for k in keys}
     assert paper(m["decision_making"], ("correct", "count", "rate")) == {"correct": 3, "count": 4, "rate": 0.75}
     assert paper(m["image_retrieval"], ("correct", "count", "rate")) == {"correct": 1, "count": 2, "rate": 0.5}
     assert paper(m["grounding"]["object"], ("count", "mean", "std")) == {"count": 2, "mean": 0.5, "std": 0.5}

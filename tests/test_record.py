@@ -5,7 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict, TypeVar
 
 import numpy as np
 import pytest
@@ -18,7 +18,21 @@ from owmm_logs.vlm.base import ModelAnswer, ModelRequest
 from recorders.pybullet_fetch.agent_loop import record_episode
 from tests.conftest import run_owmm
 
-SMALL = {"width": 160, "height": 160}
+_T = TypeVar("_T")
+
+
+def _present(value: _T | None) -> _T:
+    """`value`, which the log must hold (a failed assertion when it does not)."""
+    assert value is not None
+    return value
+
+
+class _Size(TypedDict):
+    width: int
+    height: int
+
+
+SMALL: _Size = {"width": 160, "height": 160}
 
 
 def _digests(path: Path) -> list[tuple[str, int, str]]:
@@ -35,26 +49,26 @@ def test_oracle_episode_is_complete_and_checked(tmp_path: Path) -> None:
         assert r.episode.source == "sim" and r.episode.task.startswith("Move ")
         assert len(r.scene_frames) == 8
         steps = list(r)
-        kinds = [s.action["kind"] for s in steps]
+        kinds = [_present(s.action)["kind"] for s in steps]
         # The paper's phases: search → navigate → pick → search → navigate → place.
         assert kinds[0] == "search_scene_frame" and kinds[-1] == "place" and "pick" in kinds
         first_pick = kinds.index("pick")
         assert "nav_to_point" in kinds[:first_pick] and "search_scene_frame" in kinds[first_pick:]
         for s in steps:
             gt = s.ground_truth
-            assert gt is not None and gt.action == s.action["kind"]      # the oracle answers its ground truth
+            assert gt is not None and gt.action == _present(s.action)["kind"]      # the oracle answers its ground truth
             if gt.action == "search_scene_frame":
-                assert gt.frame == s.action["frame"]
+                assert gt.frame == _present(s.action)["frame"]
             else:
                 assert gt.box is not None and s.target is not None and gt.point is not None
-            assert s.request["model"] == "oracle" and s.rgb.shape == (160, 160, 3)
+            assert _present(s.request)["model"] == "oracle" and _present(s.rgb).shape == (160, 160, 3)
             # joint states stream at ≥ 10 Hz while the robot moves
             stamps = [j.stamp_ns for j in s.joint_states]
             if len(stamps) > 1:
                 assert max(np.diff(stamps)) <= 100_000_000 + 1
         assert steps[1].path, "a navigation step logs its planned path"
-        assert any(s.arm_trajectory for s in steps if s.action["kind"] == "pick")
-        res_md = r.result
+        assert any(s.arm_trajectory for s in steps if _present(s.action)["kind"] == "pick")
+        res_md = _present(r.result)
         assert res_md["outcome"] == "success" and res_md["metrics"]["strict"]["task_success"] is True
 
 
@@ -106,12 +120,12 @@ def test_garbage_policy_never_crashes_the_loop(tmp_path: Path) -> None:
         assert len(steps) == res.steps
         outcomes = [s.outcome for s in steps]
         assert "invalid_action" in outcomes and "model_error" in outcomes
-        assert any(o.startswith(("invalid_target", "pick failed", "place failed", "no path")) for o in outcomes)
+        assert any(o is not None and o.startswith(("invalid_target", "pick failed", "place failed", "no path")) for o in outcomes)
         for s in steps:
             assert s.ground_truth is not None               # ground truth is logged whatever the model says
             if s.outcome == "invalid_action":
-                assert s.action["valid"] is False and s.action["error"]
-        assert r.result["metrics"]["invalid_steps"] >= 3
+                assert _present(s.action)["valid"] is False and _present(s.action)["error"]
+        assert _present(r.result)["metrics"]["invalid_steps"] >= 3
 
 
 def test_record_cli_writes_checked_logs_and_the_episodic_table(tmp_path: Path) -> None:
@@ -146,14 +160,14 @@ def test_oracle_bar_20_test_episodes_at_512(tmp_path: Path) -> None:
     for e in table["episodes"]:
         assert e["check"] == "ok"
         with EpisodeReader(tmp_path / e["file"]) as r:
-            assert r.result["outcome"] == e["outcome"] and r.result["reason"]
+            assert _present(r.result)["outcome"] == e["outcome"] and _present(r.result)["reason"]
 
 
 @pytest.mark.slow
 def test_oracle_bar_20_test_episodes_small(tmp_path: Path) -> None:
     """The same bar at a smaller camera resolution (about 25 s)."""
     from recorders.record import RecordSpec, record_episodes
-    table = record_episodes(RecordSpec("oracle", "test", 100, 20, width=128, height=128), tmp_path, progress=False)
+    table = record_episodes(RecordSpec("oracle", "test", 100, 20, width=128, height=128), tmp_path)
     assert table["rates"]["strict"]["task_success"]["rate"] >= 0.9, [
         (e["episode_id"], e["outcome"], e["reason"]) for e in table["episodes"] if e["outcome"] != "success"]
     assert all(e["check"] == "ok" for e in table["episodes"])

@@ -5,23 +5,30 @@ from __future__ import annotations
 
 import json
 import os
-import queue
 import random
 import signal
 import subprocess
 import sys
-import threading
 import time
 from dataclasses import replace
 from pathlib import Path
+from typing import TypedDict
 
 import pytest
 
 from owmm_logs.reader import EpisodeReader
 from recorders.record import RecordSpec, record_episodes
 from tests.conftest import REPO, run_owmm
+from tests.pool_support import assert_interrupt_stops_busy_workers
 
-TINY = {"width": 96, "height": 96, "max_steps": 8}
+
+class _Tiny(TypedDict):
+    width: int
+    height: int
+    max_steps: int
+
+
+TINY: _Tiny = {"width": 96, "height": 96, "max_steps": 8}
 
 
 def _spec(seed: int = 5, n: int = 3) -> RecordSpec:
@@ -35,12 +42,12 @@ def _files(folder: Path) -> dict[str, bytes]:
 @pytest.fixture(scope="module")
 def serial(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("serial")
-    record_episodes(_spec(), out, progress=False)
+    record_episodes(_spec(), out)
     return out
 
 
 def test_two_workers_write_the_same_bytes_as_one(serial: Path, tmp_path: Path) -> None:
-    table = record_episodes(_spec(), tmp_path, progress=False, workers=2)
+    table = record_episodes(_spec(), tmp_path, workers=2)
     assert [e["episode_id"] for e in table["episodes"]] == ["test-000005", "test-000006", "test-000007"]
     assert _files(tmp_path) == _files(serial)
     with EpisodeReader(tmp_path / "test-000005.mcap") as r:
@@ -58,7 +65,7 @@ def test_resume_keeps_valid_logs_and_redoes_the_rest(serial: Path, tmp_path: Pat
     p = run_owmm("record", "--split", "test", "--scene-seed", "5", "--episodes", "3", "--width", "96",
                  "--height", "96", "--max-steps", "8", "-o", str(tmp_path))
     assert p.returncode == 2 and "--overwrite" in p.stderr and "Traceback" not in p.stderr
-    record_episodes(_spec(), tmp_path, progress=False, resume=True)
+    record_episodes(_spec(), tmp_path, resume=True)
     assert _files(tmp_path) == _files(serial)
     after = kept.stat()
     assert (after.st_ino, after.st_mtime_ns) == (before.st_ino, before.st_mtime_ns)   # not rewritten
@@ -75,13 +82,13 @@ def test_resume_redoes_a_log_of_other_options(serial: Path, tmp_path: Path, othe
         opts["renderer"] = "egl" if used == "tiny" else "tiny"
     # serial: the model is checked before the run; in a pool by the workers, which load it
     for workers in (1, 2):
-        record_episodes(RecordSpec(policy, "test", 5, 2, **opts), tmp_path, progress=False,  # type: ignore[arg-type]
+        record_episodes(RecordSpec(policy, "test", 5, 2, **opts), tmp_path,  # type: ignore[arg-type]  # the cases give RecordSpec's own fields
                         overwrite=True)
         with EpisodeReader(tmp_path / "test-000005.mcap") as r:
             if r.episode.extra["renderer"] == used and "renderer" in other:
                 pytest.skip("the EGL renderer does not load here: both logs are TinyRenderer's")
         record_episodes(replace(_spec(n=2), renderer=used if "renderer" in other else "auto"), tmp_path,
-                        progress=False, resume=True, workers=workers)
+                        resume=True, workers=workers)
         logs = {k: v for k, v in _files(tmp_path).items() if k.endswith(".mcap")}
         assert logs == {k: v for k, v in _files(serial).items() if k in ("test-000005.mcap", "test-000006.mcap")}
 
@@ -89,16 +96,16 @@ def test_resume_redoes_a_log_of_other_options(serial: Path, tmp_path: Path, othe
 def test_resume_keeps_a_log_that_a_new_step_limit_leaves_the_same(tmp_path: Path) -> None:
     def spec(limit: int) -> RecordSpec:
         return RecordSpec("oracle", "test", 6, 1, width=96, height=96, max_steps=limit)
-    table = record_episodes(spec(30), tmp_path, progress=False)
+    table = record_episodes(spec(30), tmp_path)
     (ep,) = table["episodes"]
     assert ep["outcome"] == "success" and ep["steps"] < 30, "the test needs an episode that ends by itself"
     log = tmp_path / ep["file"]
     before = log.stat()
     for limit in (ep["steps"], 40):                # the episode ends as it did: kept
-        record_episodes(spec(limit), tmp_path, progress=False, resume=True, workers=2)
+        record_episodes(spec(limit), tmp_path, resume=True, workers=2)
         after = log.stat()
         assert (after.st_ino, after.st_mtime_ns) == (before.st_ino, before.st_mtime_ns)
-    table = record_episodes(spec(ep["steps"] - 1), tmp_path, progress=False, resume=True)   # cut short: redone
+    table = record_episodes(spec(ep["steps"] - 1), tmp_path, resume=True)   # cut short: redone
     assert [(e["outcome"], e["steps"]) for e in table["episodes"]] == [("step_limit", ep["steps"] - 1)]
 
 
@@ -111,7 +118,7 @@ def test_resume_redoes_a_log_of_other_model_options(tmp_path: Path, monkeypatch:
         def run(resume: bool = True, **options: object) -> Path:
             spec = RecordSpec(f"openai:{srv.url}#owmm-vlm", "test", 5, 1, max_steps=2, width=64, height=64,
                               model_options={"api_key_env": "OWMM_TEST_KEY", "retries": 0, **options})
-            record_episodes(spec, tmp_path, progress=False, resume=resume)
+            record_episodes(spec, tmp_path, resume=resume)
             return tmp_path / "test-000005.mcap"
 
         def recorded(log: Path) -> object:
@@ -283,8 +290,8 @@ from recorders.record import RecordSpec, record_episodes
 def main():
     spec = RecordSpec("oracle", "test", 5, 2, 4, 320, 320, renderer="egl")
     a, b = Path(r"{a}"), Path(r"{b}")
-    record_episodes(spec, a, progress=False)        # a simulator (EGL where it loads) ran in this process
-    record_episodes(spec, b, progress=False, workers=2)
+    record_episodes(spec, a)        # a simulator (EGL where it loads) ran in this process
+    record_episodes(spec, b, workers=2)
     print(all(p.read_bytes() == (b / p.name).read_bytes() for p in a.glob("*.mcap")), len(list(b.glob("*.mcap"))))
 if __name__ == "__main__":
     main()
@@ -324,31 +331,9 @@ if __name__ == "__main__":
 def test_an_interrupted_pool_stops_its_busy_workers(tmp_path: Path) -> None:
     """Ctrl-C stops the workers at once, while the run's process lives on: a pool that
     waited for their episodes would never return here."""
-    from owmm_logs.procs import is_alive
     script = tmp_path / "run.py"
     script.write_text(INTERRUPTED_POOL)
-    proc = subprocess.Popen([sys.executable, str(script)], cwd=REPO, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                            stderr=subprocess.DEVNULL, text=True)
-    lines: queue.Queue[str] = queue.Queue()
-    assert proc.stdin is not None and proc.stdout is not None
-    # only our own lines: a library may print on import
-    threading.Thread(target=lambda: [lines.put(line) for line in proc.stdout
-                                     if line.split()[:1] in (["worker"], ["interrupted"])], daemon=True).start()
-    try:
-        workers = [int(lines.get(timeout=120).split()[1]) for _ in range(2)]
-        proc.send_signal(signal.SIGINT)
-        assert lines.get(timeout=30).strip() == "interrupted"       # a pool that waited would hang here
-        deadline = time.monotonic() + 20
-        while time.monotonic() < deadline and any(is_alive(w) for w in workers):
-            time.sleep(0.05)
-        assert not any(is_alive(w) for w in workers)
-        assert proc.poll() is None                         # stopped by the run, not by its exit
-        proc.stdin.close()
-        assert proc.wait(timeout=30) == 0
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+    assert_interrupt_stops_busy_workers(script)
 
 
 def _die(job: int, model: object) -> None:

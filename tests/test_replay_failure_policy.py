@@ -7,6 +7,8 @@ by those options and by the subprocess timeout of the command-line ones."""
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
+from contextlib import closing
 from pathlib import Path
 
 import pytest
@@ -14,25 +16,24 @@ import pytest
 from owmm_logs.agent.parse import format_answer
 from owmm_logs.errors import ModelError
 from owmm_logs.vlm import load_model
-from owmm_logs.vlm.base import ModelRequest
+from owmm_logs.vlm.base import ModelAnswer, ModelRequest
 from replayers.replay import ReplayOptions, replay
 from tests.chat_server import ChatServer, Reply, free_port, make_prompt
 from tests.conftest import run_owmm
-from tests.replay_support import lines, make_logs
+from tests.replay_support import lines
 
 ANSWER = format_answer("search_scene_frame", frame=2, reasoning="r", summarization="s")
 FAST = {"retries": 0, "read_timeout_s": 0.5, "connect_timeout_s": 1.0}
 
 
 @pytest.fixture(scope="module")
-def logs(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    folder = tmp_path_factory.mktemp("policy_logs")
-    make_logs(folder, n=3, steps=4, size=64)
-    return folder
+def logs(synthetic_logs: Callable[..., Path]) -> Path:
+    """The shared synthetic episodes in the shape this module's scripts expect."""
+    return synthetic_logs(n=3, steps=4, size=64)
 
 
-def _ask(srv_url: str, **options: object) -> object:
-    with load_model(f"openai:{srv_url}#owmm-vlm", **{**FAST, **options}) as model:
+def _ask(srv_url: str, **options: object) -> ModelAnswer:
+    with closing(load_model(f"openai:{srv_url}#owmm-vlm", **{**FAST, **options})) as model:
         return model.answer(ModelRequest(make_prompt(), "ep:0"))
 
 
@@ -100,7 +101,7 @@ def test_huge_response_is_refused_at_the_size_cap(no_length: bool) -> None:
         with pytest.raises(ModelError, match="over max_response_bytes=100000; not read"):
             _ask(srv.url, max_response_bytes=100_000)
         ok = _ask(srv.url)                              # the default cap (8 MiB) takes 5 MB
-        assert ok.text == ANSWER                        # type: ignore[attr-defined]
+        assert ok.text == ANSWER
 
 
 @pytest.mark.faults
@@ -141,8 +142,8 @@ def test_the_deadline_does_not_count_time_queued_for_a_slot() -> None:
     # is sent; its own answer (2 s) is within the 3 s deadline, the two together are not
     from concurrent.futures import ThreadPoolExecutor
     with ChatServer(default=Reply(ANSWER, sleep=2.0)) as srv:
-        with load_model(f"openai:{srv.url}#owmm-vlm", retries=0, read_timeout_s=10, total_timeout_s=3.0,
-                        max_inflight=1, layout="interleaved") as model:
+        with closing(load_model(f"openai:{srv.url}#owmm-vlm", retries=0, read_timeout_s=10, total_timeout_s=3.0,
+                                max_inflight=1, layout="interleaved")) as model:
             with ThreadPoolExecutor(2) as pool:
                 answers = list(pool.map(lambda i: model.answer(ModelRequest(make_prompt(), f"ep:{i}")), range(2)))
         assert srv.max_in_flight == 1 and srv.chat_count == 2

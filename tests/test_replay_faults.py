@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -20,17 +21,16 @@ from replayers.replay.runner import ReplayError
 from replayers.replay.step import EpisodeContext
 from tests.chat_server import ChatServer, Reply
 from tests.conftest import REPO, run_owmm
-from tests.replay_support import lines, make_logs, rewrite_log
+from tests.replay_support import lines, rewrite_log
 
 ANSWER = format_answer("search_scene_frame", frame=2, reasoning="r", summarization="s")
 FAST = {"retries": 0, "read_timeout_s": 0.5, "connect_timeout_s": 2.0}
 
 
 @pytest.fixture(scope="module")
-def logs(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    folder = tmp_path_factory.mktemp("fault_logs")
-    make_logs(folder, n=3, steps=6)
-    return folder
+def logs(synthetic_logs: Callable[..., Path]) -> Path:
+    """The shared synthetic episodes in the shape this module's scripts expect."""
+    return synthetic_logs(n=3, steps=6)
 
 
 def _spec(srv: ChatServer) -> str:
@@ -196,7 +196,7 @@ class _Backend:
     def __init__(self, text: str | None) -> None:
         self.text = text
 
-    def answer(self, request):  # type: ignore[no-untyped-def]
+    def answer(self, request):
         from owmm_logs.vlm.base import ModelAnswer
         if self.text is None:
             raise RuntimeError("CUDA out of memory")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 from pathlib import Path
 
 import pytest
@@ -9,7 +10,9 @@ import pytest
 from tests.conftest import run_owmm
 from tests.replay_support import make_logs
 
-pytest.importorskip("ray", reason="ray is an optional extra (pip install 'owmm-logs[ray]')")
+# Looked up, not imported: the tests start Ray in their own processes or import it when run.
+pytestmark = pytest.mark.skipif(importlib.util.find_spec("ray") is None,
+                                reason="ray is an optional extra (pip install 'owmm-logs[ray]')")
 
 
 def test_ray_results_are_identical_to_a_local_run(tmp_path: Path) -> None:

@@ -10,7 +10,13 @@ from typing import Any
 import pytest
 
 from owmm_logs.agent.parse import format_answer
-from replayers.replay import ReplayOptions, compare_runs, load_baseline, parse_tolerances, replay
+from replayers.replay import (
+    ReplayOptions,
+    compare_runs,
+    load_baseline,
+    parse_tolerances,
+    replay,
+)
 from replayers.replay.regress import DEFAULT_TOLERANCES, ToleranceError
 from tests.conftest import run_owmm
 from tests.replay_support import lines, make_logs, rewrite_log, set_cassette_answer
@@ -156,5 +162,6 @@ def test_junit_marks_every_errored_episode_even_past_the_listed_errors() -> None
     root = ET.fromstring(render_junit(summary))
     cases = {c.get("name"): c for c in root.iter("testcase")}
     assert cases["a"].find("error") is not None and cases["b"].find("error") is not None
-    assert cases["b"].find("error").get("message") == "5 step(s) errored"
+    error_b = cases["b"].find("error")
+    assert error_b is not None and error_b.get("message") == "5 step(s) errored"
     assert cases["c"].find("error") is None

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import json
 import socket
+from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 from xml.etree import ElementTree as ET
 
 import pytest
@@ -15,14 +17,21 @@ from owmm_logs import contract
 from owmm_logs.reader import EpisodeReader
 from replayers.replay import ReplayOptions, replay
 from tests.conftest import run_owmm
-from tests.replay_support import lines, make_logs
+from tests.replay_support import lines
+
+_T = TypeVar("_T")
+
+
+def _present(value: _T | None) -> _T:
+    """`value`, which the log must hold (a failed assertion when it does not)."""
+    assert value is not None
+    return value
 
 
 @pytest.fixture(scope="module")
-def logs(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    folder = tmp_path_factory.mktemp("replay_logs")
-    make_logs(folder, n=3, steps=8)
-    return folder
+def logs(synthetic_logs: Callable[..., Path]) -> Path:
+    """The shared synthetic episodes in the shape this module's scripts expect."""
+    return synthetic_logs(n=3, steps=8)
 
 
 @pytest.fixture(scope="module")
@@ -58,11 +67,11 @@ def test_step_records_carry_ids_fingerprints_answers_scores_and_diffs(oracle_run
         assert rec["status"] == "ok" and rec["error"] is None
         assert (rec["start_ns"], rec["end_ns"]) == (step.start_ns, step.end_ns)
         fp = rec["fingerprint"]
-        assert fp["logged"] == fp["rebuilt"] == fp["sent"] == step.request["input_fingerprint"]
+        assert fp["logged"] == fp["rebuilt"] == fp["sent"] == _present(step.request)["input_fingerprint"]
         assert fp["drift"] == [] and fp["prompt"] == "rebuilt"
-        assert rec["request_key"] == step.request["request_key"]       # same model, same question
+        assert rec["request_key"] == _present(step.request)["request_key"]       # same model, same question
         assert rec["answer"]["model"] == "oracle" and rec["answer"]["text"].startswith("{")
-        assert rec["action"]["kind"] == step.action["kind"] == rec["ground_truth"]["action"]
+        assert rec["action"]["kind"] == _present(step.action)["kind"] == rec["ground_truth"]["action"]
         assert rec["diff"]["action_changed"] is False and rec["diff"]["frame_changed"] is False
         if rec["action"]["box"] is not None:
             assert rec["diff"]["box_center_moved"] == 0.0

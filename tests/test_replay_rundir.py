@@ -4,7 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from replayers.replay.rundir import JsonlAppender, episode_key, json_line, latest_by_step, read_jsonl
+from replayers.replay.rundir import (
+    JsonlAppender,
+    episode_key,
+    json_line,
+    latest_by_step,
+    read_jsonl,
+)
 
 
 def test_a_half_written_last_line_is_dropped_and_cut_before_appending(tmp_path: Path) -> None:

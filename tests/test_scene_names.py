@@ -13,8 +13,14 @@ import pybullet as p
 import pytest
 
 from owmm_logs.vlm.baseline import colour_word
-from recorders.pybullet_fetch.scenes import (OBJECTS_BY_KEY, FLOOR, generate_layout, make_scene,
-                                             objects_of_split, scene_assets)
+from recorders.pybullet_fetch.scenes import (
+    FLOOR,
+    OBJECTS_BY_KEY,
+    generate_layout,
+    make_scene,
+    objects_of_split,
+    scene_assets,
+)
 from recorders.pybullet_fetch.scenes.catalogue import COLOURS
 from recorders.pybullet_fetch.scenes.layout import ROBOT_RADIUS
 from recorders.pybullet_fetch.scenes.naming import COLOUR_UP_FRONT

@@ -201,6 +201,7 @@ def test_texture_file_is_written_once_and_holds_the_pixels(tmp_path: Path, monke
     monkeypatch.undo()
     monkeypatch.setenv("OWMM_CACHE_DIR", str(tmp_path))
     bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    assert bgr is not None
     assert np.array_equal(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), render_texture(spec))
     assert path.read_bytes() == texture_png(spec)
     other = texture_file(TextureSpec("tiles", BASE, 4, "floral", ACCENT))

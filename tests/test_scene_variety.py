@@ -8,8 +8,14 @@ import json
 
 import pytest
 
-from recorders.pybullet_fetch.scenes import (CATEGORIES, RECEPTACLE_KINDS, Variety, VarietyError, generate_layout,
-                                             objects_of_split)
+from recorders.pybullet_fetch.scenes import (
+    CATEGORIES,
+    RECEPTACLE_KINDS,
+    Variety,
+    VarietyError,
+    generate_layout,
+    objects_of_split,
+)
 from recorders.pybullet_fetch.scenes.layout import FLOOR
 
 # Layout digests of these seeds as the generator draws them (the textured scenes of issue 26).

@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import subprocess
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -26,8 +27,8 @@ from tests.conftest import console_tool
 NEW_TOPICS = (contract.ROBOT_DESCRIPTION, contract.ANNOTATIONS, contract.MARKERS)
 
 
-def _mcap_ros2(path: Path) -> dict[str, list[tuple[int, object]]]:
-    out: dict[str, list[tuple[int, object]]] = {}
+def _mcap_ros2(path: Path) -> dict[str, list[tuple[int, Any]]]:
+    out: dict[str, list[tuple[int, Any]]] = {}     # mcap_ros2's messages are built at run time: untyped
     with open(path, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         for _schema, channel, message, decoded in reader.iter_decoded_messages(topics=list(NEW_TOPICS)):
@@ -40,8 +41,8 @@ def _steps(path: Path) -> list[dict]:
         return [{"record": s.record, "action": s.action} for s in r]
 
 
-def _colour(c: object) -> tuple[float, float, float, float]:
-    return (c.r, c.g, c.b, c.a)  # type: ignore[attr-defined]
+def _colour(c: Any) -> tuple[float, float, float, float]:
+    return (c.r, c.g, c.b, c.a)
 
 
 def test_new_topics_read_back_with_mcap_ros2(synthetic_log: Path) -> None:
@@ -53,6 +54,7 @@ def test_new_topics_read_back_with_mcap_ros2(synthetic_log: Path) -> None:
 
     with open(synthetic_log, "rb") as f:
         summary = make_reader(f).get_summary()
+    assert summary is not None
     by_topic = {ch.topic: ch for ch in summary.channels.values()}
     assert "durability: 1" in by_topic[contract.ROBOT_DESCRIPTION].metadata["offered_qos_profiles"]  # latched
     assert "durability: 2" in by_topic[contract.ANNOTATIONS].metadata["offered_qos_profiles"]
@@ -118,7 +120,7 @@ def test_new_topics_read_back_with_rosbags_anyreader(synthetic_log: Path) -> Non
         conns = [c for c in reader.connections if c.topic in NEW_TOPICS]
         assert {c.topic for c in conns} == set(NEW_TOPICS)
         for conn, _t, raw in reader.messages(connections=conns):
-            msg = reader.deserialize(raw, conn.msgtype)
+            msg: Any = reader.deserialize(raw, conn.msgtype)     # rosbags' run-time classes: untyped
             counts[conn.topic] = counts.get(conn.topic, 0) + 1
             if conn.topic == contract.ROBOT_DESCRIPTION:
                 assert msg.data.startswith("<?xml") and "<robot name=\"fetch\">" in msg.data
@@ -132,7 +134,7 @@ def test_new_topics_read_back_with_rosbags_anyreader(synthetic_log: Path) -> Non
 def _info(**kw: object) -> EpisodeInfo:
     fields: dict[str, object] = {"episode_id": "e", "task": "t", "scene": "s", "split": "test", "seed": 0,
                                  "source": "sim", **kw}
-    return EpisodeInfo(**fields)  # type: ignore[arg-type]
+    return EpisodeInfo(**fields)  # type: ignore[arg-type]  # the cases give EpisodeInfo's own fields
 
 
 def _topics(path: Path) -> dict[str, int]:
@@ -148,8 +150,8 @@ def test_robot_description_is_the_episode_robots_and_can_be_replaced_or_left_out
                                         ("none", {"robot_description": False}, None, None),
                                         ("other_robot", {"info": _info(robot="stretch")}, None, None)):
         path = tmp_path / f"{name}.mcap"
-        info = kwargs.pop("info", _info())  # type: ignore[arg-type]
-        with EpisodeWriter(path, info, **kwargs) as w:  # type: ignore[arg-type]
+        info = kwargs.pop("info", _info())
+        with EpisodeWriter(path, info, **kwargs) as w:  # type: ignore[arg-type]  # each case's options are the writer's keyword arguments
             if replace is not None:
                 w.add_robot_description(replace)
             with w.begin_step(10) as s:
@@ -173,8 +175,9 @@ def test_overlay_can_be_turned_off_and_replay_layers_carry_no_robot(tmp_path: Pa
         steps = list(r)[:2]
     for name, info, kwargs in (("off", _info(), {"decisions": False}), ("layer", _info(source="replay"), {})):
         path = tmp_path / f"{name}.mcap"
-        with EpisodeWriter(path, info, **kwargs) as w:  # type: ignore[arg-type]
+        with EpisodeWriter(path, info, **kwargs) as w:  # type: ignore[arg-type]  # each case's options are the writer's keyword arguments
             for st in steps:
+                assert st.action is not None
                 with w.begin_step(st.record["start_ns"]) as s:
                     s.action(st.record["start_ns"], st.action)
                     s.end(st.record["end_ns"])
@@ -186,8 +189,9 @@ def test_overlay_can_be_turned_off_and_replay_layers_carry_no_robot(tmp_path: Pa
             assert topics[contract.MARKERS] == 2 and contract.ROBOT_DESCRIPTION not in topics
 
 
-def _store(data: bytes, typename: str) -> object:
-    """`data` decoded by the rosbags type store — and, re-serialised by it, the same bytes."""
+def _store(data: bytes, typename: str) -> Any:
+    """`data` decoded by the rosbags type store — and, re-serialised by it, the same bytes.
+    (Its message classes are generated at run time: untyped, hence Any.)"""
     from owmm_logs import rosmsg
     store = rosmsg.typestore()
     msg = store.deserialize_cdr(data, typename)
@@ -294,6 +298,7 @@ def test_converted_bags_carry_their_own_robot_description_else_ours(tmp_path: Pa
             got = _mcap_ros2(out)
             for (_t, ann), step in zip(got[contract.ANNOTATIONS], steps):
                 labels = [x.text for x in ann.texts]
+                assert step.action is not None
                 assert any(lb.startswith(f"model: {step.action['kind']}") for lb in labels)
         else:                   # keyframes: no answer to draw
             assert contract.ANNOTATIONS not in topics and contract.MARKERS not in topics

@@ -22,7 +22,7 @@ from tests.conftest import REPO, run_owmm
 
 pytest.importorskip("foxglove", reason="the foxglove extra (foxglove-sdk) is not installed")
 websockets = pytest.importorskip("websockets")
-from tests.foxglove_client import SUBPROTOCOLS, Client  # noqa: E402
+from tests.foxglove_client import SUBPROTOCOLS, Client  # noqa: E402 - after the importorskip checks above
 
 
 def _log_messages(path: Path, offset: int = 0) -> list[tuple[str, int, bytes]]:
@@ -35,6 +35,7 @@ def _log_messages(path: Path, offset: int = 0) -> list[tuple[str, int, bytes]]:
 def _schemas(path: Path) -> dict[str, tuple[str, str, bytes]]:
     with open(path, "rb") as f:
         s = make_reader(f).get_summary()
+    assert s is not None
     return {ch.topic: (s.schemas[ch.schema_id].name, ch.message_encoding, bytes(s.schemas[ch.schema_id].data))
             for ch in s.channels.values()}
 
@@ -48,7 +49,7 @@ def serving(*args: str) -> Iterator[int]:
         assert proc.stdout is not None
         line = proc.stdout.readline()
         m = re.search(r"ws://127\.0\.0\.1:(\d+)", line)
-        assert m, (line, proc.stderr.read() if proc.poll() is not None else "")  # type: ignore[union-attr]
+        assert m, (line, proc.stderr.read() if proc.poll() is not None and proc.stderr is not None else "")
         yield int(m.group(1))
     finally:
         proc.send_signal(signal.SIGTERM)

@@ -8,22 +8,48 @@ from __future__ import annotations
 import hashlib
 import math
 from pathlib import Path
+from typing import Any, TypeVar
 
 import numpy as np
 import pytest
 
 from owmm_logs.agent.backproject import project
 from owmm_logs.agent.parse import Action
+from owmm_logs.agent.types import GroundTruth
+from owmm_logs.episode import Step
 from owmm_logs.reader import EpisodeReader
 from owmm_logs.vlm import load_model
 from recorders.pybullet_fetch.agent_loop import _LoopWatch, record_episode
-from recorders.pybullet_fetch.expert import HABITAT_FRAME_M, HABITAT_FRAME_RAD, habitat_frames
+from recorders.pybullet_fetch.expert import (
+    HABITAT_FRAME_M,
+    HABITAT_FRAME_RAD,
+    habitat_frames,
+)
 from recorders.pybullet_fetch.planning import BaseState
 from recorders.pybullet_fetch.premap import gt_distance_range
 from recorders.pybullet_fetch.scenes import FLOOR, generate_layout
 from recorders.pybullet_fetch.sim import Sim
 
 SIZE = 192
+T = TypeVar("T")
+
+
+def _truth(s: Step) -> GroundTruth:
+    """A step's ground truth (every step of an expert episode has one)."""
+    assert s.ground_truth is not None
+    return s.ground_truth
+
+
+def _present(value: T | None) -> T:
+    """`value`, which the log must hold."""
+    assert value is not None
+    return value
+
+
+def _request(s: Step) -> dict[str, Any]:
+    """A step's logged request record (every recorded step has one)."""
+    assert s.request is not None
+    return s.request
 
 
 @pytest.fixture(scope="module")
@@ -37,7 +63,7 @@ def episode(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_the_steps_are_the_authors_samples(episode: Path) -> None:
     with EpisodeReader(episode) as r:
         steps = list(r)
-    kinds = [s.ground_truth.action for s in steps]
+    kinds = [_truth(s).action for s in steps]
     n = len(kinds)
     # search, navigation…, pick × 3, search, navigation…, place × 3
     assert kinds[0] == "search_scene_frame" and kinds.count("search_scene_frame") == 2
@@ -48,22 +74,23 @@ def test_the_steps_are_the_authors_samples(episode: Path) -> None:
     for i in list(range(k, k + 3)) + list(range(n - 3, n)):
         assert (steps[i].arm_trajectory is not None) == (i in (k + 2, n - 1)), i
     # every sample has an ego image of its own
-    digests = [hashlib.sha256(s.rgb_bytes).hexdigest() for s in steps]
+    digests = [hashlib.sha256(_present(s.rgb_bytes)).hexdigest() for s in steps]
     assert len(set(digests)) == n
 
 
 def test_navigation_labels_mark_the_base_further_along_the_trajectory(episode: Path) -> None:
     with EpisodeReader(episode) as r:
         steps = list(r)
-    navs = [s for s in steps if s.ground_truth.action == "nav_to_point"]
+    navs = [s for s in steps if _truth(s).action == "nav_to_point"]
     assert navs
     for s in navs:
-        gt = s.ground_truth
+        gt = _truth(s)
+        assert gt.point is not None and gt.box is not None
         assert abs(gt.point[2]) < 1e-6                        # a base position, on the floor
         x1, y1, x2, y2 = gt.box
         assert 0 <= x1 < x2 <= 1000 and 0 <= y1 < y2 <= 1000
         assert x2 - x1 <= 20 / 512 * 1000 + 1 and y2 - y1 <= 20 / 512 * 1000 + 1      # a 20 px box
-        uv = project(gt.point, s.intrinsics, s.camera_pose)
+        uv = project(gt.point, _present(s.intrinsics), _present(s.camera_pose))
         assert uv is not None                                 # stepped back until in the image
         cx, cy = (x1 + x2) / 2 * SIZE / 1000, (y1 + y2) / 2 * SIZE / 1000
         if 10 * SIZE / 512 < uv[0] < SIZE - 10 * SIZE / 512 and 10 * SIZE / 512 < uv[1] < SIZE - 10 * SIZE / 512:
@@ -71,8 +98,8 @@ def test_navigation_labels_mark_the_base_further_along_the_trajectory(episode: P
     # the robot reaches what the label marks: the next step starts where the point is
     for s in navs:
         nxt = steps[s.index + 1]
-        if nxt.ground_truth.action == "nav_to_point":
-            assert np.allclose(nxt.base_pose[:2, 3], s.ground_truth.point[:2], atol=1e-6)
+        if _truth(nxt).action == "nav_to_point":
+            assert np.allclose(_present(nxt.base_pose)[:2, 3], _present(_truth(s).point)[:2], atol=1e-6)
 
 
 def test_pick_and_place_boxes_are_the_object_and_the_receptacle_facing_it(episode: Path) -> None:
@@ -80,18 +107,20 @@ def test_pick_and_place_boxes_are_the_object_and_the_receptacle_facing_it(episod
         info = r.episode.extra
         steps = list(r)
     for kind, where in (("pick", "object_position"), ("place", "goal_position")):
-        run = [s for s in steps if s.ground_truth.action == kind]
+        run = [s for s in steps if _truth(s).action == kind]
         assert len(run) == 3
         arrival = run[-1]
-        base = arrival.base_pose
+        base = _present(arrival.base_pose)
         target = np.asarray(info[where])
         bearing = math.atan2(target[1] - base[1, 3], target[0] - base[0, 3])
         yaw = math.atan2(base[1, 0], base[0, 0])
         assert abs(math.atan2(math.sin(bearing - yaw), math.cos(bearing - yaw))) <= 0.5    # turned to face it
         for s in run:
-            x1, y1, x2, y2 = s.ground_truth.box
+            x1, y1, x2, y2 = _present(_truth(s).box)
             if kind == "pick":         # the object's own box holds where the object is
-                u, v, _ = project(target, s.intrinsics, s.camera_pose)
+                uv = project(target.tolist(), _present(s.intrinsics), _present(s.camera_pose))
+                assert uv is not None
+                u, v, _ = uv
                 assert x1 <= u * 1000 / SIZE <= x2 and y1 <= v * 1000 / SIZE <= y2
             else:                      # the receptacle's visible box: large
                 assert (x2 - x1) * (y2 - y1) > 100 * 100
@@ -99,7 +128,7 @@ def test_pick_and_place_boxes_are_the_object_and_the_receptacle_facing_it(episod
 
 def test_the_history_is_the_authors_phase_sentences(episode: Path) -> None:
     with EpisodeReader(episode) as r:
-        steps = [(s.ground_truth.action, s.request["history"]) for s in r]
+        steps = [(_truth(s).action, _request(s)["history"]) for s in r]
     k = [a for a, _ in steps].index("pick")
     # unchanged through the pick frames, and through the place frames
     assert len({h for a, h in steps[k:k + 3]}) == 1 and len({h for a, h in steps[-3:]}) == 1
@@ -107,7 +136,7 @@ def test_the_history_is_the_authors_phase_sentences(episode: Path) -> None:
     assert "picked up" in steps[k + 3][1]
     # no sentence names the next action: "getting closer" comes before navigation and pick alike
     with EpisodeReader(episode) as r:
-        gts = [s.ground_truth for s in r]
+        gts = [_truth(s) for s in r]
     for gt in gts:    # the head-camera answers never speak of green points; the arm variant's do
         assert "green point" not in gt.extra["reasoning"]
         if gt.action in ("pick", "place"):
@@ -138,14 +167,14 @@ def test_the_dead_loop_detector_sees_cycles_repeats_and_back_and_forth() -> None
     w = _LoopWatch()       # search → nav → search of the same frame: a cycle
     assert w.see(_act("search_scene_frame", 3), (0, 0), False) is None
     assert w.see(_act("nav_to_point"), (1, 0), False) is None
-    assert "cycle" in w.see(_act("search_scene_frame", 3), (0, 0), False)
+    assert "cycle" in _present(w.see(_act("search_scene_frame", 3), (0, 0), False))
     w = _LoopWatch()       # the same place three times, standing still
     assert w.see(_act("nav_to_point"), (1, 0), True) is None
     assert w.see(_act("place"), (1, 0), True) is None and w.see(_act("place"), (1, 0), True) is None
-    assert "without the robot getting anywhere" in w.see(_act("place"), (1, 0), True)
+    assert "without the robot getting anywhere" in _present(w.see(_act("place"), (1, 0), True))
     w = _LoopWatch()       # back and forth between two poses
     out = [w.see(_act("nav_to_point"), ((i % 2) * 2.0, 0.0), False) for i in range(6)]
-    assert out[:5] == [None] * 5 and "back and forth" in out[5]
+    assert out[:5] == [None] * 5 and "back and forth" in _present(out[5])
     w = _LoopWatch()       # an approach making progress is no loop
     assert all(w.see(_act("nav_to_point"), (0.5 * i, 0.0), False) is None for i in range(8))
 
@@ -153,7 +182,7 @@ def test_the_dead_loop_detector_sees_cycles_repeats_and_back_and_forth() -> None
 def test_the_head_keeps_the_driving_tilt(episode: Path) -> None:
     with EpisodeReader(episode) as r:
         tilt = r.episode.extra["head_tilt_rad"]
-        heads = [s.joint_state.as_dict() for s in r]
+        heads = [_present(s.joint_state).as_dict() for s in r]
     assert 0.2 <= tilt <= 0.75
     for js in heads:
         assert js["head_pan_joint"] == pytest.approx(0.0, abs=1e-6)
@@ -209,9 +238,9 @@ def test_another_model_is_executed_literally_and_the_expert_replans(tmp_path: Pa
     assert res.outcome == "success", res.reason
     with EpisodeReader(path) as r:
         steps = list(r)
-    kinds = [s.ground_truth.action for s in steps]
+    kinds = [_truth(s).action for s in steps]
     # its first pick answer picks at once (no expert drive to the arrival frame)
     k = kinds.index("pick")
     assert steps[k].arm_trajectory is not None and kinds[k + 1] == "search_scene_frame"
     # its history is its own summarization
-    assert steps[1].request["history"] == steps[0].ground_truth.extra["summarization"]
+    assert _request(steps[1])["history"] == _truth(steps[0]).extra["summarization"]

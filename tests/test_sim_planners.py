@@ -8,10 +8,18 @@ import numpy as np
 import pytest
 
 from recorders.pybullet_fetch.occupancy import FREE, OCCUPIED, UNKNOWN
-from recorders.pybullet_fetch.planning import (LENIENT_GRASP_RADIUS, MAX_LINEAR_ACCEL, STRICT_GRASP_RADIUS,
-                                               solve_ik)
+from recorders.pybullet_fetch.planning import (
+    LENIENT_GRASP_RADIUS,
+    MAX_LINEAR_ACCEL,
+    STRICT_GRASP_RADIUS,
+    solve_ik,
+)
 from recorders.pybullet_fetch.premap import MIN_RANDOM_DISTANCE
-from recorders.pybullet_fetch.robot import MAX_ANGULAR_VELOCITY, MAX_LINEAR_VELOCITY, ROBOT_RADIUS
+from recorders.pybullet_fetch.robot import (
+    MAX_ANGULAR_VELOCITY,
+    MAX_LINEAR_VELOCITY,
+    ROBOT_RADIUS,
+)
 from recorders.pybullet_fetch.sim import Sim
 
 
@@ -212,7 +220,7 @@ def test_oracle_episode_at_512_follows_the_premap_rule():
         for target, act in ((sim.object_position(), "pick"), (sim.goal_position(), "place")):
             plan = sim.plan_base_to(target)
             assert plan.ok
-            for state in sim.follow(plan):
+            for _state in sim.follow(plan):
                 pass
             sim.look_at(target)
             sim.render()

@@ -11,8 +11,15 @@ import pybullet as p
 import pytest
 
 from recorders.pybullet_fetch.robot import (
-    ARM_JOINTS, JOINT_STATE_NAMES, MAX_ANGULAR_VELOCITY, MAX_LINEAR_VELOCITY, URDF_PATH, WHEEL_RADIUS,
-    FetchRobot, parse_urdf_joints)
+    ARM_JOINTS,
+    JOINT_STATE_NAMES,
+    MAX_ANGULAR_VELOCITY,
+    MAX_LINEAR_VELOCITY,
+    URDF_PATH,
+    WHEEL_RADIUS,
+    FetchRobot,
+    parse_urdf_joints,
+)
 
 REFERENCE = Path(__file__).resolve().parents[1].parent / "shared" / "reference" / "fetch.urdf"
 

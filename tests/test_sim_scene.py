@@ -9,8 +9,17 @@ import pybullet as p
 import pytest
 
 from recorders.pybullet_fetch.scenes import (
-    CATEGORIES, DOOR_WIDTH_RANGE, OBJECT_CATALOGUE, RECEPTACLE_DESIGNS, RECEPTACLE_KINDS, ReceptacleLayout,
-    build_object, build_receptacle, generate_layout, make_scene)
+    CATEGORIES,
+    DOOR_WIDTH_RANGE,
+    OBJECT_CATALOGUE,
+    RECEPTACLE_DESIGNS,
+    RECEPTACLE_KINDS,
+    ReceptacleLayout,
+    build_object,
+    build_receptacle,
+    generate_layout,
+    make_scene,
+)
 
 
 @pytest.fixture()

@@ -8,10 +8,14 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from owmm_logs.geometry import Intrinsics
 from owmm_logs.agent.backproject import unproject
-from recorders.pybullet_fetch.sensors import (HeadCamera, _gpu_render_device, depth_from_buffer,
-                                              projection_matrix)
+from owmm_logs.geometry import Intrinsics
+from recorders.pybullet_fetch.sensors import (
+    HeadCamera,
+    _gpu_render_device,
+    depth_from_buffer,
+    projection_matrix,
+)
 from recorders.pybullet_fetch.sim import Sim
 
 

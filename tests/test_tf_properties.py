@@ -9,7 +9,13 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from owmm_logs.geometry import Transform, invert, make_transform, matrix_to_quat, quat_to_matrix
+from owmm_logs.geometry import (
+    Transform,
+    invert,
+    make_transform,
+    matrix_to_quat,
+    quat_to_matrix,
+)
 from owmm_logs.tf import TfBuffer, interpolate
 
 unit = st.floats(-1.0, 1.0, allow_nan=False)
@@ -25,7 +31,7 @@ def _normalised(q: tuple[float, ...]) -> np.ndarray:
 
 @settings(max_examples=200, deadline=None)
 @given(quaternions)
-def test_a_quaternion_survives_the_matrix_and_back_up_to_sign(q: tuple[float, ...]) -> None:
+def test_a_quaternion_survives_the_matrix_and_back_up_to_sign(q: tuple[float, float, float, float]) -> None:
     r = quat_to_matrix(q)
     assert np.allclose(r @ r.T, np.eye(3), atol=1e-9) and math.isclose(np.linalg.det(r), 1.0, abs_tol=1e-9)
     back = np.array(matrix_to_quat(r))
@@ -97,10 +103,10 @@ def test_a_dynamic_edge_is_its_samples_at_their_stamps_and_clamped_outside(
     buf = TfBuffer()
     buf.add(s0, Transform("map", "base", t0))
     buf.add(s1, Transform("map", "base", t1))
-    assert np.allclose(buf.lookup("map", "base", s0), t0, atol=1e-9)
-    assert np.allclose(buf.lookup("map", "base", s1), t1, atol=1e-9)
-    assert np.allclose(buf.lookup("map", "base", s0 - 5), t0, atol=1e-9)
-    assert np.allclose(buf.lookup("map", "base", s1 + 5), t1, atol=1e-9)
+    for stamp, want in ((s0, t0), (s1, t1), (s0 - 5, t0), (s1 + 5, t1)):
+        got = buf.lookup("map", "base", stamp)
+        assert got is not None and np.allclose(got, want, atol=1e-9)
     mid = buf.lookup("map", "base", s0 + gap // 2)
+    assert mid is not None
     a = (gap // 2) / gap
     assert np.allclose(mid, interpolate(t0, t1, a), atol=1e-9)

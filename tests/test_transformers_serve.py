@@ -12,6 +12,7 @@ server gone.
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import shutil
@@ -20,20 +21,13 @@ import sys
 import time
 from pathlib import Path
 
+import httpx
 import pytest
 
-pytest.importorskip("torch")
-pytest.importorskip("transformers")
-pytest.importorskip("fastapi")
-pytest.importorskip("uvicorn")
-
-import httpx  # noqa: E402
-
-from owmm_logs.reader import EpisodeReader  # noqa: E402
-from tests.chat_server import free_port  # noqa: E402
-from tests.conftest import run_owmm  # noqa: E402
-from tests.hf_checkpoints import build_tiny_llava  # noqa: E402
-from tests.replay_support import lines, make_logs  # noqa: E402
+from owmm_logs.reader import EpisodeReader
+from tests.chat_server import free_port
+from tests.conftest import run_owmm
+from tests.replay_support import lines, make_logs
 
 # the venv's own command first (tests run with its python, perhaps without it on PATH)
 TRANSFORMERS_CLI = shutil.which("transformers", path=str(Path(sys.executable).parent)) or shutil.which("transformers")
@@ -84,8 +78,14 @@ class Served:
                 self.proc.wait()
 
 
+# Looked up, not imported: torch and transformers load only when the test runs.
+MISSING = [m for m in ("torch", "transformers", "fastapi", "uvicorn") if importlib.util.find_spec(m) is None]
+
+
+@pytest.mark.skipif(bool(MISSING), reason=f"not installed: {', '.join(MISSING)} (the extra `serving`)")
 @pytest.mark.skipif(TRANSFORMERS_CLI is None, reason="the transformers command line is not installed")
 def test_replay_and_record_against_transformers_serve(tmp_path: Path) -> None:
+    from tests.hf_checkpoints import build_tiny_llava
     ckpt = tmp_path / "tiny-llava"
     build_tiny_llava(ckpt)
     logs = tmp_path / "logs"
@@ -122,8 +122,9 @@ def test_replay_and_record_against_transformers_serve(tmp_path: Path) -> None:
         assert server.chat_posts() == 3 + 2
         with EpisodeReader(next(rec.glob("*.mcap"))) as log:
             requests = [s.request for s in log]
-        assert len(requests) == 2 and all(r["layout"] == "interleaved" for r in requests)
-        assert all(len(r["images"]) == 9 for r in requests)
+        assert all(r is not None for r in requests)
+        assert len(requests) == 2 and all(r is not None and r["layout"] == "interleaved" for r in requests)
+        assert all(r is not None and len(r["images"]) == 9 for r in requests)
         assert json.loads((rec / "episodic.json").read_text())["policy"] == f"openai:{ckpt}@127.0.0.1:{server.port}"
     finally:
         server.stop()

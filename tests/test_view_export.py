@@ -16,7 +16,14 @@ from replayers.view import entities as E
 from replayers.view.context import LOGGED, NEUTRAL
 from replayers.view.robot import FRAME_PREFIX
 from tests.conftest import run_owmm
-from tests.view_support import Recording, content, lengths, read_rrd, rrd_compare, rrd_verify
+from tests.view_support import (
+    Recording,
+    content,
+    lengths,
+    read_rrd,
+    rrd_compare,
+    rrd_verify,
+)
 
 SAMPLE = Path(__file__).resolve().parent.parent / "sample_logs" / "demo_episode.mcap"
 

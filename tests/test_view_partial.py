@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from replayers.view import FileSink, ViewOptions, entities as E, export
-from replayers.view import robot
+from replayers.view import FileSink, ViewOptions, export, robot
+from replayers.view import entities as E
 from tests.conftest import run_owmm
 from tests.view_support import content, owmm_in_process, read_rrd, write_sensor_log
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import shutil
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 import pytest
@@ -12,7 +13,21 @@ from owmm_logs.reader import EpisodeReader
 from replayers.view import entities as E
 from replayers.view.ids import recording_id_for
 from tests.conftest import run_owmm
-from tests.view_support import Recording, owmm_in_process, read_rrd, write_layer_from_log
+from tests.view_support import (
+    Recording,
+    owmm_in_process,
+    read_rrd,
+    write_layer_from_log,
+)
+
+_T = TypeVar("_T")
+
+
+def _present(value: _T | None) -> _T:
+    """`value`, which the log must hold (a failed assertion when it does not)."""
+    assert value is not None
+    return value
+
 
 MODEL = "fake-vlm"
 
@@ -42,14 +57,14 @@ def overlaid(log: Path, run_dir: Path, tmp_path_factory: pytest.TempPathFactory)
 def test_replayed_boxes_in_their_own_colour_labelled_with_the_model(overlaid: Recording, log: Path) -> None:
     with EpisodeReader(log) as r:
         steps = list(r)
-        k = steps[0].intrinsics
+        k = _present(steps[0].intrinsics)
     logged = overlaid[E.EGO_ACTION].rows_on("step", "Boxes2D:centers")
     replayed = overlaid[E.EGO_REPLAY].rows_on("step", "Boxes2D:centers")
     assert [t for t, _ in replayed] == [s.index for s in steps]
     for (_, a), (_, b), s in zip(logged, replayed, steps, strict=True):
-        assert bool(a) == bool(b) == (s.action.get("box") is not None)
+        assert bool(a) == bool(b) == (_present(s.action).get("box") is not None)
         if a:   # moved right by 60 of 1000 (clipped at the image edge)
-            x1, _, x2, _ = s.action["box"]
+            x1, _, x2, _ = _present(s.action)["box"]
             expected = ((min(1000, x1 + 60) + min(1000, x2 + 60)) / 2000 - (x1 + x2) / 2000) * k.width
             assert b[0][0] - a[0][0] == pytest.approx(expected)
     labels = {v[0] for _, v in overlaid[E.EGO_REPLAY].rows_on("step", "Boxes2D:labels") if v}
@@ -64,9 +79,9 @@ def test_replayed_frames_text_and_scores(overlaid: Recording, log: Path) -> None
         steps = list(r)
         n = len(r.scene_frames)
     for s in steps:
-        if s.action.get("kind") != "search_scene_frame":
+        if _present(s.action).get("kind") != "search_scene_frame":
             continue
-        replayed = s.action["frame"] % n + 1
+        replayed = _present(s.action)["frame"] % n + 1
         marks = overlaid[E.scene_replay_retrieved(replayed)].rows_on("step", "Boxes2D:labels")
         assert marks[s.index][1] == [MODEL]
     answers = [v[0] for _, v in overlaid[E.TEXT_REPLAY_ANSWER].rows_on("step", "TextDocument:text")]
@@ -74,7 +89,7 @@ def test_replayed_frames_text_and_scores(overlaid: Recording, log: Path) -> None
     summary = overlaid[E.TEXT_STEP].rows_on("step", "TextDocument:text")[1][1][0]
     assert f"Replay — {MODEL}" in summary
     grounding = overlaid[E.metric("replay", "grounding", True)].rows_on("step", "Scalars:scalars")
-    assert [v[0] for _, v in grounding] == [0.9] * sum(s.action.get("box") is not None for s in steps)
+    assert [v[0] for _, v in grounding] == [0.9] * sum(_present(s.action).get("box") is not None for s in steps)
     assert E.metric("replay", "distance", False) in overlaid.entities
     assert overlaid.recording_id == recording_id_for("synth-7", MODEL) != "synth-7"
 

@@ -29,7 +29,7 @@ needs_urdf = pytest.mark.skipif(URDF is None, reason="no fetch.urdf in this chec
 
 
 def _rerun_matrix(joint: object, value: float) -> np.ndarray:
-    t = joint.compute_transform(value, clamp=False)  # type: ignore[attr-defined]
+    t = joint.compute_transform(value, clamp=False)  # type: ignore[attr-defined]  # a rerun URDF joint (typed object here: rerun is imported lazily)
     xyz = t.translation.as_arrow_array().to_pylist()[0]
     q = t.quaternion.as_arrow_array().to_pylist()[0]
     return make_transform(xyz, q)
@@ -37,6 +37,7 @@ def _rerun_matrix(joint: object, value: float) -> np.ndarray:
 
 @needs_urdf
 def test_joint_transforms_match_rerun() -> None:
+    assert URDF is not None       # needs_urdf skips the test otherwise
     tree = UrdfTree.from_file_path(URDF)
     values = [-1.2, -0.3, 0.0, 0.17, 0.9]
     checked = 0
@@ -51,6 +52,7 @@ def test_joint_transforms_match_rerun() -> None:
 
 @needs_urdf
 def test_gripper_chain_matches_rerun() -> None:
+    assert URDF is not None       # needs_urdf skips the test otherwise
     tree = UrdfTree.from_file_path(URDF)
     joints = [JointModel.of(j) for j in tree.joints()]
     chain = Chain.to_end_effector(joints, ["shoulder_pan_joint"])

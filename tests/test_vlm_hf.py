@@ -9,22 +9,21 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from types import ModuleType
 
 import pytest
 
-torch = pytest.importorskip("torch")
-transformers = pytest.importorskip("transformers")
-pytest.importorskip("PIL")
+from owmm_logs.errors import ModelError
+from owmm_logs.vlm import load_model
+from owmm_logs.vlm.base import ModelRequest
+from owmm_logs.vlm.hf import HFModel, _processor_from_pieces
+from tests.chat_server import make_prompt
 
-from owmm_logs.errors import ModelError  # noqa: E402
-from owmm_logs.vlm import load_model  # noqa: E402
-from owmm_logs.vlm.base import ModelRequest  # noqa: E402
-from owmm_logs.vlm.hf import _processor_from_pieces  # noqa: E402
-from tests.chat_server import make_prompt  # noqa: E402
-from tests.hf_checkpoints import build_tiny_llava  # noqa: E402
 
 @pytest.fixture(scope="module")
-def checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def checkpoint(transformers: ModuleType, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    # imports torch: here, once a test runs, not when the tests are collected
+    from tests.hf_checkpoints import build_tiny_llava
     out = tmp_path_factory.mktemp("tiny-llava")
     build_tiny_llava(out)
     return out
@@ -32,6 +31,7 @@ def checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_generate_end_to_end(checkpoint: Path) -> None:
     model = load_model(f"hf:{checkpoint}", max_new_tokens=6, device="cpu")
+    assert isinstance(model, HFModel)
     assert model.model_id.startswith(f"hf:{checkpoint.name}@") and len(model.model_id.split("@")[1]) == 8
     assert model.decoding == {"do_sample": False, "max_new_tokens": 6}
     req = ModelRequest(make_prompt(0), "ep0:0")
@@ -58,7 +58,7 @@ def test_without_chat_template_and_from_pieces(checkpoint: Path, tmp_path: Path)
     cfg.pop("chat_template", None)
     (bare / "processor_config.json").write_text(json.dumps(cfg))
     model = load_model(f"hf:{bare}", max_new_tokens=2, device="cpu", name="tiny")
-    assert model.model_id == "hf:tiny"
+    assert isinstance(model, HFModel) and model.model_id == "hf:tiny"
     prompt = make_prompt(0)
     assert model._chat_text(prompt) == prompt.text          # plain text, <image> placeholders
     assert model.answer(ModelRequest(prompt, "ep0:0")).completion_tokens
@@ -79,8 +79,10 @@ def test_bad_images_and_checkpoints(checkpoint: Path, tmp_path: Path) -> None:
         load_model(f"hf:{tmp_path}")
 
 
-@pytest.mark.skipif(torch.cuda.is_available(), reason="this machine has CUDA: the device is usable")
-def test_an_unavailable_device_is_one_line_exit_2_before_loading(checkpoint: Path, tmp_path: Path) -> None:
+def test_an_unavailable_device_is_one_line_exit_2_before_loading(torch: ModuleType, checkpoint: Path,
+                                                                 tmp_path: Path) -> None:
+    if torch.cuda.is_available():
+        pytest.skip("this machine has CUDA: the device is usable")
     from owmm_logs.errors import ModelSpecError
     from tests.conftest import run_owmm
     for device, words in (("cuda", "not available on this machine"), ("cuda:3", "not available"),
@@ -98,7 +100,8 @@ def test_an_unavailable_device_is_one_line_exit_2_before_loading(checkpoint: Pat
     assert not (tmp_path / "run" / "summary.json").exists()
 
 
-def test_a_cuda_index_beyond_the_machine_s_devices_is_refused(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_cuda_index_beyond_the_machine_s_devices_is_refused(torch: ModuleType,
+                                                              monkeypatch: pytest.MonkeyPatch) -> None:
     from owmm_logs.errors import ModelSpecError
     from owmm_logs.vlm.hf import _usable_device
     monkeypatch.setattr(torch.cuda, "is_available", lambda: True)       # a machine with one GPU

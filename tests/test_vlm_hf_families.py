@@ -6,29 +6,30 @@ from __future__ import annotations
 
 import importlib.util
 from pathlib import Path
+from types import ModuleType
 
 import pytest
 
-torch = pytest.importorskip("torch")
-transformers = pytest.importorskip("transformers")
-pytest.importorskip("PIL")
+from owmm_logs.vlm import load_model
+from owmm_logs.vlm.base import ModelRequest
+from owmm_logs.vlm.hf import HFModel
+from replayers.replay import ReplayOptions, replay
+from tests.chat_server import make_prompt
+from tests.replay_support import lines, make_logs
 
-from owmm_logs.vlm import load_model  # noqa: E402
-from owmm_logs.vlm.base import ModelRequest  # noqa: E402
-from replayers.replay import ReplayOptions, replay  # noqa: E402
-from tests.chat_server import make_prompt  # noqa: E402
-from tests.hf_checkpoints import build_tiny_internvl, build_tiny_llava, build_tiny_qwen25_vl  # noqa: E402
-from tests.replay_support import lines, make_logs  # noqa: E402
-
-FAMILIES = {"llava": (build_tiny_llava, "LlavaProcessor"),
-            "internvl": (build_tiny_internvl, "InternVLProcessor"),
-            "qwen2.5-vl": (build_tiny_qwen25_vl, "Qwen2_5_VLProcessor")}
+FAMILIES = {"llava": ("build_tiny_llava", "LlavaProcessor"),
+            "internvl": ("build_tiny_internvl", "InternVLProcessor"),
+            "qwen2.5-vl": ("build_tiny_qwen25_vl", "Qwen2_5_VLProcessor")}
+"""Each family: its builder in tests/hf_checkpoints.py (which imports torch, so it loads only
+once a test runs) and the processor class transformers gives it."""
 
 
 @pytest.fixture(scope="module", params=sorted(FAMILIES))
-def family(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> tuple[str, Path]:
+def family(request: pytest.FixtureRequest, transformers: ModuleType,
+           tmp_path_factory: pytest.TempPathFactory) -> tuple[str, Path]:
+    from tests import hf_checkpoints
     out = tmp_path_factory.mktemp(request.param.replace(".", ""))
-    FAMILIES[request.param][0](out)
+    getattr(hf_checkpoints, FAMILIES[request.param][0])(out)
     return request.param, out
 
 
@@ -37,19 +38,20 @@ def log(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return make_logs(tmp_path_factory.mktemp("hf_logs"), n=1, steps=2, size=64)[0]
 
 
-def test_the_processor_is_the_checkpoints_own_class(family: tuple[str, Path]) -> None:
+def test_the_processor_is_the_checkpoints_own_class(family: tuple[str, Path], transformers: ModuleType) -> None:
     name, ckpt = family
     model = load_model(f"hf:{ckpt}", max_new_tokens=3, device="cpu")
-    proc = model._processor      # noqa: SLF001 - which class was built is the point here
+    assert isinstance(model, HFModel)
+    proc = model._processor
     assert any(c.__name__ == FAMILIES[name][1] for c in type(proc).__mro__)
     if importlib.util.find_spec("torchvision") is None and name != "llava":
         # the failure this fallback exists for: transformers' own loader cannot build it here
-        with pytest.raises(Exception):
+        with pytest.raises(Exception):  # noqa: B017 - whichever error a transformers release raises
             transformers.AutoProcessor.from_pretrained(ckpt)
     prompt = make_prompt(1)
     ans = model.answer(ModelRequest(prompt, "ep:0"))
     # all 9 images reached the model, each as the same run of the family's image tokens
-    inputs = proc(text=model._chat_text(prompt), images=model._images(prompt, "ep:0"),   # noqa: SLF001
+    inputs = proc(text=model._chat_text(prompt), images=model._images(prompt, "ep:0"),
                   return_tensors="pt")
     image_tokens = int((inputs["input_ids"] == proc.image_token_id).sum())
     assert image_tokens >= 9 and image_tokens % 9 == 0

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from contextlib import closing
+
 import pytest
 
 from owmm_logs.agent.prompt import LMDEPLOY_IMAGE_TOKEN
@@ -23,7 +25,7 @@ def test_auto_layout_follows_the_server(owned_by: str | None, named: bool) -> No
     prompt = make_prompt(3)
     with ChatServer(owned_by=owned_by) as srv:
         spec = f"openai:{srv.url}#owmm-vlm" if named else f"openai:{srv.url}"
-        with load_model(spec, **FAST) as model:
+        with closing(load_model(spec, **FAST)) as model:
             answers = [model.answer(ModelRequest(prompt, f"ep:{i}")) for i in range(2)]
         assert srv.errors == [] and srv.models_count == 1      # asked once, not per step
         body = srv.requests[0].body
@@ -43,8 +45,8 @@ def test_auto_layout_follows_the_server(owned_by: str | None, named: bool) -> No
 
 def test_a_forced_layout_asks_nothing_and_keys_differ() -> None:
     with ChatServer(owned_by="lmdeploy") as srv:
-        with load_model(f"openai:{srv.url}#owmm-vlm", layout="interleaved", **FAST) as forced, \
-                load_model(f"openai:{srv.url}#owmm-vlm", **FAST) as auto:
+        with closing(load_model(f"openai:{srv.url}#owmm-vlm", layout="interleaved", **FAST)) as forced, \
+                closing(load_model(f"openai:{srv.url}#owmm-vlm", **FAST)) as auto:
             forced.answer(ModelRequest(make_prompt(), "ep:0"))
             assert srv.models_count == 0
             assert forced.decoding["content_layout"] == "interleaved" and auto.decoding["content_layout"] == "auto"

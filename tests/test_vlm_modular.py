@@ -6,7 +6,7 @@ from __future__ import annotations
 import base64
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import cv2
 import numpy as np
@@ -22,6 +22,15 @@ from replayers.replay import ReplayOptions, replay
 from tests.chat_server import ChatServer, Reply
 from tests.replay_support import lines, make_logs
 
+_T = TypeVar("_T")
+
+
+def _present(value: _T | None) -> _T:
+    """`value`, which the log must hold (a failed assertion when it does not)."""
+    assert value is not None
+    return value
+
+
 GROUNDED = ("nav_to_point", "pick", "place")
 
 
@@ -35,7 +44,7 @@ def _images(body: dict[str, Any]) -> list[np.ndarray]:
     for p in body["messages"][0]["content"]:
         if p["type"] == "image_url":
             raw = base64.b64decode(p["image_url"]["url"].partition(",")[2])
-            out.append(cv2.imdecode(np.frombuffer(raw, np.uint8), cv2.IMREAD_COLOR))
+            out.append(_present(cv2.imdecode(np.frombuffer(raw, np.uint8), cv2.IMREAD_COLOR)))
     return out
 
 
@@ -121,12 +130,12 @@ def test_pivot_runs_its_iterative_visual_prompting(log: Path) -> None:
         gt = step.ground_truth
     with ChatServer(respond=pivot) as srv:
         model = load_model(f"modular:planner=oracle,grounder=pivot:openai:{srv.url}#gpt-4o")
-        ans = model.answer(ModelRequest(q.prompt, "ep-0:3", gt))
-        again = model.answer(ModelRequest(q.prompt, "ep-0:3", gt))
+        ans = model.answer(ModelRequest(_present(q.prompt), "ep-0:3", gt))
+        again = model.answer(ModelRequest(_present(q.prompt), "ep-0:3", gt))
         model.close()
         assert srv.errors == [] and srv.chat_count == 4      # n_iters = 2 rounds, twice
         drawn = [_images(x.body)[0] for x in srv.requests[:2]]
-    ego = cv2.imdecode(np.frombuffer(q.prompt.images[-1].data, np.uint8), cv2.IMREAD_COLOR)
+    ego = _present(cv2.imdecode(np.frombuffer(_present(q.prompt).images[-1].data, np.uint8), cv2.IMREAD_COLOR))
     assert all(d.shape == ego.shape and not np.array_equal(d, ego) for d in drawn)   # arrows drawn on the view
     rounds = ans.extra["grounder"]["rounds"]
     assert [len(x["candidates"]) for x in rounds] == [10, 6] and [x["chosen"] for x in rounds] == [[2, 5], [4]]

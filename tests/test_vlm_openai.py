@@ -9,6 +9,8 @@ from __future__ import annotations
 import logging
 import threading
 import traceback
+from contextlib import closing
+from typing import TypedDict
 
 import pytest
 
@@ -18,7 +20,14 @@ from owmm_logs.vlm.base import ModelRequest
 from owmm_logs.vlm.openai_compat import OpenAIModel, RetryPolicy, _parse_retry_after
 from tests.chat_server import ChatServer, Reply, free_port, make_prompt
 
-FAST = {"backoff_s": 0.01, "max_backoff_s": 0.05}
+
+class _Backoff(TypedDict):
+    """Retry back-offs short enough that a test of retries takes milliseconds."""
+    backoff_s: float
+    max_backoff_s: float
+
+
+FAST: _Backoff = {"backoff_s": 0.01, "max_backoff_s": 0.05}
 SECRET = "sk-owmm-TOPSECRET-4f9a1c"
 
 
@@ -43,7 +52,7 @@ def _no_ambient_key(monkeypatch: pytest.MonkeyPatch) -> None:
 
 def test_answer_shape_bytes_and_usage() -> None:
     with ChatServer([Reply(text='{"action": "pick"}')]) as srv:
-        with load_model(f"openai:{srv.url}#owmm-vlm", **FAST) as model:
+        with closing(load_model(f"openai:{srv.url}#owmm-vlm", **FAST)) as model:
             req = request()
             ans = model.answer(req)
         assert srv.errors == []
@@ -77,7 +86,7 @@ def test_interleaved_layout_and_decoding_options() -> None:
 
 def test_model_name_from_server() -> None:
     with ChatServer(models=("owmm-vlm",)) as srv:
-        with load_model(f"openai:{srv.url}", **FAST) as model:
+        with closing(load_model(f"openai:{srv.url}", **FAST)) as model:
             assert model.model_id == f"openai:owmm-vlm@127.0.0.1:{srv.port}"
     with ChatServer(models=("a", "b")) as srv:
         with pytest.raises(ModelSpecError, match="several models"):

@@ -107,6 +107,7 @@ def test_record_passes_its_options_to_the_policy_model(tmp_path: Path) -> None:
     from owmm_logs.reader import EpisodeReader
     with EpisodeReader(next((tmp_path / "rec").glob("*.mcap"))) as log:
         request = log.step(0).request
+    assert request is not None
     assert request["layout"] == "interleaved" and request["finish_reason"] == "stop"   # what was sent, logged
     assert request["decoding"]["max_tokens"] == 77
 

@@ -41,7 +41,7 @@ def test_search_answer_parses_back_to_the_ground_truth() -> None:
 def test_box_answers_parse_back(kind: str) -> None:
     gt = GroundTruth(kind, box=(100.0, 200.4, 300.0, 400.6))
     action = parse_action(ask(gt))
-    assert action.valid and action.kind == kind
+    assert action.valid and action.kind == kind and action.box is not None
     assert tuple(action.box) == (100, 200, 300, 401)
 
 

@@ -10,11 +10,17 @@ from owmm_logs.agent.backproject import (
     back_project,
     box_from_pixels,
     norm_to_pixel,
-    unproject,
     pixel_to_norm,
     project,
+    unproject,
 )
-from owmm_logs.agent.parse import BOX_FORMATS, MAX_ANSWER_CHARS, Action, format_answer, parse_action
+from owmm_logs.agent.parse import (
+    BOX_FORMATS,
+    MAX_ANSWER_CHARS,
+    Action,
+    format_answer,
+    parse_action,
+)
 from owmm_logs.agent.prompt import (
     ARM_WORKSPACE_PARAGRAPH,
     ARM_WORKSPACE_PROMPT_VERSION,

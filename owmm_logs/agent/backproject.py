@@ -52,13 +52,13 @@ class Target:
                 "reason": self.reason, "frame_id": self.frame_id}
 
     @classmethod
-    def from_json(cls, d: dict[str, Any] | None) -> "Target | None":
+    def from_json(cls, d: dict[str, Any] | None) -> Target | None:
         if not d:
             return None
         point, pixel = d.get("point"), d.get("pixel")
         return cls(valid=bool(d.get("valid")),
-                   point=tuple(float(v) for v in point) if point is not None else None,  # type: ignore[arg-type]
-                   pixel=tuple(float(v) for v in pixel) if pixel is not None else None,  # type: ignore[arg-type]
+                   point=tuple(float(v) for v in point) if point is not None else None,  # type: ignore[arg-type]  # as logged by to_json: 3 numbers, not re-checked
+                   pixel=tuple(float(v) for v in pixel) if pixel is not None else None,  # type: ignore[arg-type]  # as logged by to_json: 2 numbers, not re-checked
                    depth_m=d.get("depth_m"), depth_source=d.get("depth_source"),
                    reason=d.get("reason"), frame_id=d.get("frame_id") or MAP_FRAME)
 

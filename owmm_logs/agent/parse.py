@@ -29,8 +29,9 @@ MAX_LITERAL_CHARS = 16_384
 _MAX_DEPTH = 32
 _MAX_INFO_CHARS = 2_000
 
-_BOX_ACTIONS = ("nav_to_point", "pick", "place")
 _SEARCH = "search_scene_frame"
+BOX_ACTIONS = tuple(a for a in ACTIONS if a != _SEARCH)
+"""The actions answered with a box (every action but ``search_scene_frame``)."""
 _ACTION_KEYS = ("action", "action_name")
 _INFO_KEYS = ("action_information", "action_info", "answer_info", "information")
 _BOX_TAGS = ("<box>", "</box>", "<|box_start|>", "<|box_end|>", "<ref>", "</ref>")
@@ -77,10 +78,10 @@ class Action:
                 "summarization": self.summarization, "error": self.error}
 
     @classmethod
-    def from_json(cls, d: dict[str, Any]) -> "Action":
+    def from_json(cls, d: dict[str, Any]) -> Action:
         box = d.get("box")
         return cls(valid=bool(d.get("valid")), kind=d.get("kind"),
-                   box=tuple(float(v) for v in box) if box is not None else None,  # type: ignore[arg-type]
+                   box=tuple(float(v) for v in box) if box is not None else None,  # type: ignore[arg-type]  # as logged by to_json: 4 numbers, not re-checked
                    frame=d.get("frame"), reasoning=d.get("reasoning"),
                    summarization=d.get("summarization"), error=d.get("error"))
 
@@ -187,7 +188,7 @@ def _find_answer(text: str) -> dict[str, Any]:
         # a JSON string holding the JSON answer (double-encoded)
         try:
             inner = json.loads(stripped)
-        except Exception:  # noqa: BLE001
+        except Exception:  # noqa: BLE001 - not JSON after all (or too deep): read the text as it is
             inner = None
         if isinstance(inner, str) and len(inner) < len(stripped):
             return _find_answer(inner)
@@ -233,7 +234,7 @@ def _box_from_list(v: list[Any]) -> list[Any]:
     ``[[x1, y1], [x2, y2]]`` list."""
     if v and all(isinstance(e, list) for e in v):
         if len(v) == 2 and all(len(e) == 2 and not any(isinstance(x, list) for x in e) for e in v):
-            return v[0] + v[1]
+            return [*v[0], *v[1]]
         if len(v) != 1:
             raise _Bad(f"{len(v)} boxes given, expected exactly one")
         v = v[0]
@@ -254,7 +255,7 @@ def _box_from_string(s: str) -> list[Any]:
     if s[0] in "[(":
         try:
             value = json.loads(s)
-        except Exception:  # noqa: BLE001
+        except Exception:  # noqa: BLE001 - not a JSON list (or too deep): read it as text below
             value = None
         if isinstance(value, list):
             return _box_from_list(value)
@@ -317,7 +318,7 @@ def _opt_text(v: Any) -> str | None:
         return v
     try:
         return json.dumps(v, ensure_ascii=False)
-    except Exception:  # noqa: BLE001
+    except Exception:  # noqa: BLE001 - a value json cannot write (an object, a cycle, too deep…) is shown as str
         return str(v)
 
 

@@ -25,12 +25,12 @@ from owmm_logs.agent.prompt import (
 )
 from owmm_logs.agent.types import Prompt, PromptImage
 from owmm_logs.contract import ACTION_SCHEMA, REQUEST_SCHEMA
+from owmm_logs.records import ImageRef, RequestRecord
 
 
 def image_ref(img: PromptImage) -> dict[str, Any]:
     """Where an image of the prompt lives in the log, and its digest."""
-    return {"role": img.role, "index": img.index, "topic": img.topic,
-            "stamp_ns": int(img.stamp_ns), "sha256": img.sha256, "format": img.format}
+    return _image_ref(img).to_json()
 
 
 def request_record(prompt: Prompt, step: int, model_id: str,
@@ -40,24 +40,27 @@ def request_record(prompt: Prompt, step: int, model_id: str,
     The fingerprint is recomputed from the prompt's content rather than trusted, so a
     `Prompt` edited after it was built cannot log a fingerprint of some other input.
     """
+    return typed_request_record(prompt, step, model_id, decoding).to_json()
+
+
+def typed_request_record(prompt: Prompt, step: int, model_id: str,
+                         decoding: Mapping[str, Any]) -> RequestRecord:
+    """`request_record` as a `RequestRecord` (its `to_json` is the logged record)."""
     fingerprint = fingerprint_of(prompt.version, prompt.parts, prompt.images)
     if fingerprint != prompt.fingerprint:
         raise ValueError("the prompt's fingerprint does not match its content "
                          "(was it modified after build_prompt?)")
     decoding = dict(decoding)
-    return {
-        "schema": REQUEST_SCHEMA,
-        "step": int(step),
-        "prompt_version": prompt.version,
-        "task": prompt.task,
-        "history": prompt.history,
-        "parts": [dict(p) for p in prompt.parts],
-        "images": [image_ref(img) for img in prompt.images],
-        "model": model_id,
-        "decoding": decoding,
-        "input_fingerprint": fingerprint,
-        "request_key": digest.request_key(fingerprint, model_id, decoding),
-    }
+    return RequestRecord(
+        schema=REQUEST_SCHEMA, step=int(step), prompt_version=prompt.version, task=prompt.task,
+        history=prompt.history, parts=tuple(dict(p) for p in prompt.parts),
+        images=tuple(_image_ref(img) for img in prompt.images), model=model_id, decoding=decoding,
+        input_fingerprint=fingerprint, request_key=digest.request_key(fingerprint, model_id, decoding))
+
+
+def _image_ref(img: PromptImage) -> ImageRef:
+    return ImageRef(role=img.role, index=img.index, topic=img.topic, stamp_ns=int(img.stamp_ns),
+                    sha256=img.sha256, format=img.format)
 
 
 def action_record(action: Action, step: int, target: Target | None) -> dict[str, Any]:
@@ -72,10 +75,12 @@ def action_from_record(record: Mapping[str, Any]) -> tuple[Action, Target | None
     return Action.from_json(dict(record)), Target.from_json(record.get("target"))
 
 
-def _texts(parts: Any) -> list[str] | None:
+def _texts(parts: Any) -> list[object] | None:
+    """The text items of logged message parts, in order (as logged: a text need not be a
+    string); None when the parts are not a list of text and image items."""
     if not isinstance(parts, list):
         return None
-    out = []
+    out: list[object] = []
     for p in parts:
         if not isinstance(p, Mapping) or p.get("type") not in ("text", "image"):
             return None
@@ -84,7 +89,8 @@ def _texts(parts: Any) -> list[str] | None:
     return out
 
 
-def _layout(parts: Any) -> list[Any]:
+def _part_kinds(parts: Any) -> list[Any]:
+    """Each part's kind in order: "text", or the image it names."""
     return [p.get("image") if p.get("type") == "image" else "text" for p in parts]
 
 
@@ -98,36 +104,46 @@ def check_request_drift(record: Mapping[str, Any], rebuilt: Prompt) -> list[str]
     the replay asks the logged question.
     """
     drift: list[str] = []
-    logged_texts = _texts(record.get("parts"))
-    if record.get("prompt_version") != rebuilt.version or logged_texts is None:
+    if _template_drifted(record, rebuilt):
         drift.append("prompt template")
-    else:
-        # Rebuild with the logged task and history: what differs then is the template.
-        try:
-            probe = build_prompt(str(record.get("task") or "?"), rebuilt.images[:-1],
-                                 rebuilt.images[-1], record.get("history") or "",
-                                 arm_workspace=is_arm_workspace_version(rebuilt.version))
-            same = (probe.text_parts == logged_texts
-                    and _layout(probe.parts) == _layout(record["parts"]))
-        except (ValueError, IndexError):
-            same = rebuilt.text_parts == logged_texts
-        if not same:
-            drift.append("prompt template")
     if record.get("task") != rebuilt.task:
         drift.append("task")
     if (record.get("history") or "") != (rebuilt.history or ""):
         drift.append("history")
-
-    logged = record.get("images")
-    logged = logged if isinstance(logged, list) else []
-    n = max(len(logged), len(rebuilt.images))
-    for i in range(n):
-        old = logged[i] if i < len(logged) and isinstance(logged[i], Mapping) else None
-        new = rebuilt.images[i] if i < len(rebuilt.images) else None
-        label = (new.index if new is not None else (old or {}).get("index")) or i + 1
-        if old is None or new is None or old.get("sha256") != new.sha256:
-            drift.append(f"image {label}")
-
+    drift += [f"image {label}" for label in _drifted_images(record, rebuilt)]
     if not drift and record.get("input_fingerprint") != rebuilt.fingerprint:
         drift.append("input fingerprint")
     return drift
+
+
+def _template_drifted(record: Mapping[str, Any], rebuilt: Prompt) -> bool:
+    """Whether the prompt template differs: another version, parts that are not text and
+    image items, or texts (or the images' places among them) other than those the rebuilt
+    prompt's template makes from the logged task and history."""
+    logged_texts = _texts(record.get("parts"))
+    if record.get("prompt_version") != rebuilt.version or logged_texts is None:
+        return True
+    # Rebuild with the logged task and history: what differs then is the template.
+    try:
+        probe = build_prompt(str(record.get("task") or "?"), rebuilt.images[:-1],
+                             rebuilt.images[-1], record.get("history") or "",
+                             arm_workspace=is_arm_workspace_version(rebuilt.version))
+        same = (probe.text_parts == logged_texts
+                and _part_kinds(probe.parts) == _part_kinds(record["parts"]))
+    except (ValueError, IndexError):
+        same = rebuilt.text_parts == logged_texts
+    return not same
+
+
+def _drifted_images(record: Mapping[str, Any], rebuilt: Prompt) -> list[object]:
+    """The labels (Image-N's N) of the images whose digest differs, or that only one of
+    the logged request and the rebuilt prompt has, in order."""
+    logged = record.get("images")
+    logged = logged if isinstance(logged, list) else []
+    labels: list[object] = []
+    for i in range(max(len(logged), len(rebuilt.images))):
+        old = logged[i] if i < len(logged) and isinstance(logged[i], Mapping) else None
+        new = rebuilt.images[i] if i < len(rebuilt.images) else None
+        if old is None or new is None or old.get("sha256") != new.sha256:
+            labels.append((new.index if new is not None else (old or {}).get("index")) or i + 1)
+    return labels

@@ -70,7 +70,7 @@ class GroundTruth:
         return out
 
     @classmethod
-    def from_json(cls, d: dict[str, Any] | None) -> "GroundTruth | None":
+    def from_json(cls, d: dict[str, Any] | None) -> GroundTruth | None:
         """Raises ValueError for a malformed record (a box that is not 4 numbers, a point
         that is not 3, a frame that is not an int): ground truth is never guessed."""
         if not d:
@@ -80,9 +80,24 @@ class GroundTruth:
         frame = d.get("frame")
         if frame is not None and (isinstance(frame, bool) or not isinstance(frame, int)):
             raise ValueError(f"ground-truth frame {frame!r} is not an integer")
-        return cls(action=d["action"], box=_numbers(d.get("box"), 4, "box"), frame=frame,  # type: ignore[arg-type]
-                   point=_numbers(d.get("point"), 3, "point"),  # type: ignore[arg-type]
+        return cls(action=d["action"], box=_box(d.get("box")), frame=frame, point=_point(d.get("point")),
                    extra=dict(d.get("extra") or {}))
+
+
+def _box(v: Any) -> tuple[float, float, float, float] | None:
+    nums = _numbers(v, 4, "box")
+    if nums is None:
+        return None
+    x1, y1, x2, y2 = nums
+    return (x1, y1, x2, y2)
+
+
+def _point(v: Any) -> tuple[float, float, float] | None:
+    nums = _numbers(v, 3, "point")
+    if nums is None:
+        return None
+    x, y, z = nums
+    return (x, y, z)
 
 
 def _numbers(v: Any, n: int, what: str) -> tuple[float, ...] | None:

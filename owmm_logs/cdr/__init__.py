@@ -25,20 +25,52 @@ checks both field by field and byte for byte against the type store. Anything el
 another type, big-endian CDR — goes to the type store (`owmm_logs.rosmsg`).
 """
 
-from .messages import (MESSAGE_CLASSES, CameraInfo, CompressedImage, Duration, Header, Image, JointState,
-                       JointTrajectory, JointTrajectoryPoint, MapMetaData, OccupancyGrid, Path, Point,
-                       PointStamped, Pose, PoseStamped, Quaternion, RegionOfInterest, String, TFMessage, Time,
-                       Transform, TransformStamped, Vector3)
-from .reader import (DECODE_ERRORS, DECODERS, CdrReader, ImageBytes, TfPose, compressed_image_view, decode,
-                     image_view, tf_poses)
+from .messages import (
+    MESSAGE_CLASSES,
+    CameraInfo,
+    CompressedImage,
+    Duration,
+    Header,
+    Image,
+    JointState,
+    JointTrajectory,
+    JointTrajectoryPoint,
+    MapMetaData,
+    Message,
+    OccupancyGrid,
+    Path,
+    Point,
+    PointStamped,
+    Pose,
+    PoseStamped,
+    Quaternion,
+    RegionOfInterest,
+    String,
+    TFMessage,
+    Time,
+    Transform,
+    TransformStamped,
+    Vector3,
+)
+from .reader import (
+    DECODE_ERRORS,
+    DECODERS,
+    CdrReader,
+    ImageBytes,
+    TfPose,
+    compressed_image_view,
+    decode,
+    image_view,
+    tf_poses,
+)
 from .wire import CDR_LE
 from .writer import CdrWriter, encode_joint_state, encode_string, encode_tf_message
 
 __all__ = [
     "CDR_LE", "DECODERS", "DECODE_ERRORS", "MESSAGE_CLASSES", "CameraInfo", "CdrReader", "CdrWriter",
     "CompressedImage", "Duration", "Header", "Image", "ImageBytes", "JointState", "JointTrajectory",
-    "JointTrajectoryPoint", "MapMetaData", "OccupancyGrid", "Path", "Point", "PointStamped", "Pose",
-    "PoseStamped", "Quaternion", "RegionOfInterest", "String", "TFMessage", "TfPose", "Time", "Transform",
-    "TransformStamped", "Vector3", "compressed_image_view", "decode", "encode_joint_state", "encode_string",
-    "encode_tf_message", "image_view", "tf_poses",
+    "JointTrajectoryPoint", "MapMetaData", "Message", "OccupancyGrid", "Path", "Point", "PointStamped", "Pose",
+    "PoseStamped", "Quaternion", "RegionOfInterest", "String", "TFMessage", "TfPose", "Time",
+    "Transform", "TransformStamped", "Vector3", "compressed_image_view", "decode", "encode_joint_state",
+    "encode_string", "encode_tf_message", "image_view", "tf_poses",
 ]

@@ -11,11 +11,34 @@ from typing import Any
 import numpy as np
 
 from owmm_logs.errors import CdrError
+from owmm_logs.tf import Pose as LoggedPose
 
-from .messages import (CameraInfo, CompressedImage, Header, Image, JointState, JointTrajectory,
-                       JointTrajectoryPoint, MapMetaData, OccupancyGrid, Path, Point, PointStamped, Pose,
-                       PoseStamped, Quaternion, RegionOfInterest, String, TFMessage, Time, Transform,
-                       TransformStamped, Vector3, Duration)
+from .messages import (
+    CameraInfo,
+    CompressedImage,
+    Duration,
+    Header,
+    Image,
+    JointState,
+    JointTrajectory,
+    JointTrajectoryPoint,
+    MapMetaData,
+    Message,
+    OccupancyGrid,
+    Path,
+    Point,
+    PointStamped,
+    Pose,
+    PoseStamped,
+    Quaternion,
+    RegionOfInterest,
+    String,
+    TFMessage,
+    Time,
+    Transform,
+    TransformStamped,
+    Vector3,
+)
 from .wire import CDR_LE, F32, F64X3, F64X7, I32U32, U32
 
 DECODE_ERRORS = (ValueError, IndexError, struct.error)
@@ -35,7 +58,7 @@ class CdrReader:
 
     __slots__ = ("buf", "pos")
 
-    def __init__(self, data: bytes | memoryview) -> None:
+    def __init__(self, data: bytes | bytearray | memoryview) -> None:
         self.buf = memoryview(data).cast("B") if not isinstance(data, bytes) else data
         self.pos = 4
 
@@ -136,6 +159,14 @@ class CdrReader:
         self.pos += s.size
         return v
 
+    def f64x7(self) -> LoggedPose:
+        """Seven float64s: a pose (tx, ty, tz, qx, qy, qz, qw), as `tf.Pose` holds it
+        (aligned inline, as the 4-aligned reads: a log's tf carries one per link and stamp)."""
+        pos = self.pos + (-(self.pos - 4)) % 8
+        v: LoggedPose = F64X7.unpack_from(self.buf, pos)
+        self.pos = pos + 56
+        return v
+
     def check_end(self, typename: str) -> None:
         """CDR pads the end to 4 bytes; more left over is not this type."""
         if self.pos + 3 < len(self.buf):
@@ -148,7 +179,7 @@ def _header(r: CdrReader) -> Header:
 
 
 def _pose(r: CdrReader) -> Pose:
-    px, py, pz, qx, qy, qz, qw = r.f64x(F64X7)
+    px, py, pz, qx, qy, qz, qw = r.f64x7()
     return Pose(Point(px, py, pz), Quaternion(qx, qy, qz, qw))
 
 
@@ -157,7 +188,7 @@ def _tf(r: CdrReader) -> TFMessage:
     for _ in range(r.u32()):
         h = _header(r)
         child = r.string()
-        tx, ty, tz, qx, qy, qz, qw = r.f64x(F64X7)
+        tx, ty, tz, qx, qy, qz, qw = r.f64x7()
         out.append(TransformStamped(h, child, Transform(Vector3(tx, ty, tz), Quaternion(qx, qy, qz, qw))))
     return TFMessage(out)
 
@@ -244,7 +275,7 @@ def _occupancy_grid(r: CdrReader) -> OccupancyGrid:
     return OccupancyGrid(h, info, np.frombuffer(r.blob(), dtype=np.int8).copy())
 
 
-DECODERS: dict[str, Callable[[CdrReader], Any]] = {
+DECODERS: dict[str, Callable[[CdrReader], Message]] = {
     TFMessage.__msgtype__: _tf,
     JointState.__msgtype__: _joint_state,
     String.__msgtype__: _string,
@@ -260,7 +291,7 @@ DECODERS: dict[str, Callable[[CdrReader], Any]] = {
 """The types decoded here, by ROS type name."""
 
 
-def decode(data: bytes | memoryview, typename: str) -> Any | None:
+def decode(data: bytes | bytearray | memoryview, typename: str) -> Any | None:
     """The message, or None when `typename` or the encoding has no decoder here. Raises one
     of `DECODE_ERRORS` on a damaged message, and `CdrError` on one with bytes left over
     (another type's body), as the type store does."""
@@ -273,7 +304,7 @@ def decode(data: bytes | memoryview, typename: str) -> Any | None:
     return msg
 
 
-TfPose = tuple[int, str, str, tuple[float, ...]]
+TfPose = tuple[int, str, str, LoggedPose]
 """One transform of a TFMessage: (stamp ns, parent, child, (tx, ty, tz, qx, qy, qz, qw))."""
 
 
@@ -288,7 +319,7 @@ def tf_poses(data: bytes | memoryview) -> list[TfPose] | None:
         sec, nsec = r.time()
         parent = r.string()
         child = r.string()
-        out.append((sec * 1_000_000_000 + nsec, parent, child, r.f64x(F64X7)))
+        out.append((sec * 1_000_000_000 + nsec, parent, child, r.f64x7()))
     r.check_end(TFMessage.__msgtype__)
     return out
 

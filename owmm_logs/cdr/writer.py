@@ -12,6 +12,7 @@ from owmm_logs.geometry import matrix_to_quat
 
 from .wire import ENCAPSULATION, F64X7, I32U32, U32
 
+
 class CdrWriter:
     """Little-endian CDR into a growing buffer, the encapsulation header first."""
 
@@ -74,9 +75,9 @@ def encode_tf_message(stamp_ns: int, transforms: Iterable[Edge]) -> bytes:
     return out.bytes()
 
 
-def encode_joint_state(stamp_ns: int, names: Sequence[str], positions: Sequence[float],
-                       velocities: Sequence[float] | None = None, efforts: Sequence[float] | None = None,
-                       frame_id: str = "") -> bytes:
+def encode_joint_state(stamp_ns: int, names: Sequence[str], positions: Sequence[float] | np.ndarray,
+                       velocities: Sequence[float] | np.ndarray | None = None,
+                       efforts: Sequence[float] | np.ndarray | None = None, frame_id: str = "") -> bytes:
     """CDR of sensor_msgs/msg/JointState."""
     out = CdrWriter()
     out.header(stamp_ns, frame_id)

@@ -37,13 +37,19 @@ Backends are imported when loaded, so `hf` costs nothing unless used.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 from owmm_logs.errors import ModelSpecError
 from owmm_logs.vlm.base import Model, ModelAnswer, ModelRequest, model_box_format
-from owmm_logs.vlm.options import (BOX_FORMAT, answering_options, check_options, parse_option_items,
-                                   recorded_options)
-from owmm_logs.vlm.spec import CASSETTE_MODES, ModelSpec, parse_spec
+from owmm_logs.vlm.options import (
+    BOX_FORMAT,
+    answering_options,
+    check_options,
+    parse_option_items,
+    recorded_options,
+)
+from owmm_logs.vlm.spec import CassetteMode, ModelSpec, parse_spec
 
 __all__ = ["Model", "ModelAnswer", "ModelRequest", "ModelSpec", "answering_options", "load_model",
            "model_box_format", "options_kind", "parse_model_options", "parse_spec", "recorded_model_options"]
@@ -96,23 +102,7 @@ def _load(spec: str, options: dict[str, Any]) -> Model:
         return OracleModel()
     if parsed.kind == "baseline":
         check_options("baseline", options)
-        from owmm_logs.vlm import baseline as b
-        if parsed.target == "center":
-            return b.CenterBaseline()
-        if parsed.target == "blob":
-            return b.BlobBaseline()
-        if parsed.target == "colour-word":
-            return b.ColourWordBaseline()
-        if parsed.target == "constant":
-            return b.ConstantBaseline(parsed.options["fit"])
-        if parsed.target == "history":
-            return b.HistoryBaseline(parsed.options["fit"])
-        if parsed.target == "history-masked":
-            return b.MaskedHistoryBaseline(parsed.options["fit"])
-        if parsed.target == "random-frame":
-            return b.RandomFrameBaseline(int(parsed.options.get("seed", "0")))
-        from owmm_logs.vlm.boxes import RandomBaselineInFormat
-        return RandomBaselineInFormat(int(parsed.options.get("seed", "0")))
+        return _load_baseline(parsed)
     if parsed.kind == "openai":
         options = check_options("openai", options)
         from owmm_logs.vlm.openai_compat import OpenAIModel
@@ -125,6 +115,30 @@ def _load(spec: str, options: dict[str, Any]) -> Model:
         from owmm_logs.vlm.hf import HFModel
         return HFModel(parsed.target, **options)
     return _load_cassette(parsed, options)
+
+
+def _baseline_makers() -> tuple[dict[str, Callable[[], Model]], dict[str, Callable[[int], Model]],
+                               dict[str, Callable[[str], Model]]]:
+    """The class of each baseline name (`spec.PLAIN_BASELINES`, `SEEDED_BASELINES` and
+    `FITTED_BASELINES`): made of nothing, of a seed, of a train dataset."""
+    from owmm_logs.vlm import baseline as b
+    from owmm_logs.vlm.boxes import RandomBaselineInFormat
+    plain: dict[str, Callable[[], Model]] = {
+        "center": b.CenterBaseline, "blob": b.BlobBaseline, "colour-word": b.ColourWordBaseline}
+    seeded: dict[str, Callable[[int], Model]] = {
+        "random": RandomBaselineInFormat, "random-frame": b.RandomFrameBaseline}
+    fitted: dict[str, Callable[[str], Model]] = {
+        "constant": b.ConstantBaseline, "history": b.HistoryBaseline, "history-masked": b.MaskedHistoryBaseline}
+    return plain, seeded, fitted
+
+
+def _load_baseline(parsed: ModelSpec) -> Model:
+    plain, seeded, fitted = _baseline_makers()
+    if parsed.target in fitted:
+        return fitted[parsed.target](parsed.options["fit"])
+    if parsed.target in seeded:
+        return seeded[parsed.target](int(parsed.options.get("seed", "0")))
+    return plain[parsed.target]()
 
 
 def _load_modular(parsed: ModelSpec, options: dict[str, Any]) -> Model:
@@ -162,49 +176,58 @@ def _recorded_served_name(directory: str, inner_spec: str) -> str | None:
 
 
 def _load_cassette(parsed: ModelSpec, options: dict[str, Any]) -> Model:
-    from owmm_logs.vlm.cassette import CassetteModel
-    mode = parsed.options.get("mode")
-    kw_mode = options.pop("mode", None)
-    if kw_mode is not None and mode is not None and kw_mode != mode:
-        raise ModelSpecError(f"cassette: mode {kw_mode!r} given as an option but {mode!r} in the spec")
-    mode = kw_mode or mode or "replay"
-    if mode not in CASSETTE_MODES:
-        raise ModelSpecError(f"cassette: mode {mode!r} is not one of {', '.join(CASSETTE_MODES)}")
-    inner_spec = parsed.options.get("model")
-    kw_inner = options.pop("model", None)
-    if kw_inner is not None and inner_spec is not None:
-        raise ModelSpecError("cassette: inner model given both in the spec (model=…) and as an option")
-    if mode == "replay":
-        if inner_spec is not None or kw_inner is not None:
-            raise ModelSpecError("cassette: mode=replay takes no inner model "
-                                 "(use mode=record-new or record-all to record)")
+    """A cassette: its mode, then its inner model (none for a replay), from the spec and
+    the keyword options together; options left over go to an inner model loaded from a
+    spec string."""
+    from owmm_logs.vlm.cassette import CassetteModel, check_inner
+    mode = _cassette_mode(parsed.options.get("mode"), options.pop("mode", None))
+    given = _inner_given(parsed.options.get("model"), options.pop("model", None))
+    check_inner(mode, given is not None,
+                needs_one=f"(cassette:<dir>?mode={mode}&model=<spec>, or model=…)")
+    if given is None:
         if options:
             raise ModelSpecError(f"cassette: unknown options {', '.join(sorted(options))} for mode=replay")
         return CassetteModel(parsed.target, mode="replay")
-    inner: Model | None
-    if kw_inner is None and inner_spec is None:
-        raise ModelSpecError(f"cassette: mode={mode} needs an inner model "
-                             f"(cassette:<dir>?mode={mode}&model=<spec>, or model=…)")
-    if isinstance(kw_inner, str) or inner_spec is not None:
-        text = kw_inner if isinstance(kw_inner, str) else inner_spec
-        assert text is not None
-        if parse_spec(text).kind == "cassette":
-            raise ModelSpecError("cassette: a cassette cannot wrap another cassette")
-        if mode == "record-new" and "model" not in options:
-            recorded = _recorded_served_name(parsed.target, text)
-            if recorded is not None:
-                options = {**options, "model": recorded}
-        inner = load_model(text, **options)
-    else:
-        if options:
-            raise ModelSpecError(f"cassette: options {', '.join(sorted(options))} cannot be passed "
-                                 "to an inner model given as an object")
-        if not isinstance(kw_inner, Model):
-            raise ModelSpecError(f"cassette: model= must be a spec string or a Model, "
-                                 f"not {type(kw_inner).__name__}")
-        inner = kw_inner
+    inner = _cassette_inner(parsed.target, mode, given, options)
     try:
         return CassetteModel(parsed.target, mode=mode, inner=inner)
     except BaseException:
         inner.close()
         raise
+
+
+def _cassette_mode(in_spec: str | None, as_option: object) -> CassetteMode:
+    """The mode the spec (``?mode=``) and the ``mode`` option give, which must agree;
+    ``replay`` when neither does."""
+    from owmm_logs.vlm.cassette import checked_mode
+    if as_option is not None and in_spec is not None and as_option != in_spec:
+        raise ModelSpecError(f"cassette: mode {as_option!r} given as an option but {in_spec!r} in the spec")
+    return checked_mode(as_option or in_spec or "replay")
+
+
+def _inner_given(in_spec: str | None, as_option: object) -> object:
+    """The inner model the spec (``&model=``) or the ``model`` option gives (a spec string,
+    or whatever object the option holds), not both; None when neither does."""
+    if as_option is not None and in_spec is not None:
+        raise ModelSpecError("cassette: inner model given both in the spec (model=…) and as an option")
+    return as_option if as_option is not None else in_spec
+
+
+def _cassette_inner(directory: str, mode: CassetteMode, given: object, options: dict[str, Any]) -> Model:
+    """The model a recording cassette asks: loaded from a spec string with `options`, or
+    the `Model` object given (which takes no options)."""
+    if isinstance(given, str):
+        if parse_spec(given).kind == "cassette":
+            raise ModelSpecError("cassette: a cassette cannot wrap another cassette")
+        if mode == "record-new" and "model" not in options:
+            recorded = _recorded_served_name(directory, given)
+            if recorded is not None:
+                options = {**options, "model": recorded}
+        return load_model(given, **options)
+    if options:
+        raise ModelSpecError(f"cassette: options {', '.join(sorted(options))} cannot be passed "
+                             "to an inner model given as an object")
+    if not isinstance(given, Model):
+        raise ModelSpecError(f"cassette: model= must be a spec string or a Model, "
+                             f"not {type(given).__name__}")
+    return given

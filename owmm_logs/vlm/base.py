@@ -41,6 +41,14 @@ class ModelAnswer:
     completion_tokens: int | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
+    def to_record(self, box_format: str) -> dict[str, Any]:
+        """What a replay step's record keeps of the answer (steps.jsonl's ``answer``): the
+        text, who gave it, its token counts, the `ANSWER_META` facts (None where the backend
+        did not say) and the box convention the answer is read in."""
+        return {"text": self.text, "model": self.model_id,
+                "prompt_tokens": self.prompt_tokens, "completion_tokens": self.completion_tokens,
+                **{k: self.extra.get(k) for k in ANSWER_META}, "box_format": box_format}
+
 
 @runtime_checkable
 class Model(Protocol):

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import hashlib
 import re
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -45,9 +46,6 @@ from owmm_logs.errors import ModelError
 from owmm_logs.vlm.base import ModelAnswer, ModelRequest
 from owmm_logs.vlm.oracle import OracleModel
 
-BASELINES = ("center", "random", "random-frame", "blob", "colour-word", "constant", "history", "history-masked")
-FITTED = ("constant", "history", "history-masked")
-"""The baselines fitted on a train dataset (``?fit=DIR``)."""
 CENTER_BOX = (480.0, 480.0, 520.0, 520.0)
 """The centre baseline's box: 40 units wide, at the image centre."""
 RANDOM_MIN_SIDE = 20.0
@@ -87,7 +85,7 @@ def _reply(model: OracleModel, out: GroundTruth, request: ModelRequest) -> Model
                        latency_s=None)
 
 
-def _ground_truth(model: Any, request: ModelRequest) -> GroundTruth:
+def _ground_truth(model: OracleModel, request: ModelRequest) -> GroundTruth:
     gt = request.ground_truth
     if gt is None:
         raise ModelError(f"{model.model_id}: step {request.step_id} has no ground truth to answer from")
@@ -201,8 +199,11 @@ class BlobBaseline(OracleModel):
         return "BlobBaseline()"
 
 
+ColourRule = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+"""A colour word's pixels: a boolean mask of the H, S and V planes."""
+
 #: Colour word → its pixels in OpenCV HSV (H 0–179, S and V 0–255), as a person would call them.
-COLOUR_WORDS: dict[str, Any] = {
+COLOUR_WORDS: dict[str, ColourRule] = {
     "red": lambda h, s, v: ((h < 8) | (h >= 170)) & (s >= 90) & (v >= 50),
     "orange": lambda h, s, v: (h >= 8) & (h < 20) & (s >= 110) & (v >= 80),
     "yellow": lambda h, s, v: (h >= 20) & (h < 34) & (s >= 90) & (v >= 80),
@@ -222,7 +223,8 @@ _TASK = re.compile(r"^Move (?P<object>.+?) from the (?P<source>.+?) to the (?P<g
 
 def colour_word(text: str) -> str | None:
     """The first colour word (of `COLOUR_WORDS`) in `text`, or None."""
-    for word in re.findall(r"[a-z]+", text.lower()):
+    words: list[str] = re.findall(r"[a-z]+", text.lower())
+    for word in words:
         if word in COLOUR_WORDS:
             return word
     return None
@@ -364,8 +366,8 @@ class RandomBaseline:
         rng = self._rng(request.step_id)
         action = ACTIONS[int(rng.integers(len(ACTIONS)))]
         if action == "search_scene_frame":
-            n = sum(1 for img in request.prompt.images if img.role == "scene") or 1
-            text = self._format(action, frame=int(rng.integers(1, n + 1)), reasoning="baseline", summarization="")
+            text = self._format(action, frame=int(rng.integers(1, _scene_frames(request) + 1)), reasoning="baseline",
+                                summarization="")
         else:
             x1, y1 = (float(v) for v in rng.uniform(0.0, 1000.0 - RANDOM_MIN_SIDE, 2))
             x2 = float(rng.uniform(x1 + RANDOM_MIN_SIDE, 1000.0))

@@ -36,22 +36,23 @@ import json
 import os
 import threading
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 from owmm_logs import files
 from owmm_logs.digest import is_sha256_hex, request_key
-from owmm_logs.errors import CassetteMissError, ModelError, ModelSpecError, NotARegularFileError
+from owmm_logs.errors import (
+    CassetteMissError,
+    ModelError,
+    ModelSpecError,
+    NotARegularFileError,
+)
 from owmm_logs.input_files import read_regular
 from owmm_logs.vlm.base import ANSWER_META, Model, ModelAnswer, ModelRequest
+from owmm_logs.vlm.spec import CASSETTE_MODES, CassetteMode
 
-Mode = Literal["replay", "record-new", "record-all"]
-MODES: tuple[str, ...] = ("replay", "record-new", "record-all")
 MANIFEST = "cassette.json"
 MANIFEST_SCHEMA = "owmm.cassette/1"
 ANSWER_SCHEMA = "owmm.cassette_answer/1"
-# What a backend says about an answer is kept with it, so that a replayed step's record
-# is the recorded one's.
-META_KEYS = ANSWER_META
 
 
 def _pretty(value: Any) -> bytes:
@@ -62,6 +63,25 @@ def _pretty(value: Any) -> bytes:
 def write_atomic(path: Path, data: bytes) -> None:
     """Atomic and durable: an answer that was paid for survives a crash."""
     files.write_atomic(path, data, durable=True)
+
+
+def checked_mode(mode: object) -> CassetteMode:
+    """`mode` as a cassette mode, or a one-line `ModelSpecError` naming the known ones."""
+    for known in CASSETTE_MODES:
+        if mode == known:
+            return known
+    raise ModelSpecError(f"cassette: mode {mode!r} is not one of {', '.join(CASSETTE_MODES)}")
+
+
+def check_inner(mode: CassetteMode, has_inner: bool, *, needs_one: str) -> None:
+    """A cassette's rule on its inner model: ``replay`` takes none (a replay must not reach
+    a model by accident); the recording modes need one to ask. `needs_one` ends the error
+    for a missing one: where the caller takes an inner model from."""
+    if mode == "replay" and has_inner:
+        raise ModelSpecError("cassette: mode=replay takes no inner model "
+                             "(use mode=record-new or record-all to record)")
+    if mode != "replay" and not has_inner:
+        raise ModelSpecError(f"cassette: mode={mode} needs an inner model {needs_one}")
 
 
 class CassetteModel:
@@ -77,23 +97,17 @@ class CassetteModel:
 
     def __init__(self, directory: str | os.PathLike[str], mode: str = "replay",
                  inner: Model | None = None) -> None:
-        if mode not in MODES:
-            raise ModelSpecError(f"cassette: mode {mode!r} is not one of {', '.join(MODES)}")
+        self.mode: CassetteMode = checked_mode(mode)
         self.directory = Path(directory)
-        self.mode: Mode = mode  # type: ignore[assignment]
         self._inner = inner
         self._lock = threading.Lock()
-        if mode == "replay":
-            if inner is not None:
-                raise ModelSpecError("cassette: mode=replay takes no inner model "
-                                     "(use mode=record-new or record-all to record)")
+        check_inner(self.mode, inner is not None,
+                    needs_one=f"to record from (cassette:<dir>?mode={mode}&model=<spec>)")
+        if inner is None:
             manifest = self._read_manifest()
             if manifest is None:
                 raise ModelSpecError(f"cassette: {self.directory} is not a cassette (no {MANIFEST})")
         else:
-            if inner is None:
-                raise ModelSpecError(f"cassette: mode={mode} needs an inner model to record from "
-                                     f"(cassette:<dir>?mode={mode}&model=<spec>)")
             manifest = self._open_for_recording(inner)
         self._model_id: str = manifest["model"]
         self._decoding: dict[str, Any] = dict(manifest["decoding"])
@@ -187,11 +201,12 @@ class CassetteModel:
         if (not isinstance(rec, dict) or rec.get("key") != key or not isinstance(rec.get("text"), str)
                 or not isinstance(rec.get("model"), str)):
             raise ModelError(f"cassette: {path} is not a {ANSWER_SCHEMA} record for key {key}")
-        meta = rec.get("meta") if isinstance(rec.get("meta"), dict) else {}
+        recorded_meta = rec.get("meta")
+        meta: dict[str, Any] = recorded_meta if isinstance(recorded_meta, dict) else {}
         return ModelAnswer(text=rec["text"], model_id=rec["model"], latency_s=None,
                            prompt_tokens=rec.get("prompt_tokens"),
                            completion_tokens=rec.get("completion_tokens"),
-                           extra={**{k: meta[k] for k in META_KEYS if k in meta}, "cassette": "replay"})
+                           extra={**{k: meta[k] for k in ANSWER_META if k in meta}, "cassette": "replay"})
 
     def _store(self, key: str, request: ModelRequest, answer: ModelAnswer) -> None:
         if answer.model_id != self._model_id:
@@ -199,8 +214,10 @@ class CassetteModel:
                              f"but {self.directory} records {self._model_id}")
         assert is_sha256_hex(key)
         self._pin_served_model(answer)
-        meta = {k: answer.extra[k] for k in META_KEYS if answer.extra.get(k) is not None}
-        record = {
+        # what the backend said about the answer is kept with it (`ANSWER_META`), so that a
+        # replayed step's record is the recorded one's
+        meta = {k: answer.extra[k] for k in ANSWER_META if answer.extra.get(k) is not None}
+        record: dict[str, Any] = {
             "schema": ANSWER_SCHEMA,
             "key": key,
             "input_fingerprint": request.prompt.fingerprint,

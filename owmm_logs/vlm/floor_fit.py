@@ -43,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from owmm_logs.agent.parse import BOX_ACTIONS
 from owmm_logs.agent.types import GroundTruth
 from owmm_logs.contract import ACTIONS
 from owmm_logs.errors import ModelSpecError
@@ -50,10 +51,9 @@ from owmm_logs.errors import ModelSpecError
 SAMPLES = "samples.jsonl"
 META = "meta.json"
 SAMPLE_SCHEMA = "owmm.sft_sample/1"
-"""An export's sample file, completion marker and sample schema (replayers/sft/layout.py
+"""An export's sample file, completion marker and sample schema (replayers/sft/dataset_files.py
 names the same; tests/test_floors.py checks that they agree)."""
 
-BOX_ACTIONS = ("nav_to_point", "pick", "place")
 CONSTANT_HALF = 10
 """The constant agents answer a box this many units either side of their point (20 wide)."""
 DEFAULT_POINT = (500, 500)
@@ -166,7 +166,7 @@ def fit_floors(samples: Iterable[tuple[GroundTruth, str] | tuple[GroundTruth, st
     masked: list[tuple[str, str]] = []
     for item in samples:
         gt, history = item[0], item[1]
-        task = item[2] if len(item) > 2 else ""       # type: ignore[misc]
+        task = item[2] if len(item) > 2 else ""
         pairs.append((history or "", gt.action))
         masked.append((masked_history(history or "", task or ""), gt.action))
         labels[gt.action] += 1

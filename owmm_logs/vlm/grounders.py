@@ -32,7 +32,6 @@ from owmm_logs.agent.types import Prompt, PromptImage
 from owmm_logs.errors import ModelError
 from owmm_logs.vlm.base import Model, ModelRequest
 
-GROUNDERS = ("robopoint", "pivot")
 GROUNDING_VERSION = "owmm-grounding/1"
 
 # RoboPoint's published answer-format suffix.
@@ -179,7 +178,8 @@ def ask_pivot(model: Model, instruction: str, image: PromptImage, step_id: str,
         # a single choice has no spread: keep a floor so that the next round still searches
         std = np.maximum(chosen_pts.std(axis=0), np.array([10.0 * sx, 10.0 * sy]))
     # the grounder's time is the rounds' together (None where a round measured none)
-    info = {"rounds": rounds, "latency_s": None if None in latencies else float(sum(latencies))}  # type: ignore[arg-type]
+    measured = [s for s in latencies if s is not None]
+    info = {"rounds": rounds, "latency_s": float(sum(measured)) if len(measured) == len(latencies) else None}
     if chosen_pts is None:          # no round chose anything
         return None, info
     final = chosen_pts.mean(axis=0)

@@ -14,7 +14,11 @@ The processor is loaded with ``AutoProcessor``; if that fails (typically a proce
 that also wants a video processor, which needs torchvision: InternVL — the paper's
 family, through transformers' native InternVL classes — and Qwen2.5-VL), it is rebuilt
 from its image processor and tokenizer alone, as a subclass of its own class that has
-no video part (`without_video`) — the agent never sends video.
+no video part (`without_video`) — the agent never sends video. No public transformers
+API builds such a processor without a video processor object (every part its
+``__init__`` names must be given, and of its class), so that subclass rewrites the
+class's signature; it is proven only on the transformers releases in
+`VIDEOLESS_PROVEN_ON` (tests/test_vlm_hf_families.py) and refuses others in one line.
 """
 
 from __future__ import annotations
@@ -25,7 +29,7 @@ import json
 import threading
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from owmm_logs.agent.types import Prompt
 from owmm_logs.errors import ModelError, ModelSpecError
@@ -42,16 +46,40 @@ def _require(module: str) -> Any:
                              f"(cannot import {module}: {exc})") from None
 
 
-def without_video(cls: type) -> type:
+VIDEOLESS_PROVEN_ON = ("5.27",)
+"""The transformers releases (major.minor) `without_video` is proven on: it relies on how
+transformers reads a processor's parts and settings from its ``__init__`` signature."""
+
+
+class ProcessorClass(Protocol):
+    """A transformers processor class, as `without_video` uses it."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None: ...
+
+
+def check_videoless_proven(version: str) -> None:
+    """Nothing when `version` (transformers') is a release `without_video` is proven on;
+    else a one-line `ModelSpecError` saying what to do."""
+    release = ".".join(version.split(".")[:2])
+    if release not in VIDEOLESS_PROVEN_ON:
+        raise ModelSpecError(f"hf: this processor needs torchvision, or a transformers release its no-video "
+                             f"build is proven on ({', '.join(VIDEOLESS_PROVEN_ON)}), not {version}: "
+                             f"pip install torchvision")
+
+
+def without_video(cls: type[ProcessorClass]) -> type[ProcessorClass]:
     """`cls` (a transformers processor class) with no video processor among its parts.
 
     Without torchvision, transformers cannot even check a video processor argument — a
     ``None`` one included — so a processor class that lists one (InternVL, Qwen2.5-VL)
     cannot be built. The subclass's ``__init__`` does not name it, so the processor's
-    parts are the image processor and the tokenizer alone; the agent never sends video."""
+    parts are the image processor and the tokenizer alone; the agent never sends video.
+    Such a class is built only on a transformers release in `VIDEOLESS_PROVEN_ON`."""
     import inspect
-    if "video_processor" not in inspect.signature(cls.__init__).parameters:
+    own = inspect.signature(cls.__init__)
+    if "video_processor" not in own.parameters:
         return cls
+    check_videoless_proven(str(_require("transformers").__version__))
 
     def __init__(self: Any, image_processor: Any = None, tokenizer: Any = None, chat_template: Any = None,
                  **kwargs: Any) -> None:
@@ -60,8 +88,7 @@ def without_video(cls: type) -> type:
 
     # Its signature is the class's own less the video part: transformers reads a processor's
     # parts and its saved settings (e.g. InternVL's image_seq_length) from that signature.
-    own = inspect.signature(cls.__init__)
-    __init__.__signature__ = own.replace(  # type: ignore[attr-defined]
+    __init__.__signature__ = own.replace(  # type: ignore[attr-defined]  # inspect.signature reads this attribute; functions do not declare it
         parameters=[p for n, p in own.parameters.items() if n != "video_processor"])
     return type(cls.__name__, (cls,), {"__init__": __init__, "__module__": cls.__module__,
                                        "__doc__": cls.__doc__})
@@ -100,7 +127,9 @@ def _load_processor(path: str) -> Any:
     except Exception as first:   # noqa: BLE001 - any failure: try the pieces, report both
         try:
             return _processor_from_pieces(path)
-        except Exception as second:   # noqa: BLE001
+        except ModelSpecError:        # this transformers cannot build it without video: say only that
+            raise
+        except Exception as second:   # noqa: BLE001 - any failure: report it with the first
             raise ModelError(f"hf: cannot load a processor from {path}: {type(first).__name__}: "
                              f"{' '.join(str(first).split())[:200]}; from its pieces: "
                              f"{type(second).__name__}: {' '.join(str(second).split())[:200]}") from None
@@ -186,7 +215,7 @@ class HFModel:
         text = self._chat_text(request.prompt)
         try:
             inputs = self._processor(text=text, images=images or None, return_tensors="pt")
-        except Exception as exc:   # noqa: BLE001
+        except Exception as exc:   # noqa: BLE001 - processors raise many kinds; the step fails, not the run
             raise ModelError(f"hf: step {request.step_id}: processor failed: {type(exc).__name__}: "
                              f"{' '.join(str(exc).split())[:300]}") from None
         inputs = inputs.to(self._device)
@@ -199,7 +228,7 @@ class HFModel:
             try:
                 out = self._model.generate(**inputs, do_sample=False, max_new_tokens=self._max_new_tokens,
                                            pad_token_id=pad)
-            except Exception as exc:   # noqa: BLE001
+            except Exception as exc:   # noqa: BLE001 - torch and transformers raise many kinds; the step fails
                 raise ModelError(f"hf: step {request.step_id}: generation failed: {type(exc).__name__}: "
                                  f"{' '.join(str(exc).split())[:300]}") from None
             latency = time.perf_counter() - t0
@@ -239,8 +268,9 @@ class HFModel:
             content: list[dict[str, Any]] = [
                 {"type": "text", "text": p["text"]} if p["type"] == "text" else {"type": "image"}
                 for p in prompt.parts]
-            return self._processor.apply_chat_template([{"role": "user", "content": content}],
-                                                       add_generation_prompt=True, tokenize=False)
+            text: str = self._processor.apply_chat_template([{"role": "user", "content": content}],
+                                                            add_generation_prompt=True, tokenize=False)
+            return text
         token = getattr(self._processor, "image_token", None) or "<image>"
         return "".join(p["text"] if p["type"] == "text" else token for p in prompt.parts)
 

@@ -18,13 +18,19 @@ import re
 from dataclasses import replace
 from typing import Any
 
-from owmm_logs.agent.parse import format_answer, parse_action
+from owmm_logs.agent.parse import BOX_ACTIONS, format_answer, parse_action
 from owmm_logs.agent.types import Prompt, PromptImage
 from owmm_logs.errors import ModelError
-from owmm_logs.vlm.base import ANSWER_META, Model, ModelAnswer, ModelRequest, model_box_format
+from owmm_logs.vlm.base import (
+    ANSWER_META,
+    Model,
+    ModelAnswer,
+    ModelRequest,
+    model_box_format,
+)
 from owmm_logs.vlm.grounders import PivotParams, ask_pivot, ask_robopoint
+from owmm_logs.vlm.spec import GROUNDER_KINDS
 
-GROUNDED = ("nav_to_point", "pick", "place")
 POINT_HALF_BOX = 5          # half the side of the box placed on a point (0–1000 units)
 
 _TASK = re.compile(r"move\s+(?:the\s+)?(?P<object>.+?)\s+from\s+(?:the\s+)?(?P<source>.+?)\s+to\s+(?:the\s+)?"
@@ -72,10 +78,11 @@ class ModularModel:
     box_format: str | None = None
 
     def __init__(self, planner: Model, grounder_kind: str, grounder: Model,
-                 pivot: PivotParams = PivotParams()) -> None:
-        if grounder_kind not in ("robopoint", "pivot"):
+                 pivot: PivotParams | None = None) -> None:
+        if grounder_kind not in GROUNDER_KINDS:
             raise ValueError(f"unknown grounder {grounder_kind!r}")
-        self.planner, self.grounder, self.kind, self.pivot = planner, grounder, grounder_kind, pivot
+        self.planner, self.grounder, self.kind, self.pivot = (planner, grounder, grounder_kind,
+                                                            pivot or PivotParams())
 
     @property
     def model_id(self) -> str:
@@ -96,7 +103,7 @@ class ModularModel:
         action = parse_action(plan.text, num_frames=n, box_format=model_box_format(self.planner) or fmt)
         # the planner's own facts (how its answer ended, its attempts, layout, server) are the step's
         extra: dict[str, Any] = {**{k: plan.extra[k] for k in ANSWER_META if k in plan.extra}, "planner": plan.text}
-        if not action.valid or action.kind not in GROUNDED:
+        if not action.valid or action.kind not in BOX_ACTIONS:
             return ModelAnswer(plan.text, self.model_id, plan.latency_s, plan.prompt_tokens,
                                plan.completion_tokens, extra)
         instruction = grounding_instruction(action.kind, request.prompt.task, request.prompt.history)

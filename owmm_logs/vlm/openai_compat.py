@@ -302,7 +302,8 @@ class OpenAIModel:
         text, finish = self._answer_text(payload, request.step_id)
         if self._api_key is not None:     # an answer that echoes the key is logged without it
             text = self._api_key.redact(text)
-        usage = payload.get("usage") if isinstance(payload.get("usage"), dict) else {}
+        reported = payload.get("usage")
+        usage: dict[str, Any] = reported if isinstance(reported, dict) else {}
         extra: dict[str, Any] = {"attempts": attempts, "layout": layout, "finish_reason": finish,
                                  "served_model": _short_str(payload.get("model")),
                                  "system_fingerprint": _short_str(payload.get("system_fingerprint"))}
@@ -318,7 +319,7 @@ class OpenAIModel:
             self._closed = True
             self._client.close()
 
-    def __enter__(self) -> "OpenAIModel":
+    def __enter__(self) -> OpenAIModel:
         return self
 
     def __exit__(self, *exc: object) -> None:

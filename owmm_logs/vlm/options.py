@@ -41,40 +41,60 @@ class Option:
         return kind
 
     def check(self, value: Any, where: str) -> Any:
-        """`value` as this option's type, or a `ModelSpecError`."""
-        def bad(why: str = "") -> ModelSpecError:
-            return ModelSpecError(f"{where}: option {self.name} must be {self.describe()}, "
-                                  f"not {_show(value)}{why}")
+        """`value` as this option's type, or a `ModelSpecError`: None where the option is
+        nullable, a bool or a string (of `choices`, if any) as it is, a number converted
+        (`_as_int`, `_as_float`) and then held to its bounds (`_in_bounds`)."""
         if value is None:
             if self.nullable:
                 return None
-            raise bad()
+            raise self._error(value, where)
         if self.type is bool:
-            if not isinstance(value, bool):
-                raise bad()
-            return value
+            return self._as_bool(value, where)
+        if self.type is str:
+            return self._as_str(value, where)
         if self.type is int:
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise bad()
-            if isinstance(value, float):
-                if not value.is_integer():
-                    raise bad()           # 1.5 is not silently 1
-                value = int(value)
+            value = self._as_int(value, where)
         elif self.type is float:
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise bad()
-            value = float(value)
-        elif self.type is str:
-            if not isinstance(value, str) or not value.strip():
-                raise bad()
-            if self.choices and value not in self.choices:
-                raise bad()
-            return value
-        if self.positive and value <= 0:
-            raise bad()
-        if self.minimum is not None and value < self.minimum:
-            raise bad()
+            value = self._as_float(value, where)
+        if not self._in_bounds(value):
+            raise self._error(value, where)     # shown as converted: 0.0 for an int option is 0
         return value
+
+    def _error(self, value: Any, where: str) -> ModelSpecError:
+        return ModelSpecError(f"{where}: option {self.name} must be {self.describe()}, not {_show(value)}")
+
+    def _as_bool(self, value: Any, where: str) -> bool:
+        if not isinstance(value, bool):
+            raise self._error(value, where)
+        return value
+
+    def _as_str(self, value: Any, where: str) -> str:
+        """A non-blank string, one of `choices` when the option has them."""
+        if not isinstance(value, str) or not value.strip() or (self.choices and value not in self.choices):
+            raise self._error(value, where)
+        return value
+
+    def _as_int(self, value: Any, where: str) -> int:
+        """An int, or an integral float as an int (1.5 is not silently 1); never a bool."""
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self._error(value, where)
+        if isinstance(value, float):
+            if not value.is_integer():
+                raise self._error(value, where)
+            return int(value)
+        return value
+
+    def _as_float(self, value: Any, where: str) -> float:
+        """A finite number as a float; never a bool."""
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise self._error(value, where)
+        return float(value)
+
+    def _in_bounds(self, value: float) -> bool:
+        """Whether a number is > 0 when the option is `positive`, and ≥ its `minimum`."""
+        if self.positive and value <= 0:
+            return False
+        return self.minimum is None or value >= self.minimum
 
     def parse(self, text: str, where: str) -> Any:
         """A command-line string as this option's type."""

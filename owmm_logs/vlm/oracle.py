@@ -15,7 +15,12 @@ from typing import Any
 from owmm_logs.agent.types import GroundTruth
 from owmm_logs.contract import ACTIONS
 from owmm_logs.errors import ModelError
-from owmm_logs.vlm.base import ModelAnswer, ModelRequest, answering_box_format, model_box_format
+from owmm_logs.vlm.base import (
+    ModelAnswer,
+    ModelRequest,
+    answering_box_format,
+    model_box_format,
+)
 
 ORACLE_ID = "oracle"
 
@@ -42,7 +47,9 @@ class OracleModel:
     box_format: str | None = None     # the `box_format` option (None: the request's)
 
     def __init__(self) -> None:
-        from owmm_logs.agent.parse import format_answer   # the one canonical answer writer
+        from owmm_logs.agent.parse import (
+            format_answer,  # the one canonical answer writer
+        )
         self._format = format_answer
 
     @property
@@ -81,7 +88,8 @@ class OracleModel:
         else:
             if gt.box is None:
                 raise ModelError(f"{self.model_id}: step {step_id} ground truth is {gt.action} without a box")
-            box, frame = tuple(gt.box), None
+            x1, y1, x2, y2 = gt.box         # as a tuple, whatever sequence a recorder gave
+            box, frame = (x1, y1, x2, y2), None
         fill = {"frame": frame if frame is not None else ""}
         reasoning = gt.extra.get("reasoning") or _REASONING[gt.action].format(**fill)
         summarization = gt.extra.get("summarization") or _SUMMARIZATION[gt.action].format(**fill)

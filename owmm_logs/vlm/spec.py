@@ -29,23 +29,38 @@ a bad spec before it opens a log. Every failure is a one-line `ModelSpecError`.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Literal, Mapping
+from typing import Literal, get_args
 from urllib.parse import urlsplit
 
 from owmm_logs.errors import ModelSpecError
 
 Kind = Literal["oracle", "baseline", "openai", "hf", "cassette", "modular"]
 
-CASSETTE_MODES = ("replay", "record-new", "record-all")
+CassetteMode = Literal["replay", "record-new", "record-all"]
+CASSETTE_MODES: tuple[CassetteMode, ...] = get_args(CassetteMode)
 CASSETTE_OPTIONS = ("mode", "model")
 
-SPEC_FORMS = ("oracle, baseline:center, baseline:random[?seed=N], baseline:random-frame[?seed=N], baseline:blob, "
-                   "baseline:colour-word, "
-              "baseline:constant?fit=DIR, baseline:history?fit=DIR, baseline:history-masked?fit=DIR, openai:<base-url>[#<model>], hf:<path>, "
-              "cassette:<dir>[?mode=…&model=<spec>], modular:planner=<spec>,grounder=robopoint:<spec>|pivot:<spec>")
+PLAIN_BASELINES = ("center", "blob", "colour-word")
+"""The baselines that take no option."""
+SEEDED_BASELINES = ("random", "random-frame")
+"""The baselines that take ``?seed=N``."""
+FITTED_BASELINES = ("constant", "history", "history-masked")
+"""The baselines fitted on a train dataset (``?fit=DIR``)."""
+BASELINES = PLAIN_BASELINES + SEEDED_BASELINES + FITTED_BASELINES
+"""Every ``baseline:<name>`` (`owmm_logs.vlm.baseline`)."""
 GROUNDER_KINDS = ("robopoint", "pivot")
+"""The affordance grounders of a modular model (`owmm_logs.vlm.grounders`)."""
+
+_BASELINE_FORM_LIST = ("baseline:center", "baseline:random[?seed=N]", "baseline:random-frame[?seed=N]",
+                       "baseline:blob", "baseline:colour-word", "baseline:constant?fit=DIR",
+                       "baseline:history?fit=DIR", "baseline:history-masked?fit=DIR")
+_BASELINE_FORMS = ", ".join(_BASELINE_FORM_LIST[:-1]) + " or " + _BASELINE_FORM_LIST[-1]
+SPEC_FORMS = ", ".join(("oracle", *_BASELINE_FORM_LIST, "openai:<base-url>[#<model>]", "hf:<path>",
+                        "cassette:<dir>[?mode=…&model=<spec>]",
+                        "modular:planner=<spec>,grounder=robopoint:<spec>|pivot:<spec>"))
 
 
 @dataclass(frozen=True)
@@ -104,22 +119,17 @@ def parse_spec(spec: str) -> ModelSpec:
     raise _fail(spec, f"unknown kind {head!r}; expected one of {SPEC_FORMS}")
 
 
-_BASELINE_FORMS = ("baseline:center, baseline:random[?seed=N], baseline:random-frame[?seed=N], baseline:blob, "
-                   "baseline:colour-word, "
-                   "baseline:constant?fit=DIR, baseline:history?fit=DIR or baseline:history-masked?fit=DIR")
-
-
 def _parse_baseline(spec: str, rest: str) -> ModelSpec:
     name, qsep, query = rest.strip().partition("?")
-    if name in ("center", "blob", "colour-word"):
+    if name in PLAIN_BASELINES:
         if qsep:
             raise _fail(spec, f"baseline:{name} takes no options")
         return ModelSpec("baseline", target=name)
-    if name in ("constant", "history", "history-masked"):
+    if name in FITTED_BASELINES:
         if not query.startswith("fit=") or not query[len("fit="):].strip():
             raise _fail(spec, f"baseline:{name} needs its train dataset: baseline:{name}?fit=DIR")
         return ModelSpec("baseline", target=name, options=MappingProxyType({"fit": query[len("fit="):].strip()}))
-    if name not in ("random", "random-frame"):
+    if name not in SEEDED_BASELINES:
         raise _fail(spec, f"unknown baseline; expected {_BASELINE_FORMS}")
     options: dict[str, str] = {}
     for item in query.split("&") if qsep else ():
@@ -149,7 +159,7 @@ def _parse_openai(spec: str, rest: str) -> ModelSpec:
     if parts.query or parts.fragment:
         raise _fail(spec, "the base URL takes no query string")
     try:
-        parts.port
+        _ = parts.port                # urllib parses the port only when asked
     except ValueError:
         raise _fail(spec, "the base URL has a bad port") from None
     if hsep and not model.strip():

@@ -14,17 +14,17 @@ from .quiet import quiet_fds as _quiet_fds
 with _quiet_fds():   # pybullet prints its build time on stdout when first imported: import it quietly once
     _import_module("pybullet")
 
-from .planning import BasePlan, BaseState, ManipulationResult  # noqa: E402
-from .premap import Premap, SceneFrame  # noqa: E402
-from .robot import FetchRobot, JointState, TfEdge  # noqa: E402
-from .scenes import (  # noqa: E402
+from .planning import BasePlan, BaseState, ManipulationResult
+from .premap import Premap, SceneFrame
+from .robot import FetchRobot, JointState, TfEdge
+from .scenes import (
     OBJECT_CATALOGUE,
     RECEPTACLE_KINDS,
     Scene,
     generate_layout,
     make_scene,
 )
-from .sim import Sim  # noqa: E402
+from .sim import Sim
 
 __all__ = [
     "BasePlan", "BaseState", "FetchRobot", "JointState", "ManipulationResult", "OBJECT_CATALOGUE",

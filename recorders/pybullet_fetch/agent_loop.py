@@ -13,8 +13,8 @@ logged as invalid and the episode goes on, or ends with a stated reason.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -22,17 +22,18 @@ from typing import Any
 import numpy as np
 
 from owmm_logs import contract
-from owmm_logs.contract import OUTCOME_OK as OK
 from owmm_logs.agent.backproject import Target, back_project
 from owmm_logs.agent.green_points import draw_green_points
 from owmm_logs.agent.parse import Action, parse_action
-from owmm_logs.agent.prompt import build_prompt
+from owmm_logs.agent.prompt import Prompt, build_prompt
 from owmm_logs.agent.records import action_record, request_record
 from owmm_logs.agent.types import GroundTruth, PromptImage
+from owmm_logs.contract import OUTCOME_OK as OK
+from owmm_logs.contract import RGB_FORMATS
 from owmm_logs.episode import EpisodeInfo
 from owmm_logs.errors import ModelError
 from owmm_logs.geometry import planar_pose
-from owmm_logs.images import RGB_FORMATS, depth_to_mm, encode_rgb
+from owmm_logs.images import depth_to_mm, encode_rgb
 from owmm_logs.metrics import EPISODIC_TOLERANCES, episode_passes
 from owmm_logs.vlm.base import Model, ModelRequest, answering_in, model_box_format
 from owmm_logs.vlm.oracle import ORACLE_ID
@@ -99,6 +100,19 @@ def episode_id(split: str, seed: int) -> str:
     return f"{split}-{seed:06d}"
 
 
+@dataclass(frozen=True)
+class _StepView:
+    """What a step saw: the head camera's pose, depth (mm as logged, and m), the expert's
+    ground truth, the arm's reachable points in view and the ego image given to the model."""
+    cam: np.ndarray
+    depth_mm: np.ndarray
+    depth_m: np.ndarray
+    gt: GroundTruth
+    reach: np.ndarray
+    png: bytes
+    ego: PromptImage
+
+
 class _Episode:
     """One episode's state; `run` drives it."""
 
@@ -109,7 +123,7 @@ class _Episode:
         self.max_steps, self.grasp_radius = max_steps, grasp_radius
         self.expert = Expert(sim)
         self.facts = EpisodeFacts()
-        self.k = sim.intrinsics
+        self.intrinsics = sim.intrinsics       # the head camera's
         self.scene_images: list[PromptImage] = []
         self.history = ""
         self.last_error = ""
@@ -142,7 +156,8 @@ class _Episode:
     # --- logging helpers ------------------------------------------------------
     def _log_state(self, s: StepWriter, t_ns: int) -> None:
         js = self.sim.joint_state()
-        s.joint_state(t_ns, js.names, js.positions, js.velocities)
+        # as lists: the writer takes sequences of floats (the values, and so the bytes, are the same)
+        s.joint_state(t_ns, js.names, js.positions.tolist(), js.velocities.tolist())
         s.tf(t_ns, list(self.sim.tf()))
 
     # --- execution ------------------------------------------------------------
@@ -225,10 +240,10 @@ class _Episode:
             else:
                 self.facts.retrieved_object = True
             self.sim.drive_head()
-            return self._replay_ticks(s, arg)            # type: ignore[arg-type]
+            return self._replay_ticks(s, arg)            # type: ignore[arg-type]  # a turn's arg is its tick states
         if what == "approach":
             self.sim.drive_head()
-            return self._replay_ticks(s, arg)            # type: ignore[arg-type]
+            return self._replay_ticks(s, arg)            # type: ignore[arg-type]  # an approach's arg is its tick states
         if what == "pick":
             return self._pick(s, np.asarray(arg, float))
         if what == "place":
@@ -279,8 +294,25 @@ class _Episode:
 
     # --- the loop ----------------------------------------------------------------
     def step(self, k: int) -> tuple[Action, GroundTruth, str]:
+        """Step `k`: observe, ask the model, execute its answer and log the step."""
+        t0 = self.sim.time_ns
+        view = self._observe(t0)
+        prompt = build_prompt(self.sim.instruction, self.scene_images, view.ego, self.history,
+                              arm_workspace=self.arm_workspace)
+        request = request_record(prompt, k, self.model.model_id, self.model.decoding)
+        text, latency, error = self._ask(prompt, request, k, view.gt)
+        action = parse_action(text, num_frames=len(self.scene_images), box_format=self.box_format)
+        target = None
+        if action.valid and action.box is not None:
+            target = back_project(action.box, view.depth_m, self.intrinsics, view.cam)
+        outcome = self._log_step(k, t0, view, request, text, latency, error, action, target)
+        self._advance_history(action, view.gt)
+        return action, view.gt, outcome
+
+    def _observe(self, t0: int) -> _StepView:
+        """Render the head camera, let the expert state the ground truth, and make the
+        prompt's ego image (with the arm's reachable points drawn in the arm-workspace variant)."""
         sim = self.sim
-        t0 = sim.time_ns
         img = sim.render_image()
         cam = sim.camera_pose()
         depth_mm = depth_to_mm(img.depth)
@@ -288,56 +320,69 @@ class _Episode:
         gt = self.expert.decide(View(depth_m, img.seg, cam))
         # the arm's reachable points in view, logged every step (an export can draw the
         # arm-workspace variant from any log); with `arm_workspace` the model sees them
-        reach = green_points(depth_m, self.k, cam, sim.base_pose(), exclude=img.seg == sim.robot.body_id)
+        reach = green_points(depth_m, self.intrinsics, cam, sim.base_pose(), exclude=img.seg == sim.robot.body_id)
         png = encode_rgb(draw_green_points(img.rgb, reach) if self.arm_workspace else img.rgb, self.rgb_format)
         ego = PromptImage(png, self.rgb_format, "ego", len(self.scene_images) + 1, contract.RGB, t0)
-        prompt = build_prompt(self.sim.instruction, self.scene_images, ego, self.history,
-                              arm_workspace=self.arm_workspace)
-        request = request_record(prompt, k, self.model.model_id, self.model.decoding)
-        latency: float | None = None
-        error = None
+        return _StepView(cam, depth_mm, depth_m, gt, reach, png, ego)
+
+    def _ask(self, prompt: Prompt, request: dict[str, Any], k: int,
+             gt: GroundTruth) -> tuple[str, float | None, str | None]:
+        """The model's answer to `prompt` (text, latency s, error): a model error is an empty
+        answer. How the prompt was laid out for the server and how its answer ended go into
+        `request`."""
         try:
             with answering_in(self.box_format):
                 answer = self.model.answer(ModelRequest(prompt, f"{self.eid}:{k}", gt, self.box_format))
-            text, latency = answer.text, answer.latency_s
-            # how the prompt was laid out for the server, and how its answer ended ("length": cut)
-            request.update({k2: answer.extra[k2] for k2 in ("layout", "finish_reason")
-                            if answer.extra.get(k2) is not None})
         except ModelError as e:
-            text, error = "", str(e)
-            self.last_error = error[:200]
-        action = parse_action(text, num_frames=len(self.scene_images), box_format=self.box_format)
-        target = None
-        if action.valid and action.box is not None:
-            target = back_project(action.box, depth_m, self.k, cam)
+            self.last_error = str(e)[:200]
+            return "", None, str(e)
+        # how the prompt was laid out for the server, and how its answer ended ("length": cut)
+        request.update({k2: answer.extra[k2] for k2 in ("layout", "finish_reason")
+                        if answer.extra.get(k2) is not None})
+        return answer.text, answer.latency_s, None
+
+    def _log_step(self, k: int, t0: int, view: _StepView, request: dict[str, Any], text: str,
+                  latency: float | None, error: str | None, action: Action, target: Target | None) -> str:
+        """Log step `k` and carry its action out inside it; the step's outcome."""
+        sim = self.sim
         with self.w.begin_step(t0) as s:
-            s.camera(t0, png, self.rgb_format, depth_mm, self.k)
+            s.camera(t0, view.png, self.rgb_format, view.depth_mm, self.intrinsics)
             self._log_state(s, t0)
             s.request(t0, request)
             s.response(t0, text)
             s.action(t0, action_record(action, k, target))
             if target is not None and target.valid and target.point is not None:
                 s.target(t0, target.point)
-            if error:
-                outcome = "model_error"
-            elif self.drives_as_expert and _matches(action, gt):
-                outcome = self.execute_as_expert(s)
-            else:
-                outcome = self.execute(s, action, target)
+            outcome = self._carry_out(s, error, action, view.gt, target)
             if not action.valid:
                 self.facts.invalid_steps += 1
-            extra: dict[str, Any] = {"phase": gt.extra.get("phase"), "action": action.kind if action.valid else None,
-                                     "green_points": reach.tolist()}
+            extra: dict[str, Any] = {"phase": view.gt.extra.get("phase"),
+                                     "action": action.kind if action.valid else None,
+                                     "green_points": view.reach.tolist()}
             if error:
                 extra["error"] = error[:300]
             s.end(max(sim.time_ns, t0), model=self.model.model_id, latency_s=latency, outcome=outcome,
-                  ground_truth=gt.to_json(), **extra)
+                  ground_truth=view.gt.to_json(), **extra)
         sim.time_ns = max(sim.time_ns, s.end_ns) + STEP_GAP_NS
+        return outcome
+
+    def _carry_out(self, s: StepWriter, error: str | None, action: Action, gt: GroundTruth,
+                   target: Target | None) -> str:
+        """Execute the answer: as the expert would when it is the expert's own (the oracle),
+        else literally; nothing when the model failed to answer."""
+        if error:
+            return "model_error"
+        if self.drives_as_expert and _matches(action, gt):
+            return self.execute_as_expert(s)
+        return self.execute(s, action, target)
+
+    def _advance_history(self, action: Action, gt: GroundTruth) -> None:
+        """The next prompt's history: the expert's phase sentence when the oracle drove as the
+        expert, else the model's own summarization (if it gave one)."""
         if self.drives_as_expert and _matches(action, gt):
             self.history = str(gt.extra.get("history_next") or self.history)
         elif action.valid and action.summarization:
             self.history = action.summarization
-        return action, gt, outcome
 
     def run(self) -> tuple[str, str, int]:
         self.sim.time_ns = max(self.sim.time_ns, NS)     # the episode clock starts at 1 s
@@ -381,14 +426,14 @@ class _LoopWatch:
     row while the robot stands still; step ends going back and forth between two poses."""
 
     def __init__(self) -> None:
-        self.kinds: list[str] = []
+        self.kinds: list[str | None] = []
         self.frames: list[int] = []
         self.ends: list[tuple[float, float]] = []
         self.searched: dict[bool, set[int]] = {False: set(), True: set()}
         self.holding: list[bool] = []
 
     def see(self, action: Action, end_xy: tuple[float, float], holding: bool) -> str | None:
-        kind = action.kind if action.valid else "invalid"
+        kind: str | None = action.kind if action.valid else "invalid"
         held_before = self.holding[-1] if self.holding else holding
         self.kinds.append(kind)
         self.ends.append((float(end_xy[0]), float(end_xy[1])))

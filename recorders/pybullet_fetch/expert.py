@@ -46,6 +46,7 @@ from owmm_logs.geometry import invert, planar_pose
 from .planning import BaseState, GhostBase, follow_path, reach_check
 from .scenes import SPLIT_SALT
 from .sim import Sim
+from .vectors import Point, as_xyz
 
 SEARCH_SOURCE, NAV_SOURCE, PICK = "search_source", "nav_source", "pick"
 SEARCH_GOAL, NAV_GOAL, PLACE = "search_goal", "nav_goal", "place"
@@ -325,7 +326,7 @@ class Expert:
 
     def _gt(self, action: str, phase: str, *, box=None, frame=None, point=None, reasoning: str = "",
             summary: str = "", history_next: str = "", arm: dict[str, str] | None = None) -> GroundTruth:
-        pt = None if point is None else tuple(round(float(v), 6) for v in point)
+        pt = None if point is None else _rounded_xyz(point)
         boxes = {k: None if b is None else list(_units(b)) for k, b in self._boxes.items()}
         return GroundTruth(action, box=None if box is None else _units(box), frame=frame, point=pt,
                            extra={"phase": phase, "reasoning": reasoning, "summarization": summary,
@@ -534,3 +535,9 @@ def _position_words(box: tuple[float, ...]) -> str:
 
 def _angle(a: float) -> float:
     return math.atan2(math.sin(a), math.cos(a))
+
+
+def _rounded_xyz(point: Point) -> tuple[float, float, float]:
+    """A ground-truth point: its x, y, z rounded to the micrometre."""
+    x, y, z = as_xyz(point)
+    return (round(x, 6), round(y, 6), round(z, 6))

@@ -19,6 +19,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from recorders.choices import SPLITS
+
 TILES = 8
 """Episodes shown: the first seeds from 0 whose pick step has its object in view."""
 TILE = 224
@@ -70,7 +72,8 @@ def make_gallery(out: Path, count: int = TILES, split: str = "test", first_seed:
 
     from owmm_logs.vlm import load_model
     from recorders.pybullet_fetch.agent_loop import record_episode
-    ego, scene = [], []
+    ego: list[np.ndarray] = []       # head-camera tiles
+    scene: list[np.ndarray] = []     # scene-frame tiles
     with tempfile.TemporaryDirectory() as tmp:
         for seed in range(first_seed, first_seed + 3 * count):
             if len(ego) == count:
@@ -103,7 +106,7 @@ def make_gallery(out: Path, count: int = TILES, split: str = "test", first_seed:
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("out", type=Path, help="the PNG to write (e.g. docs/gallery.png)")
-    ap.add_argument("--split", default="test", choices=("train", "test"))
+    ap.add_argument("--split", default="test", choices=SPLITS)
     ap.add_argument("--count", type=int, default=TILES, help="episodes to show")
     ap.add_argument("--first-seed", type=int, default=0, help="the first scene seed tried")
     args = ap.parse_args(argv)

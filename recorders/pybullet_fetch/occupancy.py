@@ -29,7 +29,7 @@ class OccupancyGrid:
     @classmethod
     def from_boxes(cls, boxes: Iterable[Sequence[float]], rooms: Iterable[Sequence[float]],
                    resolution: float = 0.05, wall_boxes: Iterable[Sequence[float]] = (),
-                   z_min: float = 0.03, z_max: float = 1.6) -> "OccupancyGrid":
+                   z_min: float = 0.03, z_max: float = 1.6) -> OccupancyGrid:
         """Rasterise axis-aligned boxes ``(xmin, ymin, zmin, xmax, ymax, zmax)`` that reach into
         the robot's height band ``[z_min, z_max]``; cells inside `rooms` ``(x0, y0, x1, y1)``
         start free, all others unknown. A cell is occupied when a box overlaps it at all."""

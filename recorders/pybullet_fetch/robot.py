@@ -19,13 +19,20 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-
 import numpy as np
 import pybullet as p
 
-from owmm_logs.geometry import Transform, make_transform, matrix_to_quat, planar_pose, quat_to_matrix, rpy_to_quat
+from owmm_logs.data import FETCH_URDF as URDF_PATH
+from owmm_logs.geometry import (
+    Transform,
+    make_transform,
+    matrix_to_quat,
+    planar_pose,
+    quat_to_matrix,
+    rpy_to_quat,
+)
 
-from owmm_logs.data import FETCH_URDF as URDF_PATH  # noqa: E402  (shared with the viewer)
+from .vectors import Point
 
 # --- Fetch facts ---------------------------------------------------------------------------
 #: Base speed limits used by the simulator (Fetch's published top speed is 1.0 m/s).
@@ -115,11 +122,21 @@ class UrdfJoint:
         return self.origin @ self.motion(q)
 
 
-def _floats(text: str | None, n: int = 3, default: float = 0.0) -> tuple[float, ...]:
-    if not text:
-        return (default,) * n
-    vals = tuple(float(v) for v in text.split())
-    return vals if len(vals) == n else (default,) * n
+def _floats(text: str | None, default: float = 0.0) -> tuple[float, float, float]:
+    """The three numbers of a URDF vector attribute ("0 0 0.3"); all `default` when it is
+    absent or does not hold exactly three."""
+    vals = tuple(float(v) for v in text.split()) if text else ()
+    if len(vals) != 3:
+        return (default, default, default)
+    return (vals[0], vals[1], vals[2])
+
+
+def _attr(el: ET.Element | None, key: str, what: str) -> str:
+    """Attribute `key` of URDF element `el` (`what` names it in the error)."""
+    v = el.get(key) if el is not None else None
+    if v is None:
+        raise ValueError(f"URDF {what} has no {key!r}")
+    return v
 
 
 def parse_urdf_joints(path: str | Path = URDF_PATH) -> dict[str, UrdfJoint]:
@@ -130,14 +147,18 @@ def parse_urdf_joints(path: str | Path = URDF_PATH) -> dict[str, UrdfJoint]:
         origin = j.find("origin")
         axis = j.find("axis")
         limit = j.find("limit")
-        get = (lambda k: float(limit.get(k)) if limit is not None and limit.get(k) is not None else None)
-        joints[j.get("name")] = UrdfJoint(
-            name=j.get("name"), type=j.get("type"),
-            parent=j.find("parent").get("link"), child=j.find("child").get("link"),
-            xyz=_floats(origin.get("xyz") if origin is not None else None),   # type: ignore[arg-type]
-            rpy=_floats(origin.get("rpy") if origin is not None else None),   # type: ignore[arg-type]
+        def get(k: str, limit: ET.Element | None = limit) -> float | None:
+            v = limit.get(k) if limit is not None else None
+            return float(v) if v is not None else None
+        name = _attr(j, "name", "joint")
+        joints[name] = UrdfJoint(
+            name=name, type=_attr(j, "type", f"joint {name}"),
+            parent=_attr(j.find("parent"), "link", f"joint {name}'s parent"),
+            child=_attr(j.find("child"), "link", f"joint {name}'s child"),
+            xyz=_floats(origin.get("xyz") if origin is not None else None),
+            rpy=_floats(origin.get("rpy") if origin is not None else None),
             axis=_floats(axis.get("xyz") if axis is not None else None, default=0.0)
-            if axis is not None else (1.0, 0.0, 0.0),                          # type: ignore[arg-type]
+            if axis is not None else (1.0, 0.0, 0.0),
             lower=get("lower"), upper=get("upper"), velocity=get("velocity"), effort=get("effort"),
         )
     return joints
@@ -159,7 +180,7 @@ class JointState:
         return {n: float(q) for n, q in zip(self.names, self.positions)}
 
 
-def integrate_unicycle(b: "BasePose", v: float, w: float, dt: float) -> tuple[float, float, float]:
+def integrate_unicycle(b: BasePose, v: float, w: float, dt: float) -> tuple[float, float, float]:
     """The pose (x, y, yaw, yaw not wrapped) after driving (v, ω) for `dt` seconds from `b`:
     one function for the robot and for a dry run of the follower (`planning.follow.GhostBase`),
     so that both arrive at the same floats."""
@@ -327,7 +348,7 @@ class FetchRobot:
         """Pose of the head camera's optical frame (x right, y down, z forward) in the map."""
         return self.link_pose(DEPTH_OPTICAL_FRAME if depth else RGB_OPTICAL_FRAME)
 
-    def look_at(self, point: Sequence[float], iterations: int = 4) -> tuple[float, float]:
+    def look_at(self, point: Point, iterations: int = 4) -> tuple[float, float]:
         """Aim the head camera's optical axis at world `point` (pan/tilt within limits)."""
         target = np.asarray(point, dtype=float)[:3]
         pan, tilt = self._q["head_pan_joint"], self._q["head_tilt_joint"]
@@ -394,7 +415,8 @@ class FetchRobot:
 
     def detach(self, body_id: int | None = None) -> list[int]:
         """Release attached bodies (all, or `body_id`); returns the constraint ids released."""
-        keep, gone = [], []
+        keep: list[_Attachment] = []
+        gone: list[_Attachment] = []
         for a in self._attachments:
             (gone if body_id is None or a.body_id == body_id else keep).append(a)
         self._attachments = keep

@@ -36,6 +36,7 @@ import numpy as np
 import pybullet as p
 
 from owmm_logs.geometry import Intrinsics, invert
+from recorders.choices import RENDERERS, spoken
 
 from .quiet import quiet_fds
 
@@ -116,10 +117,10 @@ def _try_load_egl(client: int) -> bool:
 
 def renderer_choice(renderer: str = "auto") -> str:
     """The renderer asked for: ``OWMM_SIM_RENDERER`` when set, else `renderer`; one of
-    auto, tiny, egl (ValueError otherwise)."""
+    `recorders.choices.RENDERERS` (ValueError otherwise)."""
     choice = (os.environ.get("OWMM_SIM_RENDERER") or renderer or "auto").lower()
-    if choice not in ("auto", "tiny", "egl"):
-        raise ValueError(f"renderer must be auto, tiny or egl, not {choice!r}")
+    if choice not in RENDERERS:
+        raise ValueError(f"renderer must be {spoken(RENDERERS)}, not {choice!r}")
     return choice
 
 

@@ -39,10 +39,17 @@ from .planning import (
 )
 from .premap import Premap, capture_premap
 from .quiet import quiet_fds
-from .robot import NAV_TILT_RANGE, ROBOT_RADIUS, FetchRobot, JointState, TfEdge, driving_head
+from .robot import (
+    NAV_TILT_RANGE,
+    ROBOT_RADIUS,
+    FetchRobot,
+    JointState,
+    TfEdge,
+    driving_head,
+)
 from .scenes import DEFAULT_VARIETY, SPLIT_SALT, Scene, Variety, make_scene
 from .sensors import DEFAULT_FAR, DEFAULT_NEAR, CameraImage, HeadCamera
-
+from .vectors import Point
 
 HEAD_SALT = 0x4EAD
 
@@ -155,7 +162,7 @@ class Sim:
     def render_image(self, segmentation: bool = True) -> CameraImage:
         return self.camera.render(self.camera_pose(), segmentation)
 
-    def look_at(self, point: Sequence[float]) -> tuple[float, float]:
+    def look_at(self, point: Point) -> tuple[float, float]:
         """Point the head camera at a map point; returns (pan, tilt)."""
         return self.robot.look_at(point)
 
@@ -178,12 +185,12 @@ class Sim:
         self.time_ns += int(dt_ns)
         return self.time_ns
 
-    def plan_base_to(self, point: Sequence[float], d_min: float = 0.45, d_pref: float = 0.7,
+    def plan_base_to(self, point: Point, d_min: float = 0.45, d_pref: float = 0.7,
                      d_max: float = 0.95) -> BasePlan:
         """A collision-free base path to a free pose within reach of map `point`, facing it."""
         return self.planner.plan_to_point(self.base_pose(), point, d_min, d_pref, d_max)
 
-    def plan_base_to_floor(self, point: Sequence[float]) -> BasePlan:
+    def plan_base_to_floor(self, point: Point) -> BasePlan:
         """A base path to a floor point, arriving along its last leg (`BasePlanner.plan_to_floor_point`)."""
         return self.planner.plan_to_floor_point(self.base_pose(), point)
 
@@ -213,30 +220,25 @@ class Sim:
         """Drive `plan` to its end; the states it passed."""
         return list(self.follow(plan))
 
-    def pick(self, target_point: Sequence[float], radius: float = STRICT_GRASP_RADIUS) -> ManipulationResult:
+    def pick(self, target_point: Point, radius: float = STRICT_GRASP_RADIUS) -> ManipulationResult:
         """Reach `target_point`, grasp (suction) the nearest object within `radius` of the
         gripper, lift and carry. Time advances by the arm motion."""
         return self._timed(self.manipulator.pick(target_point, self.time_ns, radius))
 
-    def pick_stage(self, target_point: Sequence[float], radius: float = STRICT_GRASP_RADIUS) -> ManipulationResult:
+    def pick_stage(self, target_point: Point, radius: float = STRICT_GRASP_RADIUS) -> ManipulationResult:
         """One agent step's share of a staged pick (`Manipulator.pick_stage`): the arm reaches
         towards `target_point`; the last stage grasps. Time advances by the arm motion."""
         return self._timed(self.manipulator.pick_stage(target_point, self.time_ns, radius))
 
-    def place_stage(self, target_point: Sequence[float]) -> ManipulationResult:
+    def place_stage(self, target_point: Point) -> ManipulationResult:
         """One agent step's share of a staged place; the last stage releases."""
         return self._timed(self.manipulator.place_stage(target_point, self.time_ns))
-
-    def stow_arm(self) -> ManipulationResult | None:
-        """Abandon a staged pick or place: the arm goes back to its stowed pose."""
-        res = self.manipulator.stow(self.time_ns)
-        return None if res is None else self._timed(res)
 
     def _timed(self, res: ManipulationResult) -> ManipulationResult:
         self.time_ns = max(self.time_ns, res.end_ns)
         return res
 
-    def place(self, target_point: Sequence[float], settle_steps: int = 0) -> ManipulationResult:
+    def place(self, target_point: Point, settle_steps: int = 0) -> ManipulationResult:
         """Carry the held object above `target_point`, release it onto the surface below."""
         return self._timed(self.manipulator.place(target_point, self.time_ns, settle_steps=settle_steps))
 
@@ -246,7 +248,7 @@ class Sim:
         surf = self.scene.surfaces[self.scene.episode.goal_receptacle_id]
         return surf.distance(self.object_position())
 
-    def base_distance_to(self, point: Sequence[float]) -> float:
+    def base_distance_to(self, point: Point) -> float:
         b = self.robot.base_pose
         return math.hypot(float(point[0]) - b.x, float(point[1]) - b.y)
 
@@ -263,7 +265,7 @@ class Sim:
                 pass
             self.client = -1
 
-    def __enter__(self) -> "Sim":
+    def __enter__(self) -> Sim:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -272,5 +274,5 @@ class Sim:
     def __del__(self) -> None:   # best effort
         try:
             self.close()
-        except Exception:   # noqa: BLE001
+        except Exception:   # noqa: BLE001 - a finaliser must not raise, whatever closing hit
             pass

@@ -52,6 +52,7 @@ from .robot import (
     UrdfJoint,
     parse_urdf_joints,
 )
+from .vectors import as_xyz
 
 #: The joints sampled, in this order (the torso first, as `planning.arm.ARM_CHAIN`).
 WORKSPACE_JOINTS = (TORSO_JOINT,) + ARM_JOINTS
@@ -121,7 +122,7 @@ def _fk_batch(chain: Sequence[UrdfJoint], q: np.ndarray) -> dict[str, np.ndarray
             if o[k, 3] != 0.0:
                 pos = pos + cols[k] * o[k, 3]
         if not np.allclose(o[:3, :3], np.eye(3), atol=1e-12):
-            cols = [sum(cols[i] * o[i, k] for i in range(3)) for k in range(3)]
+            cols = [sum((cols[i] * o[i, k] for i in range(3)), np.zeros((n, 3))) for k in range(3)]
         if j.type != "fixed":
             qi = q[:, WORKSPACE_JOINTS.index(j.name)]
             ax = np.asarray(j.axis, float)
@@ -141,7 +142,8 @@ def _fk_batch(chain: Sequence[UrdfJoint], q: np.ndarray) -> dict[str, np.ndarray
                     k2 = k1 @ k1
                     sn, omc = np.sin(qi), 1.0 - np.cos(qi)
                     m = np.eye(3)[None] + sn[:, None, None] * k1 + omc[:, None, None] * k2
-                    cols = [sum(cols[i] * m[:, i, k][:, None] for i in range(3)) for k in range(3)]
+                    cols = [sum((cols[i] * m[:, i, k][:, None] for i in range(3)), np.zeros((n, 3)))
+                            for k in range(3)]
         out[j.child] = pos
     return out
 
@@ -161,6 +163,14 @@ def joint_ranges(urdf_path: str | Path = URDF_PATH) -> np.ndarray:
 
 
 # --- the robot's own body ----------------------------------------------------------------------
+def _required(el: ET.Element, key: str) -> str:
+    """Attribute `key` of URDF geometry element `el`."""
+    v = el.get(key)
+    if v is None:
+        raise ValueError(f"URDF <{el.tag}> has no {key!r}")
+    return v
+
+
 @dataclass(frozen=True)
 class _Solid:
     """An axis-aligned box (or vertical cylinder) of the body in base_link at torso 0;
@@ -205,14 +215,14 @@ def _body_solids(urdf_path: str | Path = URDF_PATH) -> list[_Solid]:
             shape = geom[0] if geom is not None and len(geom) else None
             if shape is None or max(abs(a) for a in rpy) > 1e-6:
                 continue
-            centre = tuple(float(v) for v in at0 + xyz)
+            centre = as_xyz(at0 + xyz)
             lift = float(at1[2] - at0[2])
             if shape.tag == "box":
-                half = tuple(float(v) / 2 for v in shape.get("size").split())
-                solids.append(_Solid(centre, half, False, lift))   # type: ignore[arg-type]
+                sx, sy, sz = (float(v) for v in _required(shape, "size").split())
+                solids.append(_Solid(centre, (sx / 2, sy / 2, sz / 2), False, lift))
             elif shape.tag == "cylinder":
-                r, h = float(shape.get("radius")), float(shape.get("length"))
-                solids.append(_Solid(centre, (r, r, h / 2), True, lift))  # type: ignore[arg-type]
+                r, h = float(_required(shape, "radius")), float(_required(shape, "length"))
+                solids.append(_Solid(centre, (r, r, h / 2), True, lift))
     return solids
 
 

@@ -138,7 +138,7 @@ def _probe(paths: Sequence[Path], typestore: Any) -> None:
         try:
             with AnyReader([p], default_typestore=typestore):
                 pass
-        except Exception as e:  # noqa: BLE001
+        except Exception as e:  # noqa: BLE001 - rosbags raises many kinds for a bad file: each names the bag
             raise BagError(p, f"unreadable bag ({_oneline(e)}){_hint(bag_kind(p), e)}") from None
 
 
@@ -181,7 +181,7 @@ def open_bag(paths: Sequence[str | Path]) -> Iterator[Bag]:
     reader = AnyReader(_read_paths(kind, ps), default_typestore=typestore)
     try:
         reader.open()
-    except Exception as e:  # noqa: BLE001
+    except Exception as e:  # noqa: BLE001 - rosbags raises many kinds for a bad file: each names the bag
         if len(ps) > 1:
             _probe(ps, typestore)
         raise BagError(ps[0] if len(ps) == 1 else f"{ps[0]} (+{len(ps) - 1} more)",

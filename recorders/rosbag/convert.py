@@ -27,6 +27,7 @@ from owmm_logs import contract
 from owmm_logs.check import check_log
 from owmm_logs.episode import EpisodeInfo
 from owmm_logs.files import atomic_output, refuse_output
+from owmm_logs.jobs import ProgressCallback
 from recorders.rosbag.bag import Bag, open_bag
 from recorders.rosbag.errors import ConvertError, StrictError
 from recorders.rosbag.index import BagIndex, build_index, parse_json
@@ -53,7 +54,7 @@ class ConvertOptions:
     depth_tolerance_s: float = 0.05
     tf_tolerance_s: float = 0.1
     strict: bool = False
-    progress: bool | None = None         # None: when stderr is a terminal
+    progress: bool | None = None         # False: report no progress (not even to `convert`'s callback)
     overwrite: bool = False              # replace an existing output log
     check: bool = True                   # check the output against the contract
 
@@ -170,8 +171,10 @@ def _strict(warnings: list[str]) -> None:
         raise StrictError(f"--strict: {warnings[0]}{more}")
 
 
-def convert(inputs: list[str | Path], output: str | Path, opts: ConvertOptions = ConvertOptions()) -> ConvertReport:
-    """Convert the bag(s) `inputs` of one recording into the episode log `output`."""
+def convert(inputs: list[str | Path], output: str | Path, opts: ConvertOptions = ConvertOptions(),
+            progress: ProgressCallback | None = None) -> ConvertReport:
+    """Convert the bag(s) `inputs` of one recording into the episode log `output`;
+    `progress` gets each phase's progress (unless `opts.progress` is False)."""
     out = Path(output)
     steps, scene = parse_steps(opts.steps), parse_scene_frames(opts.scene_frames)
     tmap = load_topic_map(opts.profile, opts.topic_map)
@@ -186,7 +189,7 @@ def convert(inputs: list[str | Path], output: str | Path, opts: ConvertOptions =
         raise ConvertError(f"{out}: the output would overwrite an input")
     refuse_output(out, inputs=[Path(p) for p in inputs], overwrite=opts.overwrite, what="log")
 
-    with open_bag(inputs) as bag, Bar(opts.progress) as bar:
+    with open_bag(inputs) as bag, Bar(progress if opts.progress is not False else None) as bar:
         source = find_source(bag) if _may_restore(opts) else None
         if source is not None:
             report = _restore(bag, source, out, opts, bar, [str(p) for p in inputs], tol)
@@ -238,15 +241,21 @@ def _restore(bag: Bag, source: Source, out: Path, opts: ConvertOptions, bar: Bar
 
 def _restore_into(bag: Bag, source: Source, part: Path, opts: ConvertOptions,
                   advance: Callable[[int], None]) -> tuple[EpisodeInfo, RestoreStats]:
-    over = {k: v for k, v in (("task", opts.task), ("episode_id", opts.episode_id), ("scene", opts.scene))
-            if v is not None}
-    if over:      # --task / --episode-id / --scene still say what the episode is
+    if any(v is not None for v in (opts.task, opts.episode_id, opts.scene)):
+        # --task / --episode-id / --scene still say what the episode is
         try:
-            ep = replace(EpisodeInfo.from_metadata(source.episode), **over).to_metadata()
+            info = EpisodeInfo.from_metadata(source.episode)
+            ep = replace(info, task=_given(opts.task, info.task), episode_id=_given(opts.episode_id, info.episode_id),
+                         scene=_given(opts.scene, info.scene)).to_metadata()
         except (KeyError, ValueError) as e:
             raise ConvertError(f"{bag.label}: malformed owmm.episode record ({e})") from None
         source = Source(ep, source.result, source.records_from)
     return restore(bag, source, part, advance)
+
+
+def _given(option: str | None, logged: str) -> str:
+    """An option the command line gave, else what the log says."""
+    return option if option is not None else logged
 
 
 def _checked(report: ConvertReport, opts: ConvertOptions) -> ConvertReport:

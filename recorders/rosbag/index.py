@@ -85,7 +85,6 @@ class BagIndex:
     camera_info: list[tuple[int, CameraModel]] = field(default_factory=list)
     joints: list[JointSample] = field(default_factory=list)
     tf: TfStore = field(default_factory=TfStore)
-    odom_edges: int = 0
     grid: tuple[int, Any] | None = None                   # (stamp, message) of the latest map
     robot_description: str | None = None                  # the bag's own URDF (the latest)
     agent: dict[str, list[tuple[int, str]]] = field(default_factory=dict)
@@ -236,7 +235,6 @@ class _Indexer:
             if child in fallback:
                 xyz, q = pose_values(pose)
                 ix.tf.add(stamp, parent, child, xyz, q)
-                ix.odom_edges += 1
         ix.tf.finish()
         for s in (ix.rgb, ix.depth):
             if s is not None:

@@ -41,7 +41,7 @@ class CameraModel:
     roi: tuple[int, int, int, int, bool]
 
     @classmethod
-    def of(cls, msg: Any) -> "CameraModel":
+    def of(cls, msg: Any) -> CameraModel:
         roi = msg.roi
         return cls(str(msg.header.frame_id).lstrip("/"), int(msg.width), int(msg.height), str(msg.distortion_model),
                    tuple(float(x) for x in _field(msg, "d")), tuple(float(x) for x in _field(msg, "k")),

@@ -144,7 +144,8 @@ class _LogWriter:
     def _decoded(self, frames: Sequence[FramePlan], with_depth: bool = True) -> Iterator[_Decoded]:
         """The frames' images decoded, in order: read from the bag here (the reader is not
         thread-safe), encoded / decoded by the pool, a few frames ahead."""
-        rgb_type = self.ix.rgb.msgtype  # type: ignore[union-attr]
+        assert self.ix.rgb is not None, "make_plan refuses a bag without a camera stream"
+        rgb_type = self.ix.rgb.msgtype
         depth_type = self.ix.depth.msgtype if self.ix.depth is not None else ""
         pending: deque[Future[_Decoded]] = deque()
         for fp in frames:

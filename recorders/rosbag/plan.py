@@ -234,6 +234,29 @@ def _map_hint(tmap: TopicMap, ix: BagIndex) -> str:
 def make_plan(ix: BagIndex, tmap: TopicMap, steps: Schedule, scene: Schedule, tol: Tolerances,
               bag_start_ns: int, bag_topics: list[str], labels: Labels | None = None) -> Plan:
     """The conversion plan; NothingToConvertError when there is no camera stream."""
+    _require_camera(ix, tmap, bag_topics)
+    p = _Planner(ix, tmap, tol, bag_start_ns)
+    step_plans, skipped, steps_mode = _plan_steps(p, ix, steps)
+    plan = Plan(step_plans, steps_mode, scene.text, static=p.static, camera_frame=p.camera_frame)
+    plan.counts["planned_steps"] = len(step_plans)
+    plan.counts["skipped_step_times"] = skipped
+    if skipped:
+        plan.warnings.append(f"{skipped} step time(s) lie outside the camera's time range: skipped")
+    _plan_scene(plan, p, ix, scene)
+    if steps_mode == "agent" and plan.scene_count == 0:
+        plan.warnings.append("agent steps without scene frames: the log's requests name images it lacks")
+    plan.warnings[:0] = p.warnings
+    _note_missing(plan, ix, tmap)
+    _count_violations(plan, tol, ix)
+    if labels is not None:
+        labels.check_fits(len(plan.steps), plan.scene_count)
+        for i, st in enumerate(plan.steps):
+            st.label = labels.steps.get(i)
+    return plan
+
+
+def _require_camera(ix: BagIndex, tmap: TopicMap, bag_topics: list[str]) -> None:
+    """NothingToConvertError unless the bag has a camera stream with a decodable frame."""
     if ix.rgb is None:
         why = f"; {ix.ignored['rgb']}" if "rgb" in ix.ignored else ""
         raise NothingToConvertError(
@@ -241,7 +264,11 @@ def make_plan(ix: BagIndex, tmap: TopicMap, steps: Schedule, scene: Schedule, to
             f"the bag has {', '.join(sorted(bag_topics)) or 'no topics'}{_map_hint(tmap, ix)}")
     if not ix.rgb.frames:
         raise NothingToConvertError(f"nothing to convert: {ix.rgb.topic} has no decodable frame")
-    p = _Planner(ix, tmap, tol, bag_start_ns)
+
+
+def _plan_steps(p: _Planner, ix: BagIndex, steps: Schedule) -> tuple[list[StepPlan], int, str]:
+    """The steps (the agent's own, or keyframes on the schedule), how many step times were
+    skipped, and the steps' mode; NothingToConvertError when none is left."""
     has_agent = bool(ix.agent.get("request"))
     if steps.kind == "agent" or (steps.kind == "auto" and has_agent):
         step_plans, skipped, steps_mode = p.agent_steps(), 0, "agent"
@@ -251,38 +278,32 @@ def make_plan(ix: BagIndex, tmap: TopicMap, steps: Schedule, scene: Schedule, to
         (step_plans, skipped), steps_mode = p.keyframe_steps(sched), sched.text
     if not step_plans:
         raise NothingToConvertError(f"nothing to convert: no camera frame matches --steps {steps.text}")
-    plan = Plan(step_plans, steps_mode, scene.text, static=p.static, camera_frame=p.camera_frame)
-    plan.counts["planned_steps"] = len(step_plans)
-    plan.counts["skipped_step_times"] = skipped
-    if skipped:
-        plan.warnings.append(f"{skipped} step time(s) lie outside the camera's time range: skipped")
+    return step_plans, skipped, steps_mode
 
+
+def _plan_scene(plan: Plan, p: _Planner, ix: BagIndex, scene: Schedule) -> None:
+    """The scene frames: the bag's recorded ones, or frames of the robot's tour on the schedule."""
     if scene.kind == "auto" and ix.scene_frames:
         plan.robot_frames, plan.scene_mode = list(ix.scene_frames), "recorded"
-    else:
-        sched = scene if scene.kind != "auto" else Schedule("spread", f"spread:{DEFAULT_SCENE_FRAMES}",
-                                                              count=DEFAULT_SCENE_FRAMES)
-        plan.tour_frames, sk = p.tour_frames(sched)
-        plan.scene_mode = sched.text
-        plan.counts["skipped_scene_times"] = sk
-        if sk:
-            plan.warnings.append(f"{sk} scene-frame time(s) lie outside the posed camera frames: skipped")
-        if not plan.tour_frames and ix.rgb.frames and not p.has_pose:
-            plan.warnings.append("no camera pose in tf: the log has no scene frames")
-    if steps_mode == "agent" and plan.scene_count == 0:
-        plan.warnings.append("agent steps without scene frames: the log's requests name images it lacks")
-    plan.warnings[:0] = p.warnings
+        return
+    sched = scene if scene.kind != "auto" else Schedule("spread", f"spread:{DEFAULT_SCENE_FRAMES}",
+                                                          count=DEFAULT_SCENE_FRAMES)
+    plan.tour_frames, sk = p.tour_frames(sched)
+    plan.scene_mode = sched.text
+    plan.counts["skipped_scene_times"] = sk
+    if sk:
+        plan.warnings.append(f"{sk} scene-frame time(s) lie outside the posed camera frames: skipped")
+    if not plan.tour_frames and ix.rgb is not None and ix.rgb.frames and not p.has_pose:
+        plan.warnings.append("no camera pose in tf: the log has no scene frames")
+
+
+def _note_missing(plan: Plan, ix: BagIndex, tmap: TopicMap) -> None:
+    """The sensor roles the bag lacks, named in the first warning."""
     plan.missing = [r for r in SENSOR_ROLES if r not in ix.topics]
     if plan.missing:
         plan.warnings.insert(0, "the bag lacks " + "; ".join(
             f"{r} ({ix.ignored[r] if r in ix.ignored else tmap.describe(r)})" for r in plan.missing)
             + ": converted without " + ("it" if len(plan.missing) == 1 else "them"))
-    _count_violations(plan, tol, ix)
-    if labels is not None:
-        labels.check_fits(len(plan.steps), plan.scene_count)
-        for i, st in enumerate(plan.steps):
-            st.label = labels.steps.get(i)
-    return plan
 
 
 def _count_violations(plan: Plan, tol: Tolerances, ix: BagIndex) -> None:

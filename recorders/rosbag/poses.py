@@ -15,6 +15,7 @@ from __future__ import annotations
 import bisect
 from array import array
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -170,14 +171,15 @@ class TfStore:
         return out
 
 
-def transform_values(t: object) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
-    """(xyz, xyzw) of a geometry_msgs/Transform of any ROS version."""
-    tr, rot = t.translation, t.rotation  # type: ignore[attr-defined]
+def transform_values(t: Any) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
+    """(xyz, xyzw) of a geometry_msgs/Transform of any ROS version (rosbags' message classes
+    are made at run time: untyped)."""
+    tr, rot = t.translation, t.rotation
     return ((float(tr.x), float(tr.y), float(tr.z)),
             (float(rot.x), float(rot.y), float(rot.z), float(rot.w)))
 
 
-def pose_values(p: object) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
-    """(xyz, xyzw) of a geometry_msgs/Pose of any ROS version."""
-    pos, o = p.position, p.orientation  # type: ignore[attr-defined]
+def pose_values(p: Any) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
+    """(xyz, xyzw) of a geometry_msgs/Pose of any ROS version (an untyped rosbags message)."""
+    pos, o = p.position, p.orientation
     return ((float(pos.x), float(pos.y), float(pos.z)), (float(o.x), float(o.y), float(o.z), float(o.w)))

@@ -1,47 +1,40 @@
-"""A progress bar on stderr for long conversions (silent when stderr is not a terminal,
-so piped output and error lines stay clean)."""
+"""A conversion's progress, phase by phase ("reading", "writing", "restoring"), as
+`owmm_logs.jobs.ProgressEvent`s: each phase is one task that starts, advances and is done.
+Nothing here draws; `owmm convert` shows the events as a bar on stderr when stderr is a
+terminal (`owmm_cli/progress.py`)."""
 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
-from rich.console import Console
-from rich.progress import (
-    BarColumn,
-    MofNCompleteColumn,
-    Progress,
-    TextColumn,
-    TimeRemainingColumn,
-)
+from owmm_logs.jobs import ProgressCallback, ProgressMeter
 
 
 class Bar:
-    """One rich progress display with a task per phase."""
+    """The phases of one conversion, reported to `progress` (None, or a bool as older
+    callers pass: reported to nobody)."""
 
-    def __init__(self, enabled: bool | None = None, console: Console | None = None) -> None:
-        console = console if console is not None else Console(stderr=True)
-        self.enabled = console.is_terminal if enabled is None else enabled
-        self._progress = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                                  TimeRemainingColumn(), console=console, transient=True,
-                                  disable=not self.enabled)
+    def __init__(self, progress: ProgressCallback | bool | None = None) -> None:
+        self.progress = progress if callable(progress) else None
 
-    def __enter__(self) -> "Bar":
-        self._progress.start()
+    def __enter__(self) -> Bar:
         return self
 
     def __exit__(self, *exc: object) -> None:
-        self._progress.stop()
+        return None
 
     @contextmanager
     def task(self, description: str, total: int) -> Iterator[Callable[[int], None]]:
-        """A phase: yields `advance(n)`."""
-        tid = self._progress.add_task(description, total=max(total, 1))
+        """A phase: yields `advance(n)`; when it ends, it counts as complete (its total was
+        an estimate, e.g. the bag's message counts)."""
+        meter = ProgressMeter(self.progress, max(total, 1), description=description)
+        meter.start()
 
         def advance(n: int = 1) -> None:
-            self._progress.advance(tid, n)
+            meter.advance(n)
 
         try:
             yield advance
         finally:
-            self._progress.update(tid, completed=max(total, 1))
+            meter.done(complete=True)

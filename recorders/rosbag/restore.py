@@ -24,7 +24,7 @@ import json
 from collections import Counter
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 from typing import Any
 
@@ -141,7 +141,7 @@ def _native(conn: Any) -> bool:
     return _is_contract_definition(conn.msgtype, getattr(getattr(conn, "msgdef", None), "data", "") or "")
 
 
-@lru_cache(maxsize=None)
+@cache
 def _is_contract_definition(msgtype: str, text: str) -> bool:
     try:
         want = rosmsg.message_definition(msgtype)
@@ -244,26 +244,46 @@ def restore(bag: Bag, source: Source, out: Path, advance: Callable[[int], None])
         for topic, typename in keep.items():
             if topic not in contract.TOPICS:
                 w.register_topic(topic, typename)
-        for msgs, span in _units(bag, keep, ranges, stats):
-            has_record = any(m[0] == contract.STEP for m in msgs)
-            if span is not None and not has_record:    # its record was malformed: not a step
-                stats.outside_steps.update(m[0] for m in msgs)
-                continue
-            w.copy_messages(msgs, span)
-            stats.messages.update(m[0] for m in msgs)
-            if span is not None:
-                stats.steps += 1
-                advance(1)
+        _copy_units(w, bag, keep, ranges, stats, advance)
         stats.scene_frames = stats.messages[contract.SCENE_IMAGES]
         res = source.result
         if res is not None:
-            try:
-                metrics = json.loads(res.get("metrics") or "{}")
-                extra = json.loads(res.get("extra") or "{}")
-            except ValueError as e:
-                raise ConvertError(f"{bag.label}: malformed owmm.result record ({e})") from None
-            w.set_result(res.get("outcome", "unknown"), reason=res.get("reason", ""), metrics=metrics,
-                         **(extra if isinstance(extra, dict) else {}))
+            _restore_result(w, bag, res)
+    _warn_left_out(stats)
+    if res is not None and res.get("steps", str(stats.steps)) != str(stats.steps):
+        stats.warnings.append(f"the result record counts {res['steps']} step(s); {stats.steps} were restored")
+    return info, stats
+
+
+def _copy_units(w: EpisodeWriter, bag: Bag, keep: dict[str, str], ranges: list[tuple[int, int]],
+                stats: RestoreStats, advance: Callable[[int], None]) -> None:
+    """Copy the bag's messages unit by unit: each step with its record, and what lies between
+    steps; a step whose record was malformed is left out."""
+    for msgs, span in _units(bag, keep, ranges, stats):
+        has_record = any(m[0] == contract.STEP for m in msgs)
+        if span is not None and not has_record:    # its record was malformed: not a step
+            stats.outside_steps.update(m[0] for m in msgs)
+            continue
+        w.copy_messages(msgs, span)
+        stats.messages.update(m[0] for m in msgs)
+        if span is not None:
+            stats.steps += 1
+            advance(1)
+
+
+def _restore_result(w: EpisodeWriter, bag: Bag, res: dict[str, str]) -> None:
+    """The episode's result, from the bag's owmm.result record."""
+    try:
+        metrics = json.loads(res.get("metrics") or "{}")
+        extra = json.loads(res.get("extra") or "{}")
+    except ValueError as e:
+        raise ConvertError(f"{bag.label}: malformed owmm.result record ({e})") from None
+    w.set_result(res.get("outcome", "unknown"), reason=res.get("reason", ""), metrics=metrics,
+                 **(extra if isinstance(extra, dict) else {}))
+
+
+def _warn_left_out(stats: RestoreStats) -> None:
+    """Warnings naming the messages left out: undecodable ones, and those outside every step."""
     if stats.undecodable:
         stats.warnings.append("undecodable message(s) left out: " + ", ".join(
             f"{t} ×{n}" for t, n in sorted(stats.undecodable.items())))
@@ -271,6 +291,3 @@ def restore(bag: Bag, source: Source, out: Path, advance: Callable[[int], None])
         detail = ", ".join(f"{t} ×{n}" for t, n in sorted(stats.outside_steps.items()))
         stats.warnings.append(f"{sum(stats.outside_steps.values())} message(s) lie in no step's time range "
                               f"and are left out ({detail})")
-    if res is not None and res.get("steps", str(stats.steps)) != str(stats.steps):
-        stats.warnings.append(f"the result record counts {res['steps']} step(s); {stats.steps} were restored")
-    return info, stats

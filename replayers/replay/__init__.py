@@ -22,8 +22,15 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from replayers.replay.inputs import ReplayInputError
-    from replayers.replay.regress import (DEFAULT_BOX_THRESHOLD, DEFAULT_TOLERANCES, BaselineError, ToleranceError,
-                                          compare_runs, load_baseline, parse_tolerances)
+    from replayers.replay.regress import (
+        DEFAULT_BOX_THRESHOLD,
+        DEFAULT_TOLERANCES,
+        BaselineError,
+        ToleranceError,
+        compare_runs,
+        load_baseline,
+        parse_tolerances,
+    )
     from replayers.replay.runner import ReplayError, ReplayOptions, ReplayResult, replay
     from replayers.replay.step import replay_step
 
@@ -35,7 +42,10 @@ _HOME = {"ReplayInputError": "inputs", "DEFAULT_BOX_THRESHOLD": "regress", "DEFA
          "load_baseline": "regress", "parse_tolerances": "regress", "ReplayError": "runner",
          "ReplayOptions": "runner", "ReplayResult": "runner", "replay": "runner", "replay_step": "step"}
 
-__all__ = sorted(_HOME)
+__all__ = ["DEFAULT_BOX_THRESHOLD", "DEFAULT_TOLERANCES", "BaselineError", "ReplayError",
+           "ReplayInputError", "ReplayOptions", "ReplayResult", "ToleranceError", "compare_runs",
+           "load_baseline", "parse_tolerances", "replay", "replay_step"]
+assert sorted(__all__) == sorted(_HOME)
 
 
 def __getattr__(name: str) -> Any:

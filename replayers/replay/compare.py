@@ -27,9 +27,23 @@ from typing import Any
 
 from owmm_logs.errors import OwmmError
 from owmm_logs.input_files import read_regular
-from owmm_logs.metrics import EPISODIC_LABELS, EPISODIC_ORDER, EPISODIC_TOLERANCES, GROUNDING_ORDER, episodic_cell
+from owmm_logs.metrics import (
+    EPISODIC_LABELS,
+    EPISODIC_ORDER,
+    EPISODIC_TOLERANCES,
+    GROUNDING_ORDER,
+    episodic_cell,
+)
 from owmm_logs.printable import printable
-from replayers.replay.summary import DETAIL_HEADERS, detail_rows, floor_entries, floor_label, mean_std, pct
+from replayers.replay.records import MalformedReplayRecordError, ReplaySummary
+from replayers.replay.summary import (
+    DETAIL_HEADERS,
+    detail_rows,
+    floor_entries,
+    floor_label,
+    mean_std,
+    pct,
+)
 
 COMPARE_SCHEMA = "owmm.compare/1"
 SUMMARY, FLOOR, TIMINGS, EPISODIC = "summary.json", "floor.json", "timings.jsonl", "episodic.json"
@@ -106,42 +120,61 @@ def build_comparison(runs: Sequence[Path]) -> dict[str, Any]:
         found = False
         if (run / SUMMARY).is_file():
             found = True
-            summary = _json(run / SUMMARY)
-            if not isinstance(summary, dict) or not isinstance(summary.get("metrics"), dict):
-                raise CompareError(f"{run / SUMMARY}: not an owmm replay summary")
-            model = str(summary.get("model"))
-            single.append(_single_row(model, name, summary["metrics"], _time_per_step(run),
-                                      floor=model.startswith("baseline:"),     # a floor run given as such
-                                      fitted_on=_fitted_on(model)))
-            if (run / FLOOR).is_file():
-                floor = _json(run / FLOOR)
-                rows = floor.get("metrics") if isinstance(floor, dict) else None
-                if not isinstance(rows, dict):
-                    raise CompareError(f"{run / FLOOR}: not an owmm floor table")
-                try:
-                    entries = floor_entries(floor)
-                except (KeyError, TypeError, AttributeError):
-                    raise CompareError(f"{run / FLOOR}: not an owmm floor table") from None
-                for f in entries:
-                    spec = str(f["spec"])
-                    if spec == model:
-                        continue
-                    sub = str(f.get("run") or f"floor/{f.get('name')}")
-                    fitted = f.get("fitted_on")
-                    single.append(_single_row(spec, name, rows[spec], _time_per_step(run / sub), floor=True,
-                                              fitted_on=str(fitted) if fitted is not None else None))
+            single += _replay_rows(run, name)
         if (run / EPISODIC).is_file():
             found = True
-            table = _json(run / EPISODIC)
-            rates = table.get("rates") if isinstance(table, dict) else None
-            if not isinstance(rates, dict) or any(t not in rates for t in EPISODIC_TOLERANCES):
-                raise CompareError(f"{run / EPISODIC}: not an owmm episodic table")
-            episodic.append({"policy": str(table.get("policy")), "run": name, "split": table.get("split"),
-                             "episodes": rates.get("episodes"), "dead_loops": rates.get("dead_loops"),
-                             **{t: {m: rates[t].get(m) for m in EPISODIC_ORDER} for t in EPISODIC_TOLERANCES}})
+            episodic.append(_episodic_row(run, name))
         if not found:
             raise CompareError(f"{run}: neither a replay run ({SUMMARY}) nor a record run ({EPISODIC})")
     return {"schema": COMPARE_SCHEMA, "single_step": single, "episodic": episodic}
+
+
+def _replay_rows(run: Path, name: str) -> list[dict[str, Any]]:
+    """A replay run's single-step rows: its model's, then those of the floors it ran (if any)."""
+    try:
+        summary = ReplaySummary.from_json(_json(run / SUMMARY))
+    except MalformedReplayRecordError:
+        raise CompareError(f"{run / SUMMARY}: not an owmm replay summary") from None
+    model = summary.model
+    rows = [_single_row(model, name, summary.metrics, _time_per_step(run),
+                        floor=model.startswith("baseline:"),     # a floor run given as such
+                        fitted_on=_fitted_on(model))]
+    if (run / FLOOR).is_file():
+        rows += _floor_rows(run, name, model)
+    return rows
+
+
+def _floor_rows(run: Path, name: str, model: str) -> list[dict[str, Any]]:
+    """The rows of the floors a replay run ran beside `model` (its floor table's)."""
+    floor = _json(run / FLOOR)
+    metrics = floor.get("metrics") if isinstance(floor, dict) else None
+    if not isinstance(metrics, dict):
+        raise CompareError(f"{run / FLOOR}: not an owmm floor table")
+    try:
+        entries = floor_entries(floor)
+    except (KeyError, TypeError, AttributeError):
+        raise CompareError(f"{run / FLOOR}: not an owmm floor table") from None
+    rows = []
+    for f in entries:
+        spec = str(f["spec"])
+        if spec == model:
+            continue
+        sub = str(f.get("run") or f"floor/{f.get('name')}")
+        fitted = f.get("fitted_on")
+        rows.append(_single_row(spec, name, metrics[spec], _time_per_step(run / sub), floor=True,
+                                fitted_on=str(fitted) if fitted is not None else None))
+    return rows
+
+
+def _episodic_row(run: Path, name: str) -> dict[str, Any]:
+    """A record run's episodic row: its rates at each tolerance."""
+    table = _json(run / EPISODIC)
+    rates = table.get("rates") if isinstance(table, dict) else None
+    if not isinstance(rates, dict) or any(t not in rates for t in EPISODIC_TOLERANCES):
+        raise CompareError(f"{run / EPISODIC}: not an owmm episodic table")
+    return {"policy": str(table.get("policy")), "run": name, "split": table.get("split"),
+            "episodes": rates.get("episodes"), "dead_loops": rates.get("dead_loops"),
+            **{t: {m: rates[t].get(m) for m in EPISODIC_ORDER} for t in EPISODIC_TOLERANCES}}
 
 
 def _time(v: float | None) -> str:

@@ -22,8 +22,19 @@ from owmm_logs.reader import EpisodeReader
 from owmm_logs.vlm.base import Model
 from replayers.replay.breaker import tripped
 from replayers.replay.layer import write_layer
-from replayers.replay.rundir import JsonlAppender, RunDir, iter_latest_by_step, read_jsonl
-from replayers.replay.step import OK, EpisodeContext, log_name, logged_history, replay_step
+from replayers.replay.rundir import (
+    JsonlAppender,
+    RunDir,
+    iter_latest_by_step,
+    read_jsonl,
+)
+from replayers.replay.step import (
+    OK,
+    EpisodeContext,
+    log_name,
+    logged_history,
+    replay_step,
+)
 
 Progress = Callable[[int], None]
 

@@ -29,6 +29,7 @@ from typing import Any
 
 from owmm_logs.errors import OwmmError
 from owmm_logs.metrics import DIAG, GROUNDING_ORDER
+from replayers.replay.records import MalformedReplayRecordError, ReplaySummary
 from replayers.replay.rundir import RunDir, read_jsonl
 from replayers.replay.step import action_diff
 
@@ -93,8 +94,10 @@ def load_baseline(path: str | Path) -> Baseline:
         raise BaselineError(f"{run.summary}: no summary.json (is {run.root} a finished replay run?)") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise BaselineError(f"{run.summary}: unreadable ({type(exc).__name__})") from None
-    if not isinstance(summary, dict) or not isinstance(summary.get("metrics"), dict):
-        raise BaselineError(f"{run.summary}: not a replay summary")
+    try:        # checked here; kept as read: `Baseline.summary` is the file's dict
+        ReplaySummary.from_json(summary)
+    except MalformedReplayRecordError:
+        raise BaselineError(f"{run.summary}: not a replay summary") from None
     if not run.steps.is_file():
         raise BaselineError(f"{run.steps}: no steps.jsonl (is {run.root} a finished replay run?)")
     records = {(str(r.get("episode_id")), int(r["step"])): r for r in read_jsonl(run.steps)
@@ -103,7 +106,7 @@ def load_baseline(path: str | Path) -> Baseline:
     # baseline found after an hour of replay costs the hour.
     try:
         _metric_values(summary)
-        for key, rec in records.items():
+        for rec in records.values():
             _action_of(rec)
     except (KeyError, TypeError, AttributeError, ValueError) as exc:
         raise BaselineError(f"{run.root}: not a replay run this version can compare with "

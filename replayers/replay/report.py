@@ -15,7 +15,16 @@ from xml.etree import ElementTree as ET
 
 from owmm_logs.metrics import GROUNDING_ORDER
 from replayers.replay.regress import DEFAULT_BOX_THRESHOLD, DEFAULT_TOLERANCES
-from replayers.replay.summary import DETAIL_HEADERS, detail_rows, floor_entries, floor_label, mean_std, pct, table_rows, TABLE_HEADERS
+from replayers.replay.summary import (
+    DETAIL_HEADERS,
+    TABLE_HEADERS,
+    detail_rows,
+    floor_entries,
+    floor_label,
+    mean_std,
+    pct,
+    table_rows,
+)
 
 
 def _md_table(headers: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:

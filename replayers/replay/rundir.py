@@ -29,8 +29,8 @@ from typing import IO, Any
 import orjson
 
 from owmm_logs.errors import OwmmError
+from owmm_logs.files import LOCK_NAME, json_line, named_errors, write_atomic
 from owmm_logs.reader import EpisodeReader
-from owmm_logs.files import LOCK_NAME, json_line, named_errors, write_atomic  # noqa: F401  (re-exported)
 
 RUN_SCHEMA = "owmm.replay_run/1"
 _SAFE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,120}$")
@@ -165,7 +165,7 @@ class JsonlAppender:
     def close(self) -> None:
         self._f.close()
 
-    def __enter__(self) -> "JsonlAppender":
+    def __enter__(self) -> JsonlAppender:
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -1,7 +1,7 @@
 """Run a replay: find the logs, run every episode, merge, summarise, compare, report.
 
-Execution modes, all running `episode.run_episode` on the same jobs, so that their
-results are byte-identical:
+Execution modes (the job engine, `owmm_logs/jobs.py`), all running `episode.run_episode`
+on the same jobs, so that their results are byte-identical:
 
 * in this process (``workers=1``, no Ray);
 * a process pool (``workers=N``): each worker loads the model once and streams its
@@ -22,32 +22,44 @@ model's answers.
 from __future__ import annotations
 
 import json
-import os
-import queue as queue_mod
-import signal
-import time
 from collections.abc import Callable, Mapping, Sequence
-from contextlib import ExitStack, nullcontext
+from contextlib import ExitStack
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
-from typing import Any, ContextManager
+from typing import Any
 
 from owmm_logs.errors import FolderLockedError, OwmmError
 from owmm_logs.files import folder_lock, folder_locked
-from owmm_logs.parallel import pool_context, ray_session, worker_pool
-from owmm_logs.procs import die_with_parent
+from owmm_logs.jobs import Engine, ProgressCallback, ProgressMeter, Tick, run_jobs
 from owmm_logs.vlm import Model, load_model, model_box_format
 from owmm_logs.vlm.spec import parse_spec
 from replayers.replay.breaker import DEFAULT_LIMIT, CircuitBreaker
+from replayers.replay.episode import EpisodeJob, EpisodeOutcome, run_episode
 from replayers.replay.failures import error_problems
-from replayers.replay.episode import EpisodeJob, EpisodeOutcome, Progress, run_episode
-from replayers.replay.inputs import LogEntry, ReplayInputError, Skipped, discover_logs, probe_logs
-from replayers.replay.regress import DEFAULT_BOX_THRESHOLD, compare_runs, load_baseline
+from replayers.replay.inputs import (
+    LogEntry,
+    ReplayInputError,
+    Skipped,
+    discover_logs,
+    probe_logs,
+)
+from replayers.replay.regress import (
+    DEFAULT_BOX_THRESHOLD,
+    Baseline,
+    compare_runs,
+    load_baseline,
+)
 from replayers.replay.report import render_junit, render_report
-from replayers.replay.rundir import (RUN_SCHEMA, RunDir, episode_key,
-                                     write_atomic, write_json)
+from replayers.replay.rundir import (
+    RUN_SCHEMA,
+    RunDir,
+    episode_key,
+    write_atomic,
+    write_json,
+)
 from replayers.replay.sink import ResultsSink, iter_steps
+
 
 class ReplayError(OwmmError):
     """The run cannot go on as asked (a run directory in the way, Ray missing, …)."""
@@ -67,7 +79,7 @@ class ReplayOptions:
     strict: bool = False
     tolerances: Mapping[str, float] | None = None
     box_threshold: float = DEFAULT_BOX_THRESHOLD
-    progress: bool = True
+    progress: bool = True            # report progress to `replay`'s callback (False: never)
     dataset: Path | None = None      # replay an exported SFT dataset's samples instead of logs
     max_consecutive_errors: int = DEFAULT_LIMIT   # the circuit breaker (0: never stop)
     allow_errors: bool = False       # errored steps do not fail the run (exit 0)
@@ -83,139 +95,58 @@ class ReplayResult:
     problems: list[str]          # one line each, why the exit code is not 0
 
 
-# --- execution modes --------------------------------------------------------------
-# Each takes the jobs, the progress callback and `live`, the progress display to
-# enter once its workers exist: forking while the display's thread runs could leave a
-# child holding a lock that thread had.
-def _serial(jobs: Sequence[EpisodeJob], spec: str, options: Mapping[str, Any], limit: int, progress: Progress,
-            live: ContextManager[Any], model: Model | None = None) -> list[EpisodeOutcome]:
-    own = model is None
-    model = model if model is not None else load_model(spec, **options)
-    guarded = CircuitBreaker(model, limit)
-    try:
-        with live:
-            outcomes = []
-            for job in jobs:
-                outcomes.append(run_episode(job, guarded, progress))
-                if guarded.tripped is not None:
-                    break
-            return outcomes
-    finally:
-        if own:
-            model.close()
-
-
+# --- execution (the job engine, `owmm_logs/jobs.py`) --------------------------------
 _WORKER: dict[str, Any] = {}
 
 
-def _init_worker(spec: str, options: dict[str, Any], limit: int, progress_queue: Any, parent_pid: int) -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)     # Ctrl-C is the parent's to handle
-    die_with_parent(parent_pid)                      # a killed parent leaves no worker writing parts/
-    _WORKER["queue"] = progress_queue
+def _init_worker(spec: str, options: dict[str, Any], limit: int) -> None:
+    # A Ray worker process outlives a run (the cluster may serve several in one session):
+    # its model, and so its breaker, belongs to one run with one set of options.
+    held = _WORKER.pop("model", None)
+    if held is not None:
+        held.close()
+    _WORKER.pop("error", None)
     try:
         _WORKER["model"] = CircuitBreaker(load_model(spec, **options), limit)
     except Exception as exc:  # noqa: BLE001 - reported by the first task, not as a broken pool
         _WORKER["error"] = f"a worker cannot load the model: {exc}"
 
 
-class _Batched:
-    """Progress sent to the parent in batches (every `every` steps or `interval_s`):
-    one queue message per fast step would cost the parent — on a small machine, a
-    worker's core — more than it shows."""
-
-    def __init__(self, q: Any, every: int = 16, interval_s: float = 0.2) -> None:
-        self.q, self.every, self.interval_s, self.n = q, every, interval_s, 0
-        self.last = time.monotonic()
-
-    def __call__(self, n: int) -> None:
-        self.n += n
-        if self.n >= self.every or time.monotonic() - self.last >= self.interval_s:
-            self.flush()
-
-    def flush(self) -> None:
-        if self.n:
-            self.q.put(self.n)
-            self.n = 0
-        self.last = time.monotonic()
-
-
-def _pool_task(job: EpisodeJob) -> EpisodeOutcome:
+def _worker_task(job: EpisodeJob, tick: Tick) -> EpisodeOutcome:
     if "error" in _WORKER:
         raise ReplayError(_WORKER["error"])
-    tick = _Batched(_WORKER["queue"])
-    try:
-        return run_episode(job, _WORKER["model"], tick)
-    finally:
-        tick.flush()
+    return run_episode(job, _WORKER["model"], tick)
 
 
-def _drain(q: Any, progress: Progress, timeout: float | None) -> None:
-    try:
-        progress(q.get(timeout=timeout) if timeout else q.get_nowait())
-        while True:
-            progress(q.get_nowait())
-    except queue_mod.Empty:
-        pass
+def _local_task(model: CircuitBreaker, job: EpisodeJob, tick: Tick) -> EpisodeOutcome:
+    return run_episode(job, model, tick)
 
 
-def _stopped(f: Any) -> bool:
-    """A finished pool future whose episode the circuit breaker ended."""
-    return f.done() and not f.cancelled() and f.exception() is None and f.result().stopped is not None
+def _stopped(outcome: EpisodeOutcome) -> bool:
+    """The circuit breaker ended this episode: the model is down, start no more."""
+    return outcome.stopped is not None
 
 
-def _pool(jobs: Sequence[EpisodeJob], spec: str, options: Mapping[str, Any], limit: int, workers: int,
-          progress: Progress, live: ContextManager[Any]) -> list[EpisodeOutcome]:
-    ctx = pool_context()        # a fork server once this process loaded torch (an `hf` model) or has threads
-    q = ctx.Queue()
-    with worker_pool(workers, ctx, _init_worker, (spec, dict(options), limit, q, os.getpid()), ReplayError,
-                     "finished steps are kept: rerun with --resume") as pool:
-        # Longest episodes first: the pool ends on short ones and balances better.
-        futures = [pool.submit(_pool_task, job) for job in sorted(jobs, key=lambda j: (-j.steps, j.key))]
-        with live:
-            while not all(f.done() for f in futures):
-                _drain(q, progress, 0.02)
-                if any(_stopped(f) for f in futures):    # the model is down: start no more episodes
-                    for f in futures:
-                        f.cancel()
-            _drain(q, progress, None)
-            return [f.result() for f in futures if not f.cancelled()]
-
-
-def _ray_task(job: EpisodeJob, spec: str, options: dict[str, Any], limit: int) -> EpisodeOutcome:
-    # A Ray worker process outlives a run (the cluster may serve several in one session):
-    # its model, and so its breaker, belongs to one run with one set of options.
-    key = (str(job.run_dir), spec, repr(sorted(options.items())), limit)
-    held = _WORKER.get("ray")
-    if held is None or held[0] != key:
-        if held is not None:
-            held[1].close()
-        _WORKER["ray"] = held = (key, CircuitBreaker(load_model(spec, **options), limit))
-    return run_episode(job, held[1])
-
-
-def _ray(jobs: Sequence[EpisodeJob], spec: str, options: Mapping[str, Any], limit: int, workers: int, address: str,
-         progress: Progress, live: ContextManager[Any]) -> list[EpisodeOutcome]:
-    with ray_session(address, ReplayError) as ray:
-        # A task that only waits on a server reserves no CPU: otherwise Ray runs at most one
-        # per core, however many requests the server could take (--workers / --max-inflight
-        # bound them instead).
-        task = ray.remote(num_cpus=0)(_ray_task) if io_bound(spec) else ray.remote(_ray_task)
-        todo = sorted(jobs, key=lambda j: (-j.steps, j.key))
-        running: dict[Any, EpisodeJob] = {}
-        outcomes: list[EpisodeOutcome] = []
-        with live:
-            while todo or running:
-                while todo and len(running) < workers:
-                    job = todo.pop(0)
-                    running[task.remote(job, spec, dict(options), limit)] = job
-                ready, _ = ray.wait(list(running), num_returns=1)
-                for ref in ready:
-                    job = running.pop(ref)
-                    outcomes.append(ray.get(ref))
-                    progress(job.steps)
-                    if outcomes[-1].stopped is not None:   # the model is down: start no more episodes
-                        todo.clear()
-        return outcomes
+def _execute(jobs: Sequence[EpisodeJob], spec: str, options: Mapping[str, Any], limit: int, workers: int,
+             ray_address: str | None, model: Model | None, meter: ProgressMeter) -> list[EpisodeOutcome]:
+    """Every episode's outcome: in this process with `model`, or in `workers` pool
+    workers or Ray tasks that load their own (longest episodes first: the run ends on
+    short ones and balances better). `meter` counts steps, as the episodes ask them."""
+    engine = Engine(workers=workers, ray=None if ray_address is None else ray_address or "local",
+                    initializer=_init_worker, initargs=(spec, dict(options), limit),
+                    window=workers if ray_address is not None else None,
+                    # A task that only waits on a server reserves no CPU: otherwise Ray runs at
+                    # most one per core, however many requests the server could take
+                    # (--workers / --max-inflight bound them instead).
+                    ray_options={"num_cpus": 0} if io_bound(spec) else {},
+                    error=ReplayError, after="finished steps are kept: rerun with --resume")
+    if engine.in_process(len(jobs)):
+        assert model is not None
+        task: Callable[[EpisodeJob, Tick], EpisodeOutcome] = partial(_local_task, CircuitBreaker(model, limit))
+    else:
+        jobs = sorted(jobs, key=lambda j: (-j.steps, j.key))
+        task = _worker_task
+    return list(run_jobs(jobs, task, engine, meter=meter, weights=[j.steps for j in jobs], stop_when=_stopped))
 
 
 # --- the run ------------------------------------------------------------------------
@@ -274,22 +205,10 @@ def _model_options(spec: str, options: Mapping[str, Any], threads: int) -> dict[
     return out
 
 
-def _progress_bar(total: int, enabled: bool) -> tuple[ContextManager[Any], Progress]:
-    """(the display to enter, the callback that advances it) — rich, on stderr."""
-    if not enabled:
-        return nullcontext(), lambda n: None
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress as Bar, TextColumn, TimeRemainingColumn
-    bar = Bar(TextColumn("replay"), BarColumn(), MofNCompleteColumn(), TextColumn("steps"),
-              TimeRemainingColumn(), console=Console(stderr=True), transient=False)
-    tid = bar.add_task("replay", total=total)
-    return bar, lambda n: bar.advance(tid, n)
-
-
 def _dataset_entries(dataset: Path) -> list[LogEntry]:
     """The episodes of an exported dataset as replay inputs ("DATASET#episode" names them)."""
     from replayers.sft.dataset import dataset_episodes
-    from replayers.sft.layout import DatasetError
+    from replayers.sft.dataset_files import DatasetError
     try:
         return [LogEntry(f"{dataset}#{e.episode_id}", e.episode_id, e.split, e.scene, e.samples)
                 for e in dataset_episodes(dataset)]
@@ -297,31 +216,72 @@ def _dataset_entries(dataset: Path) -> list[LogEntry]:
         raise ReplayInputError(str(exc)) from None
 
 
-def replay(inputs: Sequence[str | Path], options: ReplayOptions) -> ReplayResult:
+def replay(inputs: Sequence[str | Path], options: ReplayOptions,
+           progress: ProgressCallback | None = None) -> ReplayResult:
     """Replay every step of the logs `inputs` name against `options.model`, write the
-    run directory and return its summary, regression report and exit code."""
+    run directory and return its summary, regression report and exit code. `progress`
+    gets the run's progress in steps (unless `options.progress` is False)."""
     o = options
+    _check_options(o)
+    run = RunDir(o.run_dir)
+    _check_run_folder(run, o.resume)
+    baseline = load_baseline(o.baseline) if o.baseline is not None else None
+    entries, skipped = _replay_inputs(inputs, o, run)
+    workers, threads = _concurrency(o, len(entries))
+    model_options = _model_options(o.model, o.model_options, threads)
+    model: Model | None = load_model(o.model, **model_options)
+    held = ExitStack()
+    try:
+        assert model is not None
+        model_id, decoding = model.model_id, dict(model.decoding)
+        box_format = model_box_format(model)         # None: each input's own convention
+        _open_run(run, model_id, decoding, box_format, o.resume, held)
+        write_json(run.run_json, _run_record(model_id, decoding, box_format, inputs, o))
+        jobs = _episode_jobs(entries, run, threads, o)
+        meter = ProgressMeter(progress if o.progress else None, sum(e.steps for e in entries),
+                              description="replay")
+        if workers > 1 or o.ray_address is not None:     # the workers load their own copies
+            model.close()
+            model = None
+        outcomes = _execute(jobs, o.model, model_options, o.max_consecutive_errors, workers, o.ray_address,
+                            model, meter)
+        meter.done()
+        return _finish(run, entries, skipped, outcomes, model_id, decoding, baseline, o)
+    finally:
+        if model is not None:
+            model.close()
+        held.close()
+
+
+def _check_options(o: ReplayOptions) -> None:
+    """Raise for a worker count, in-flight bound or model spec the run cannot use (before any I/O)."""
     if o.workers < 1:
         raise ReplayError(f"--workers must be ≥ 1, not {o.workers}")
     if o.max_inflight is not None and o.max_inflight < 1:
         raise ReplayError(f"--max-inflight must be ≥ 1, not {o.max_inflight}")
     parse_spec(o.model)                                   # a bad spec fails before any I/O
-    run = RunDir(o.run_dir)
+
+
+def _check_run_folder(run: RunDir, resume: bool) -> None:
+    """Raise when the run folder is a file, in use (without `resume`) or locked by another run."""
     # The run folder is checked before logs are searched and a model is loaded (an hf
     # checkpoint takes a while): a mistyped -o should cost nothing.
     if run.root.exists() and not run.root.is_dir():
         raise ReplayError(f"{run.root}: exists and is not a folder")
-    if not o.resume and not run.is_empty():
+    if not resume and not run.is_empty():
         raise ReplayError(f"{run.root}: folder is not empty; pass --resume to continue that run "
                           f"or choose a new folder")
     holder = folder_locked(run.root)
     if holder is not None:
         raise FolderLockedError(f"{run.root}: in use by {holder}; wait for it to finish")
-    baseline = load_baseline(o.baseline) if o.baseline is not None else None
+
+
+def _replay_inputs(inputs: Sequence[str | Path], o: ReplayOptions, run: RunDir) -> tuple[list[LogEntry], list[Skipped]]:
+    """The episodes to replay (of the logs `inputs` name, or of `o.dataset`) and the logs set aside."""
     if o.dataset is not None:
         if inputs:
             raise ReplayInputError("give episode logs or --dataset, not both")
-        entries, skipped = _dataset_entries(o.dataset), []
+        entries, skipped = _dataset_entries(o.dataset), list[Skipped]()
     else:
         paths = discover_logs([Path(p) for p in inputs], exclude=run.root)
         entries, skipped = probe_logs(paths)
@@ -330,77 +290,117 @@ def replay(inputs: Sequence[str | Path], options: ReplayOptions) -> ReplayResult
     if not entries:
         raise ReplayInputError(f"{skipped[0].log}: {skipped[0].reason} (no readable episode log to replay)"
                                if skipped else "no episode log to replay")
+    return entries, skipped
 
+
+def _concurrency(o: ReplayOptions, episodes: int) -> tuple[int, int]:
+    """(workers, threads per worker): at most `o.max_inflight` requests in flight over `episodes`."""
     inflight = o.max_inflight if o.max_inflight is not None else o.workers
-    workers = max(1, min(o.workers, inflight, len(entries) or 1))
-    threads = max(1, inflight // workers)
-    model_options = _model_options(o.model, o.model_options, threads)
-    model: Model | None = load_model(o.model, **model_options)
-    held = ExitStack()
-    try:
-        assert model is not None
-        model_id, decoding = model.model_id, dict(model.decoding)
-        box_format = model_box_format(model)         # None: each input's own convention
-        _check_run_dir(run, model_id, decoding, o.resume, box_format)
-        held.enter_context(folder_lock(run.root))     # one run per folder; forked workers hold it too
-        run.root.mkdir(parents=True, exist_ok=True)
-        write_json(run.run_json, {"schema": RUN_SCHEMA, "model": model_id, "decoding": decoding,
-                                  "spec": o.model, "strict": o.strict, "box_format": box_format,
-                                  "inputs": [str(p) for p in inputs] if o.dataset is None
-                                  else [f"--dataset {o.dataset}"]})
-        root = str(run.root.resolve())
-        jobs = [EpisodeJob(log=e.log, key=episode_key(e.episode_id), run_dir=root, steps=e.steps,
-                           strict=o.strict, threads=threads,
-                           path="" if o.dataset is not None else str(Path(e.log).resolve()),
-                           dataset=str(Path(o.dataset).resolve()) if o.dataset is not None else "",
-                           episode_id=e.episode_id)
-                for e in entries]
-        live, tick = _progress_bar(sum(e.steps for e in entries), o.progress)
-        execute: Callable[[Progress, ContextManager[Any]], list[EpisodeOutcome]]
-        if o.ray_address is None and workers == 1:
-            execute = partial(_serial, jobs, o.model, model_options, o.max_consecutive_errors, model=model)
-        else:                                   # the workers load their own copies
-            model.close()
-            model = None
-            limit = o.max_consecutive_errors
-            execute = (partial(_ray, jobs, o.model, model_options, limit, workers, o.ray_address or "local")
-                       if o.ray_address is not None else partial(_pool, jobs, o.model, model_options, limit, workers))
-        outcomes = execute(tick, live)
-        return _finish(run, entries, skipped, outcomes, model_id, decoding, baseline, o)
-    finally:
-        if model is not None:
-            model.close()
-        held.close()
+    workers = max(1, min(o.workers, inflight, episodes or 1))
+    return workers, max(1, inflight // workers)
+
+
+def _run_record(model_id: str, decoding: dict[str, Any], box_format: str | None,
+                inputs: Sequence[str | Path], o: ReplayOptions) -> dict[str, Any]:
+    """run.json: the model and options a --resume of this run must match, and its inputs."""
+    return {"schema": RUN_SCHEMA, "model": model_id, "decoding": decoding,
+            "spec": o.model, "strict": o.strict, "box_format": box_format,
+            "inputs": [str(p) for p in inputs] if o.dataset is None
+            else [f"--dataset {o.dataset}"]}
+
+
+def _open_run(run: RunDir, model_id: str, decoding: dict[str, Any], box_format: str | None, resume: bool,
+              held: ExitStack) -> None:
+    """Check the run folder against this model, lock it (until `held` closes) and create it."""
+    _check_run_dir(run, model_id, decoding, resume, box_format)
+    held.enter_context(folder_lock(run.root))     # one run per folder; forked workers hold it too
+    run.root.mkdir(parents=True, exist_ok=True)
+
+
+def _episode_jobs(entries: Sequence[LogEntry], run: RunDir, threads: int, o: ReplayOptions) -> list[EpisodeJob]:
+    """One job per episode, naming its log (or dataset) and the run folder by absolute path."""
+    root = str(run.root.resolve())
+    return [EpisodeJob(log=e.log, key=episode_key(e.episode_id), run_dir=root, steps=e.steps,
+                       strict=o.strict, threads=threads,
+                       path="" if o.dataset is not None else str(Path(e.log).resolve()),
+                       dataset=str(Path(o.dataset).resolve()) if o.dataset is not None else "",
+                       episode_id=e.episode_id)
+            for e in entries]
 
 
 def _finish(run: RunDir, entries: Sequence[LogEntry], skipped: list[Skipped], outcomes: list[EpisodeOutcome],
-            model_id: str, decoding: dict[str, Any], baseline: Any, o: ReplayOptions) -> ReplayResult:
-    failures = sorted((Skipped(x.log, x.failure) for x in outcomes if x.failure), key=lambda s: s.log)
+            model_id: str, decoding: dict[str, Any], baseline: Baseline | None, o: ReplayOptions) -> ReplayResult:
+    """Merge the episodes' parts, write summary, regression, report and JUnit; judge the run."""
+    failures = _failures(outcomes)
     with ResultsSink(run) as sink:                      # steps streamed, summary aggregated online
         for e in entries:                               # sorted by episode id
             sink.add_episode(episode_key(e.episode_id))
-    all_skipped = [s.to_json() for s in [*skipped, *failures]]
-    summary = sink.summary.result(model_id=model_id, decoding=decoding, logs=len(entries) + len(skipped),
-                                  episodes=[e.episode_id for e in entries], skipped=all_skipped)
-    summary.update(sink.answers.to_json(outcomes))
+    summary = _summary(sink, entries, [*skipped, *failures], len(entries) + len(skipped), model_id, decoding,
+                       outcomes)
     write_json(run.summary, summary)
-    regression = None
-    if baseline is not None:
-        regression = compare_runs(summary, iter_steps(run.steps), baseline, o.tolerances, o.box_threshold)
-        write_json(run.regression, regression)
+    regression = _compare(run, summary, baseline, o)
+    _write_reports(run, summary, regression, baseline)
+    problems = _problems(summary, regression, failures, o.strict)
+    problems += error_problems(summary, sink.summary.first_error, sum(e.steps for e in entries), o.allow_errors)
+    return ReplayResult(run.root, summary, regression, outcomes, _exit_code(o.strict, failures, problems), problems)
+
+
+def _failures(outcomes: Sequence[EpisodeOutcome]) -> list[Skipped]:
+    """The episodes whose log broke during the run, by log path."""
+    return sorted((Skipped(x.log, x.failure) for x in outcomes if x.failure), key=lambda s: s.log)
+
+
+def _summary(sink: ResultsSink, entries: Sequence[LogEntry], skipped: Sequence[Skipped], logs: int, model_id: str,
+             decoding: dict[str, Any], outcomes: Sequence[EpisodeOutcome]) -> dict[str, Any]:
+    """summary.json: the sink's aggregate over the run's episodes, with the answers' facts."""
+    summary = sink.summary.result(model_id=model_id, decoding=decoding, logs=logs,
+                                  episodes=[e.episode_id for e in entries], skipped=[s.to_json() for s in skipped])
+    summary.update(sink.answers.to_json(outcomes))
+    return summary
+
+
+def _compare(run: RunDir, summary: dict[str, Any], baseline: Baseline | None,
+             o: ReplayOptions) -> dict[str, Any] | None:
+    """The regression report against `baseline`, written to regression.json (None: no baseline)."""
+    if baseline is None:
+        return None
+    regression = compare_runs(summary, iter_steps(run.steps), baseline, o.tolerances, o.box_threshold)
+    write_json(run.regression, regression)
+    return regression
+
+
+def _write_reports(run: RunDir, summary: dict[str, Any], regression: dict[str, Any] | None,
+                   baseline: Baseline | None) -> None:
+    """Write the Markdown report, then the JUnit XML."""
     write_atomic(run.report, render_report(summary, regression,
                                            baseline.summary if baseline is not None else None).encode("utf-8"))
     write_atomic(run.junit, render_junit(summary, regression))
+
+
+def _problems(summary: Mapping[str, Any], regression: Mapping[str, Any] | None, failures: Sequence[Skipped],
+              strict: bool) -> list[str]:
+    """One line per reason, other than errored steps, the run's exit code is not 0."""
     problems = []
-    if regression is not None and regression["regression"]:
-        bad = [m["metric"] for m in regression["metrics"] if m["status"] == "regressed"]
-        problems.append(f"regression against {regression['baseline']['run']}: "
-                        + ", ".join(bad + ([f"{regression['steps']['regressed']} step(s)"]
-                                           if regression["steps"]["regressed"] else [])))
-    if o.strict and summary["counts"]["drifted"]:
+    regressed = _regression_problem(regression)
+    if regressed is not None:
+        problems.append(regressed)
+    if strict and summary["counts"]["drifted"]:
         problems.append(f"--strict: {summary['counts']['drifted']} step(s) with drifted input were not replayed")
-    if o.strict and failures:
+    if strict and failures:
         problems.append(f"--strict: {failures[0].log}: {failures[0].reason}")
-    problems += error_problems(summary, sink.summary.first_error, sum(e.steps for e in entries), o.allow_errors)
-    code = 2 if o.strict and failures else 1 if problems else 0
-    return ReplayResult(run.root, summary, regression, outcomes, code, problems)
+    return problems
+
+
+def _regression_problem(regression: Mapping[str, Any] | None) -> str | None:
+    """The line naming what regressed against the baseline (None: nothing did, or no baseline)."""
+    if regression is None or not regression["regression"]:
+        return None
+    bad = [m["metric"] for m in regression["metrics"] if m["status"] == "regressed"]
+    return (f"regression against {regression['baseline']['run']}: "
+            + ", ".join(bad + ([f"{regression['steps']['regressed']} step(s)"]
+                               if regression["steps"]["regressed"] else [])))
+
+
+def _exit_code(strict: bool, failures: Sequence[Skipped], problems: Sequence[str]) -> int:
+    """2: (strict) a log broke; 1: any other problem; 0: none."""
+    return 2 if strict and failures else 1 if problems else 0

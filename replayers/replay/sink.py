@@ -19,6 +19,7 @@ import orjson
 
 from owmm_logs.files import atomic_output, json_line, named_errors
 from replayers.replay.failures import AnswerFacts
+from replayers.replay.records import StepResult
 from replayers.replay.rundir import RunDir, iter_latest_by_step
 from replayers.replay.summary import SummaryBuilder
 
@@ -34,7 +35,7 @@ class ResultsSink:
         self._stack = ExitStack()
         self._files: list[IO[bytes]] = []
 
-    def __enter__(self) -> "ResultsSink":
+    def __enter__(self) -> ResultsSink:
         with ExitStack() as stack:
             for path in (self.run.steps, self.run.timings):
                 tmp = stack.enter_context(atomic_output(path))
@@ -56,6 +57,13 @@ class ResultsSink:
         with named_errors(self.run.timings):
             for t in iter_latest_by_step(self.run.part_timings(key)):
                 timings.write(json_line(t))
+
+
+def iter_step_results(path: Path) -> Iterator[StepResult]:
+    """`iter_steps` typed: each line's shape checked (`MalformedReplayRecordError` names
+    the field of the first line that is not a step result)."""
+    for rec in iter_steps(path):
+        yield StepResult.from_json(rec)
 
 
 def iter_steps(path: Path) -> Iterator[dict[str, Any]]:

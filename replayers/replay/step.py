@@ -13,25 +13,34 @@ that depends on the wall clock or the machine; timings go to a separate dict.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import math
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any
 
 from owmm_logs import contract, rosmsg
 from owmm_logs.agent.backproject import Target, back_project
 from owmm_logs.agent.parse import BOX_FORMATS, Action, parse_action
-from owmm_logs.agent.prompt import build_prompt, fingerprint_of, is_arm_workspace_version
+from owmm_logs.agent.prompt import (
+    build_prompt,
+    fingerprint_of,
+    is_arm_workspace_version,
+)
 from owmm_logs.agent.records import check_request_drift
-from owmm_logs.agent.types import Prompt, PromptImage
+from owmm_logs.agent.types import GroundTruth, Prompt, PromptImage
 from owmm_logs.digest import request_key
 from owmm_logs.episode import EpisodeInfo, SceneFrame, Step
 from owmm_logs.errors import OwmmError
 from owmm_logs.metrics import center_distance, score_step
-from owmm_logs.vlm.base import ANSWER_META, Model, ModelRequest, answering_in, model_box_format
+from owmm_logs.vlm.base import (
+    Model,
+    ModelAnswer,
+    ModelRequest,
+    answering_in,
+    model_box_format,
+)
 
 RECORD_SCHEMA = "owmm.replay_record/1"
 OK = "ok"
@@ -43,7 +52,9 @@ def episode_box_format(episode: EpisodeInfo) -> str:
     record's extra fields), else that of the ``model_options`` it was recorded with, else
     ``xyxy`` (every log written before the field existed)."""
     extra = episode.extra if isinstance(episode.extra, Mapping) else {}
-    options = extra.get("model_options") if isinstance(extra.get("model_options"), Mapping) else {}
+    options = extra.get("model_options")
+    if not isinstance(options, Mapping):
+        options = {}
     for value in (extra.get("box_format"), options.get("box_format")):
         if value in BOX_FORMATS:
             return str(value)
@@ -62,16 +73,16 @@ class EpisodeContext:
 
     @classmethod
     def of(cls, log: str, episode: EpisodeInfo, frames: Sequence[SceneFrame],
-           box_format: str | None = None) -> "EpisodeContext":
+           box_format: str | None = None) -> EpisodeContext:
         images = tuple(PromptImage(f.data, f.format, "scene", f.index, contract.SCENE_IMAGES, f.stamp_ns)
                        for f in frames)
         return cls(log, episode, images, box_format or episode_box_format(episode))
 
-    def for_step(self, step: Step) -> "EpisodeContext":
+    def for_step(self, step: Step) -> EpisodeContext:
         """The context a step is asked in: the episode's, with its scene frames in the order
         the step's record names (``scene_order``: the episode's frame index shown as Image-1,
         Image-2, …; a sample of a frame-shuffled dataset has one) and renumbered to it."""
-        order = step.record.get("scene_order") if isinstance(step.record, Mapping) else None
+        order = step.step_record.scene_order
         if order is None:
             return self
         by_index = {img.index: img for img in self.scene_images}
@@ -266,12 +277,42 @@ def replay_step(ctx: EpisodeContext, step: Step, history: str, model: Model,
                 "answer": None, "action": None, "ground_truth": None, "scores": None, "logged": None, "diff": None})
     timing: dict[str, Any] = {"episode_id": ctx.episode.episode_id, "step": step.index,
                               "model_s": None, "latency_s": None, "step_s": None}
+    try:
+        _replay_into(rec, timing, ctx, step, history, model, strict)
+    except _StepFailed as failure:
+        rec["status"], rec["error"] = ERROR, " ".join(failure.problem.split())[:500]
+    timing["step_s"] = time.perf_counter() - t0
+    return rec, timing
 
-    def failed(problem: str) -> tuple[dict[str, Any], dict[str, Any]]:
-        rec["status"], rec["error"] = ERROR, " ".join(problem.split())[:500]
-        timing["step_s"] = time.perf_counter() - t0
-        return rec, timing
 
+class _StepFailed(Exception):
+    """A step that cannot be replayed; `problem` is the record's error."""
+
+    def __init__(self, problem: str) -> None:
+        super().__init__(problem)
+        self.problem = problem
+
+
+def _replay_into(rec: dict[str, Any], timing: dict[str, Any], ctx: EpisodeContext, step: Step, history: str,
+                 model: Model, strict: bool) -> None:
+    """The steps of `replay_step`, filling `rec` and `timing`; raises `_StepFailed`."""
+    gt, logged, ctx, q = _read_step(rec, ctx, step, history)
+    prompt = _sendable_prompt(rec, q, strict)
+    rec["request_key"] = request_key(prompt.fingerprint, model.model_id, model.decoding)
+    box_format = model_box_format(model) or ctx.box_format      # the model's option, else the input's
+    answer = _ask(model, prompt, f"{ctx.episode.episode_id}:{step.index}", gt, box_format, timing)
+    timing["latency_s"] = answer.latency_s
+    if "attempts" in answer.extra:
+        timing["attempts"] = answer.extra["attempts"]
+    rec["answer"] = answer.to_record(box_format)
+    action = parse_action(answer.text, num_frames=len(ctx.scene_images), box_format=box_format)
+    _score_answer(rec, step, action, gt, logged)
+
+
+def _read_step(rec: dict[str, Any], ctx: EpisodeContext, step: Step, history: str
+               ) -> tuple[GroundTruth | None, dict[str, Any] | None, EpisodeContext, Question]:
+    """The step's ground truth, logged action, context and rebuilt question (the first two
+    go into `rec`)."""
     try:
         gt = step.ground_truth
         rec["ground_truth"] = gt.to_json() if gt is not None else None
@@ -279,40 +320,45 @@ def replay_step(ctx: EpisodeContext, step: Step, history: str, model: Model,
         ctx = ctx.for_step(step)
         q = rebuild_question(ctx, step, history)
     except _DATA_ERRORS as exc:
-        return failed(f"unreadable step data ({type(exc).__name__}: {exc})")
+        raise _StepFailed(f"unreadable step data ({type(exc).__name__}: {exc})") from exc
+    return gt, logged, ctx, q
+
+
+def _sendable_prompt(rec: dict[str, Any], q: Question, strict: bool) -> Prompt:
+    """The prompt to send (its fingerprints go into `rec`), unless the step cannot be asked."""
     rec["fingerprint"] = {"logged": q.logged_fingerprint, "rebuilt": q.rebuilt_fingerprint,
                           "drift": list(q.drift), "prompt": q.source,
                           "sent": q.prompt.fingerprint if q.prompt is not None else None}
     if q.problem is not None:
-        return failed(q.problem)
+        raise _StepFailed(q.problem)
     if strict and q.drift:
-        return failed(f"input drift ({', '.join(q.drift)}); --strict does not replay drifted steps")
+        raise _StepFailed(f"input drift ({', '.join(q.drift)}); --strict does not replay drifted steps")
     assert q.prompt is not None
     empty = [f"image {im.index}" for im in q.prompt.images if not im.data]
     if empty:       # a dataset image path that led outside its folder: nothing to send
-        return failed(f"no bytes for {', '.join(empty)} (a path outside the dataset, or an empty file); not sent")
-    rec["request_key"] = request_key(q.prompt.fingerprint, model.model_id, model.decoding)
-    box_format = model_box_format(model) or ctx.box_format      # the model's option, else the input's
+        raise _StepFailed(f"no bytes for {', '.join(empty)} (a path outside the dataset, or an empty file); not sent")
+    return q.prompt
+
+
+def _ask(model: Model, prompt: Prompt, request_id: str, gt: GroundTruth | None, box_format: str,
+         timing: dict[str, Any]) -> ModelAnswer:
+    """The model's answer, its time in `timing`; a failing model fails the step."""
     t_model = time.perf_counter()
     try:
         with answering_in(box_format):
-            answer = model.answer(ModelRequest(q.prompt, f"{ctx.episode.episode_id}:{step.index}", gt, box_format))
+            return model.answer(ModelRequest(prompt, request_id, gt, box_format))
     except OwmmError as exc:
-        return failed(str(exc))
-    except Exception as exc:  # noqa: BLE001 - a backend's own failure marks the step, not the run
-        return failed(f"{type(exc).__name__}: {exc}")
+        raise _StepFailed(str(exc)) from exc
+    except Exception as exc:   # a backend's own failure marks the step, not the run
+        raise _StepFailed(f"{type(exc).__name__}: {exc}") from exc
     finally:
         timing["model_s"] = time.perf_counter() - t_model
 
-    timing["latency_s"] = answer.latency_s
-    if "attempts" in answer.extra:
-        timing["attempts"] = answer.extra["attempts"]
-    rec["answer"] = {"text": answer.text, "model": answer.model_id,
-                     "prompt_tokens": answer.prompt_tokens, "completion_tokens": answer.completion_tokens,
-                     # how the answer ended ("length": cut at max_tokens), what it took, who gave it
-                     **{k: answer.extra.get(k) for k in ANSWER_META},
-                     "box_format": box_format}                 # the convention its box is read in
-    action = parse_action(answer.text, num_frames=len(ctx.scene_images), box_format=box_format)
+
+def _score_answer(rec: dict[str, Any], step: Step, action: Action, gt: GroundTruth | None,
+                  logged: dict[str, Any] | None) -> None:
+    """Back-project the answer's box, score it against the ground truth and diff it with the
+    logged action (all into `rec`)."""
     try:
         target = _target(action, step)
     except _DATA_ERRORS as exc:
@@ -326,5 +372,3 @@ def replay_step(ctx: EpisodeContext, step: Step, history: str, model: Model,
     rec["diff"] = action_diff({"valid": action.valid, "kind": action.kind, "frame": action.frame,
                                "box": list(action.box) if action.box is not None else None,
                                "target": list(point) if point is not None else None}, logged)
-    timing["step_s"] = time.perf_counter() - t0
-    return rec, timing

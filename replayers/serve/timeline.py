@@ -198,7 +198,7 @@ class Timeline:
                 if f is not None:
                     f.stream.close()
 
-    def __enter__(self) -> "Timeline":
+    def __enter__(self) -> Timeline:
         return self
 
     def __exit__(self, *exc: Any) -> None:

@@ -19,9 +19,19 @@ one job each:
         sample.prompt, sample.ground_truth
 """
 
-from replayers.sft.dataset import DatasetEpisode, DatasetSample, dataset_episodes, iter_dataset_steps
-from replayers.sft.logs_to_dataset import ExportError, ExportOptions, ExportResult, export_sft
-from replayers.sft.layout import DatasetError
+from replayers.sft.dataset import (
+           DatasetEpisode,
+           DatasetSample,
+           dataset_episodes,
+           iter_dataset_steps,
+)
+from replayers.sft.dataset_files import DatasetError
+from replayers.sft.logs_to_dataset import (
+           ExportError,
+           ExportOptions,
+           ExportResult,
+           export_sft,
+)
 from replayers.sft.select import REASONS, Rules
 
 __all__ = ["DatasetEpisode", "DatasetError", "DatasetSample", "ExportError", "ExportOptions", "ExportResult",

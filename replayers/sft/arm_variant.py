@@ -52,10 +52,11 @@ def step_points(record: Mapping[str, Any]) -> np.ndarray | None:
     return arr
 
 
-def _box(gt: GroundTruth, key: str) -> tuple[float, ...] | None:
+def _box(gt: GroundTruth, key: str) -> tuple[float, float, float, float] | None:
     b = gt.extra.get(key)
     if isinstance(b, (list, tuple)) and len(b) == 4 and all(isinstance(v, (int, float)) for v in b):
-        return tuple(float(v) for v in b)
+        x1, y1, x2, y2 = (float(v) for v in b)
+        return (x1, y1, x2, y2)
     return None
 
 

@@ -44,8 +44,17 @@ from owmm_logs.digest import dumps
 from owmm_logs.episode import EpisodeInfo, RawMessage, SceneFrame, Step
 from owmm_logs.errors import NotARegularFileError
 from owmm_logs.input_files import inside, read_regular
-from replayers.sft.layout import (ANNOTATION, EPISODE_SCHEMA, EPISODES, IMAGE_TOKEN, META, SAMPLE_SCHEMA,
-                                     SAMPLES, DatasetError, require_dataset)
+from replayers.sft.dataset_files import (
+    ANNOTATION,
+    EPISODE_SCHEMA,
+    EPISODES,
+    IMAGE_TOKEN,
+    META,
+    SAMPLE_SCHEMA,
+    SAMPLES,
+    DatasetError,
+    require_dataset,
+)
 
 
 @dataclass(frozen=True)
@@ -168,7 +177,7 @@ def dataset_box_format(root: str | Path) -> str:
     except (OSError, ValueError, UnicodeDecodeError):
         raise DatasetError(path, "unreadable meta.json") from None
     entries = meta.values() if isinstance(meta, dict) else ()
-    found = {_box_format(e.get("box_format"), path) for e in entries if isinstance(e, dict)} - {None}
+    found = {f for e in entries if isinstance(e, dict) if (f := _box_format(e.get("box_format"), path)) is not None}
     if len(found) > 1:
         raise DatasetError(path, f"its entries' labels are in different box formats ({', '.join(sorted(found))})")
     return found.pop() if found else "xyxy"
@@ -214,7 +223,7 @@ class DatasetEpisode:
         for f in self._files.values():
             f.close()
 
-    def __enter__(self) -> "DatasetEpisode":
+    def __enter__(self) -> DatasetEpisode:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -265,31 +274,13 @@ class DatasetEpisode:
         if side.get("schema") != SAMPLE_SCHEMA or ann.get("id") != side.get("id"):
             raise DatasetError(self.root, f"annotation and samples disagree at {ann.get('id')!r}")
         request = dict(side["request"])
-        refs = request.get("images") or []
-        paths = ann["image"]
-        if len(refs) != len(paths):
-            raise DatasetError(self.root, f"sample {ann['id']}: {len(paths)} images but the request names "
-                                          f"{len(refs)}")
-        images = tuple(PromptImage(self._bytes(p), str(r.get("format") or "png"), str(r["role"]), int(r["index"]),
-                                   str(r.get("topic") or ""), int(r.get("stamp_ns") or 0))
-                       for p, r in zip(paths, refs))
+        images = self._images(ann, request)
         human, gpt = ann["conversations"][0], ann["conversations"][1]
-        parts = split_prompt_text(human["value"], len(images))
-        if parts is None:
-            raise DatasetError(self.root, f"sample {ann['id']}: the human turn does not hold one {IMAGE_TOKEN} "
-                                          f"per image")
-        request["parts"] = parts
-        version = str(request.get("prompt_version") or "")
-        prompt = Prompt(version=version, task=str(request.get("task") or ""),
-                        history=str(request.get("history") or ""), parts=tuple(parts), images=images,
-                        fingerprint=fingerprint_of(version, parts, images))
+        prompt = self._prompt(ann, request, human["value"], images)
         gt = GroundTruth.from_json(side["ground_truth"])
         if gt is None:
             raise DatasetError(self.root, f"sample {ann['id']}: no ground truth")
-        order = side.get("scene_order")
-        if order is not None and (not isinstance(order, list) or sorted(order) != sorted(f.index for f in self.scene_frames)):
-            raise DatasetError(self.root, f"sample {ann['id']}: scene_order is not an order of the episode's "
-                                          f"scene frames")
+        order = self._scene_order(ann, side)
         return DatasetSample(id=str(ann["id"]), episode_id=str(side["episode_id"]), step=int(side["step"]),
                              split=str(side["split"]), scene=str(side["scene"]), phase=side.get("phase"),
                              prompt=prompt, ground_truth=gt, answer=str(gpt["value"]), request=request,
@@ -298,6 +289,39 @@ class DatasetEpisode:
                              action_ns=int(side["action_ns"]),
                              box_format=_box_format(side.get("box_format"), self.root / SAMPLES) or self.box_format,
                              scene_order=tuple(int(i) for i in order) if order is not None else None)
+
+    def _images(self, ann: dict[str, Any], request: dict[str, Any]) -> tuple[PromptImage, ...]:
+        """The sample's images: the dataset's files, described by the request's image records."""
+        refs = request.get("images") or []
+        paths = ann["image"]
+        if len(refs) != len(paths):
+            raise DatasetError(self.root, f"sample {ann['id']}: {len(paths)} images but the request names "
+                                          f"{len(refs)}")
+        return tuple(PromptImage(self._bytes(p), str(r.get("format") or "png"), str(r["role"]), int(r["index"]),
+                                 str(r.get("topic") or ""), int(r.get("stamp_ns") or 0))
+                     for p, r in zip(paths, refs))
+
+    def _prompt(self, ann: dict[str, Any], request: dict[str, Any], text: str,
+                images: tuple[PromptImage, ...]) -> Prompt:
+        """The question as asked: the human turn's `text` around the images (its parts go
+        into `request`)."""
+        parts = split_prompt_text(text, len(images))
+        if parts is None:
+            raise DatasetError(self.root, f"sample {ann['id']}: the human turn does not hold one {IMAGE_TOKEN} "
+                                          f"per image")
+        request["parts"] = parts
+        version = str(request.get("prompt_version") or "")
+        return Prompt(version=version, task=str(request.get("task") or ""),
+                      history=str(request.get("history") or ""), parts=tuple(parts), images=images,
+                      fingerprint=fingerprint_of(version, parts, images))
+
+    def _scene_order(self, ann: dict[str, Any], side: dict[str, Any]) -> list[Any] | None:
+        """The sample's scene_order (the episode's frame shown as Image-1, …), if it has one."""
+        order = side.get("scene_order")
+        if order is not None and (not isinstance(order, list) or sorted(order) != sorted(f.index for f in self.scene_frames)):
+            raise DatasetError(self.root, f"sample {ann['id']}: scene_order is not an order of the episode's "
+                                          f"scene frames")
+        return order
 
     # --- as a log, for `owmm replay` ----------------------------------------------------
     def replay_steps(self) -> Iterator[tuple[Step, str]]:
@@ -313,7 +337,8 @@ def scored_truth(s: DatasetSample) -> GroundTruth:
     gt = s.ground_truth
     label = s.label
     if gt.box is not None and label.valid and label.kind == gt.action and label.box is not None:
-        return replace(gt, box=tuple(float(v) for v in label.box))
+        x1, y1, x2, y2 = label.box
+        return replace(gt, box=(float(x1), float(y1), float(x2), float(y2)))
     return gt
 
 

@@ -24,11 +24,21 @@ from owmm_logs.agent.parse import BOX_FORMATS
 from owmm_logs.agent.types import PromptImage
 from owmm_logs.files import json_line, write_atomic
 from owmm_logs.vlm.oracle import OracleModel
+from replayers.sft.dataset_files import (
+    ANNOTATION,
+    EPISODE_SCHEMA,
+    EPISODES,
+    IMAGES,
+    META,
+    SAMPLE_SCHEMA,
+    SAMPLES,
+    STATS,
+    DatasetError,
+    image_relpath,
+    sample_id,
+)
 from replayers.sft.extract import EpisodeInputs, Sample
 from replayers.sft.shuffle import shuffle_sample
-from replayers.sft.layout import (ANNOTATION, EPISODE_SCHEMA, EPISODES, IMAGES, META, SAMPLE_SCHEMA, SAMPLES,
-                                     STATS, DatasetError, image_relpath, sample_id)
-
 
 _ORACLE = OracleModel()        # writes the labels: the ground truth in the paper's answer format
 
@@ -153,7 +163,7 @@ class DatasetWriter:
         for f in self._files.values():
             f.close()
 
-    def __enter__(self) -> "DatasetWriter":
+    def __enter__(self) -> DatasetWriter:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -167,11 +177,6 @@ class DatasetWriter:
         self._files[SAMPLES].write(lines.samples)
         self._files[EPISODES].write(json_line(record))
         self.samples += lines.count
-
-    def write_episode(self, ep: EpisodeInputs, samples: Iterable[Sample], source_log: str) -> None:
-        """Append one episode's samples (in step order) and its episodes.jsonl line."""
-        self.append(episode_lines(self.root, ep, samples, source_log, shuffle_seed=self.shuffle_seed,
-                                  box_format=self.box_format))
 
     # --- the end ------------------------------------------------------------------
     def meta(self) -> dict[str, Any]:

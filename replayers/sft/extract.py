@@ -31,7 +31,7 @@ from owmm_logs.digest import sha256_hex
 from owmm_logs.episode import EpisodeInfo, SceneFrame, Step
 from owmm_logs.errors import ModelError
 from owmm_logs.vlm.oracle import OracleModel
-from replayers.sft.layout import IMAGE_TOKEN, known_image_format, sample_id
+from replayers.sft.dataset_files import IMAGE_TOKEN, known_image_format, sample_id
 from replayers.sft.select import StepFacts
 
 _ORACLE = OracleModel()
@@ -47,7 +47,7 @@ class EpisodeInputs:
     receptacles: dict[str, tuple[float, float, float] | None]   # "object" / "goal" side → position
 
     @classmethod
-    def of(cls, info: EpisodeInfo, frames: Sequence[SceneFrame]) -> "EpisodeInputs":
+    def of(cls, info: EpisodeInfo, frames: Sequence[SceneFrame]) -> EpisodeInputs:
         scene = tuple(PromptImage(f.data, f.format, "scene", f.index, contract.SCENE_IMAGES, f.stamp_ns)
                       for f in frames)
         return cls(info, scene, tuple(f.pose for f in frames), tuple(image_size(f.data) for f in frames),
@@ -156,7 +156,7 @@ def _records(step: Step) -> tuple[GroundTruth | None, dict[str, Any] | None, dic
     return gt, out[0], out[1]
 
 
-def extract(ep: EpisodeInputs, step: Step, tolerance_m: float) -> Candidate:
+def extract(ep: EpisodeInputs, step: Step) -> Candidate:
     """The candidate sample of one logged step (see the module docstring)."""
     gt, request, action = _records(step)
     phase = step.record.get("phase")

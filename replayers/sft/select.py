@@ -82,11 +82,9 @@ REASONS = EPISODE_REASONS + STEP_REASONS
 
 @dataclass(frozen=True)
 class Rules:
-    """How strictly to select. `nav_per_phase` None keeps every waypoint that passes;
-    `depth_tolerance_m` bounds the depth disagreement of the visibility rules."""
+    """How strictly to select. `nav_per_phase` None keeps every waypoint that passes."""
     all_steps: bool = False
     nav_per_phase: int | None = None
-    depth_tolerance_m: float = 0.25
     manip_frames: int = 3
 
     def __post_init__(self) -> None:
@@ -94,8 +92,6 @@ class Rules:
             raise ValueError(f"the pick / place frames kept must be ≥ 1, not {self.manip_frames}")
         if self.nav_per_phase is not None and self.nav_per_phase < 1:
             raise ValueError(f"the waypoints per phase must be ≥ 1, not {self.nav_per_phase}")
-        if not self.depth_tolerance_m > 0:
-            raise ValueError(f"the depth tolerance must be > 0 m, not {self.depth_tolerance_m}")
 
 
 @dataclass(frozen=True)

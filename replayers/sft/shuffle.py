@@ -67,7 +67,7 @@ class ShuffledSample:
     def action(self, logged: Mapping[str, Any] | None) -> dict[str, Any] | None:
         """The logged action record with its frame and its texts' Image-N remapped."""
         if not isinstance(logged, Mapping):
-            return None if logged is None else logged    # type: ignore[return-value]
+            return None if logged is None else logged
         out = dict(logged)
         frame = out.get("frame")
         if isinstance(frame, int) and not isinstance(frame, bool):
@@ -99,12 +99,10 @@ def shuffle_sample(prompt: Prompt, sizes: tuple[tuple[int, int], ...], gt: Groun
     n = sum(1 for img in images if img.role == "scene")
     order = frame_order(seed, sample_id, n)             # old position → new position
     new_index = {images[old].index: new + 1 for old, new in enumerate(order)}
-    new_images: list[PromptImage | None] = [None] * n
-    new_sizes: list[tuple[int, int] | None] = [None] * n
-    for old, new in enumerate(order):
-        new_images[new] = replace(images[old], index=new + 1)
-        new_sizes[new] = sizes[old]
-    rebuilt = build_prompt(prompt.task, new_images, images[n], remap(prompt.history, new_index),  # type: ignore[arg-type]
+    by_new = sorted(range(n), key=lambda old: order[old])   # the old positions, in their new order
+    new_images = [replace(images[old], index=new + 1) for new, old in enumerate(by_new)]
+    new_sizes = [sizes[old] for old in by_new]
+    rebuilt = build_prompt(prompt.task, new_images, images[n], remap(prompt.history, new_index),
                            arm_workspace=is_arm_workspace_version(prompt.version))
     extra = dict(gt.extra)
     for key in ("reasoning", "summarization"):
@@ -113,6 +111,6 @@ def shuffle_sample(prompt: Prompt, sizes: tuple[tuple[int, int], ...], gt: Groun
     frame = new_index.get(int(gt.frame), gt.frame) if gt.frame is not None else None
     new_gt = replace(gt, frame=frame, extra=extra)
     scene_order = tuple(images[old].index for old in sorted(range(n), key=lambda o: order[o]))
-    return ShuffledSample(rebuilt, tuple(new_sizes) + tuple(sizes[n:]),  # type: ignore[arg-type]
+    return ShuffledSample(rebuilt, tuple(new_sizes) + tuple(sizes[n:]),
                           _ORACLE.text_for(new_gt, sample_id, box_format=box_format), new_gt, scene_order,
                           new_index)

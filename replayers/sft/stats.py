@@ -9,14 +9,17 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from owmm_logs.contract import ACTIONS
 from owmm_logs.metrics import GROUNDING_KINDS
-from replayers.sft.layout import STATS_SCHEMA
+from replayers.sft.dataset_files import STATS_SCHEMA
 from replayers.sft.select import REASONS
 from replayers.sft.validity import ValidityStats
 from replayers.sft.variety import SceneVariety
+
+if TYPE_CHECKING:   # rich is imported when the tables are printed
+    from rich.table import Table
 
 NO_LABEL = "no_label"
 """The action column of steps without ground truth."""
@@ -44,7 +47,7 @@ class ExportStats:
     def skip(self, log: str, reason: str) -> None:
         self.skipped.append({"log": log, "reason": reason})
 
-    def merge(self, other: "ExportStats") -> None:
+    def merge(self, other: ExportStats) -> None:
         """Add `other`'s counts (an episode's, a worker's or a shard's), in that order."""
         self.samples.update(other.samples)
         for r in REASONS:
@@ -73,7 +76,21 @@ class ExportStats:
 
 
 def print_tables(stats: Mapping[str, Any], console: Any) -> None:
-    """stats.json as two tables: samples per action, dropped steps per reason."""
+    """stats.json as two tables: samples per action, dropped steps per reason (then the
+    label spread and the floors, and the episodes exported)."""
+    console.print(_samples_table(stats))
+    if any(stats["dropped"].values()):
+        console.print(_dropped_table(stats))
+    v = stats.get("validity")
+    if v is not None:
+        _print_validity(v, console)
+    e = stats["episodes"]
+    console.print(f"{e.get('exported', 0)} of {e.get('read', 0)} episode(s) exported, "
+                  f"{stats['images']} image(s), {len(stats['skipped_logs'])} log(s) skipped"
+                  + (f", {e['other_split']} of another split" if e.get("other_split") else ""))
+
+
+def _samples_table(stats: Mapping[str, Any]) -> Table:
     from rich.table import Table
 
     total = stats["samples"]
@@ -85,7 +102,11 @@ def print_tables(stats: Mapping[str, Any], console: Any) -> None:
         n = stats["by_action"][action]
         t.add_row(action, str(n), f"{100.0 * n / total:.1f}%" if total else "—")
     t.add_row("total", str(total), "100.0%" if total else "—")
-    console.print(t)
+    return t
+
+
+def _dropped_table(stats: Mapping[str, Any]) -> Table:
+    from rich.table import Table
 
     d = Table(title="dropped steps per filter reason", show_edge=False)
     d.add_column("reason")
@@ -96,35 +117,38 @@ def print_tables(stats: Mapping[str, Any], console: Any) -> None:
         if stats["dropped"][reason]:
             row = stats["dropped_by_action"][reason]
             d.add_row(reason, *(str(row[a]) for a in _COLUMNS), str(stats["dropped"][reason]))
-    if any(stats["dropped"].values()):
-        console.print(d)
-    v = stats.get("validity")
-    if v is not None:
-        fitted = v.get("fitted_floors_in_sample") or {}
-        t = Table(title="label spread and the centre baseline's floor (0–1000 units)", show_edge=False)
-        for col in ("action", "labels", "centre x (mean ± std)", "centre y (mean ± std)", "baseline:center grounding",
-                    "best constant point (in-sample)", "its grounding", "its hit rate"):
-            t.add_column(col, justify="left" if col == "action" else "right")
-        for action, kind in GROUNDING_KINDS.items():
-            lab, floor = v["labels"][action], v["center_baseline_grounding"][kind]
-            c = (fitted.get("constant_point") or {}).get(kind) or {}
-            hit = c.get("hit_rate")
-            t.add_row(action, str(lab["count"]), _mean_std_text(lab["center_x"], 0), _mean_std_text(lab["center_y"], 0),
-                      _mean_std_text(floor, 3), f"({c['point'][0]}, {c['point'][1]})" if c.get("point") else "—",
-                      _mean_std_text(c["grounding"], 3) if c.get("grounding") else "—",
-                      "—" if hit is None else f"{100.0 * hit:.1f}%")
-        console.print(t)
-        if v["navigation_on_floor"] is not None:
-            console.print(f"navigation labels on the floor: {100.0 * v['navigation_on_floor']:.1f}%")
-        for key, what in (("history_decision", "history-only"), ("masked_history_decision", "history-only, names masked,")):
-            h = fitted.get(key) or {}
-            if h.get("rate") is not None:
-                console.print(f"{what} decision-making (fitted in-sample): {100.0 * h['rate']:.1f}% "
-                              f"({h['correct']}/{h['count']}, {h['histories']} distinct histories)")
-    e = stats["episodes"]
-    console.print(f"{e.get('exported', 0)} of {e.get('read', 0)} episode(s) exported, "
-                  f"{stats['images']} image(s), {len(stats['skipped_logs'])} log(s) skipped"
-                  + (f", {e['other_split']} of another split" if e.get("other_split") else ""))
+    return d
+
+
+def _print_validity(v: Mapping[str, Any], console: Any) -> None:
+    """The label spread and the floors: the table, the floor share, the history-only rates."""
+    fitted = v.get("fitted_floors_in_sample") or {}
+    console.print(_validity_table(v, fitted))
+    if v["navigation_on_floor"] is not None:
+        console.print(f"navigation labels on the floor: {100.0 * v['navigation_on_floor']:.1f}%")
+    for key, what in (("history_decision", "history-only"), ("masked_history_decision", "history-only, names masked,")):
+        h = fitted.get(key) or {}
+        if h.get("rate") is not None:
+            console.print(f"{what} decision-making (fitted in-sample): {100.0 * h['rate']:.1f}% "
+                          f"({h['correct']}/{h['count']}, {h['histories']} distinct histories)")
+
+
+def _validity_table(v: Mapping[str, Any], fitted: Mapping[str, Any]) -> Table:
+    from rich.table import Table
+
+    t = Table(title="label spread and the centre baseline's floor (0–1000 units)", show_edge=False)
+    for col in ("action", "labels", "centre x (mean ± std)", "centre y (mean ± std)", "baseline:center grounding",
+                "best constant point (in-sample)", "its grounding", "its hit rate"):
+        t.add_column(col, justify="left" if col == "action" else "right")
+    for action, kind in GROUNDING_KINDS.items():
+        lab, floor = v["labels"][action], v["center_baseline_grounding"][kind]
+        c = (fitted.get("constant_point") or {}).get(kind) or {}
+        hit = c.get("hit_rate")
+        t.add_row(action, str(lab["count"]), _mean_std_text(lab["center_x"], 0), _mean_std_text(lab["center_y"], 0),
+                  _mean_std_text(floor, 3), f"({c['point'][0]}, {c['point'][1]})" if c.get("point") else "—",
+                  _mean_std_text(c["grounding"], 3) if c.get("grounding") else "—",
+                  "—" if hit is None else f"{100.0 * hit:.1f}%")
+    return t
 
 
 def _mean_std_text(m: Mapping[str, Any], digits: int) -> str:

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter, defaultdict
-from typing import Any
+from typing import Any, TypeVar
 
 from owmm_logs.agent.types import GroundTruth
 from owmm_logs.metrics import DIAG, GROUNDING_KINDS, box_center, box_contains, mean_std
@@ -49,12 +49,11 @@ class ValidityStats:
         self._steps: list[int] = []
         self._samples: list[int] = []
 
-    def merge(self, other: "ValidityStats") -> None:
+    def merge(self, other: ValidityStats) -> None:
         """Append `other`'s labels after this one's (the order a serial export adds them)."""
-        for mine, theirs in ((self._x, other._x), (self._y, other._y), (self._center, other._center),
-                             (self._boxes, other._boxes)):
-            for k, v in theirs.items():
-                mine[k].extend(v)      # type: ignore[attr-defined]
+        for mine, theirs in ((self._x, other._x), (self._y, other._y), (self._center, other._center)):
+            _append_lists(mine, theirs)
+        _append_lists(self._boxes, other._boxes)
         self._history.update(other._history)
         self._masked.update(other._masked)
         self._nav_points += other._nav_points
@@ -75,7 +74,8 @@ class ValidityStats:
             self._masked[(masked_history(history, task), gt.action)] += 1
         if gt.action not in GROUNDING_KINDS or gt.box is None:
             return
-        self._boxes[gt.action].append(tuple(float(v) for v in gt.box))  # type: ignore[arg-type]
+        x1, y1, x2, y2 = gt.box
+        self._boxes[gt.action].append((float(x1), float(y1), float(x2), float(y2)))
         cx, cy = box_center(gt.box)
         self._x[gt.action].append(cx)
         self._y[gt.action].append(cy)
@@ -122,3 +122,12 @@ def _best_by_history(table: Counter[tuple[str, str]]) -> dict[str, Any]:
     count = sum(table.values())
     correct = sum(best.values())
     return {"correct": correct, "count": count, "rate": correct / count if count else None, "histories": len(best)}
+
+
+_T = TypeVar("_T")
+
+
+def _append_lists(mine: dict[str, list[_T]], theirs: dict[str, list[_T]]) -> None:
+    """Append each of `theirs`' lists to `mine`'s of the same key (`mine` is a defaultdict)."""
+    for k, v in theirs.items():
+        mine[k].extend(v)

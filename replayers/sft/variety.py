@@ -39,7 +39,7 @@ class SceneVariety:
         if assets.get("layout"):
             sets["layouts"].add(str(assets["layout"]))
 
-    def merge(self, other: "SceneVariety") -> None:
+    def merge(self, other: SceneVariety) -> None:
         for split, sets in other.by_split.items():
             mine = self.by_split.setdefault(split, {f: set() for f in FIELDS})
             for f in FIELDS:

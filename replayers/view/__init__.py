@@ -23,11 +23,11 @@ import os
 os.environ.setdefault("RUST_LOG", ",".join(("warn", "re_log_encoding::rrd::file_sink=off",
                                             "re_log_encoding::rrd::encoder=off", "re_sdk::recording_stream=off")))
 
-from replayers.view.blueprint import default_blueprint  # noqa: E402
-from replayers.view.recording import ViewOptions, ViewReport, default_output, export  # noqa: E402
-from replayers.view.ids import APPLICATION_ID, recording_id_for  # noqa: E402
-from replayers.view.robot import find_urdf  # noqa: E402
-from replayers.view.sinks import FileSink, Sink, SpawnSink, WebSink  # noqa: E402
+from replayers.view.blueprint import default_blueprint
+from replayers.view.ids import APPLICATION_ID, recording_id_for
+from replayers.view.recording import ViewOptions, ViewReport, default_output, export
+from replayers.view.robot import find_urdf
+from replayers.view.sinks import FileSink, Sink, SpawnSink, WebSink
 
 __all__ = ["APPLICATION_ID", "FileSink", "Sink", "SpawnSink", "ViewOptions", "ViewReport", "WebSink",
            "default_blueprint", "default_output", "export", "find_urdf", "recording_id_for"]

@@ -84,7 +84,7 @@ def _depth(step: Step) -> tuple[memoryview | bytes, rr.components.ImageFormat, f
 _FORMATS: dict[tuple[int, int, str], rr.components.ImageFormat] = {}
 
 
-def _format(width: int, height: int, channel: str) -> rr.components.ImageFormat:
+def _format(width: int, height: int, channel: Literal["U16", "F32"]) -> rr.components.ImageFormat:
     """A depth image's format (one object per size and type: every step shares it)."""
     key = (width, height, channel)
     f = _FORMATS.get(key)

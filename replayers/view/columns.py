@@ -104,7 +104,7 @@ class Chunk:
         if self.chunks:
             rec.send_chunks(list(self.chunks))
         elif self.indexes is None:
-            rec.log(self.path, *self.archetypes, static=True, strict=True)   # type: ignore[call-arg]
+            rec.log(self.path, *self.archetypes, static=True, strict=True)
         else:
             rr.send_columns(self.path, self.indexes, self.columns, recording=rec, strict=True)
 
@@ -195,7 +195,7 @@ class Series:
         if any(len(v) != sum(self.lengths) for v in self.fields.values()):
             raise ValueError(f"{self.path}: a field was not given in every non-empty row")
         fields = {k: arrow_field(self.archetype, k, v) for k, v in self.fields.items()}
-        columns = self.archetype.columns(**fields).partition(self.lengths)   # type: ignore[attr-defined]
+        columns = self.archetype.columns(**fields).partition(self.lengths)   # type: ignore[attr-defined]  # each archetype class has columns(); rerun's base class does not declare it
         chunk = timelines.temporal(self.path, self.steps if self.with_step else None, self.times, columns)
         chunk = dataclasses.replace(chunk, nbytes=self.nbytes)
         self.steps, self.times, self.lengths = [], [], []

@@ -17,7 +17,7 @@ _LISTEN = "0A"   # TCP_LISTEN in /proc/net/tcp's `st` column
 
 def _socket_inodes(pid: str) -> set[str]:
     fds = Path("/proc") / pid / "fd"
-    out = set()
+    out: set[str] = set()
     try:
         names = os.listdir(fds)
     except OSError:

@@ -18,7 +18,14 @@ from owmm_logs.geometry import Intrinsics
 from replayers.view import entities as E
 from replayers.view.camera import BOX_FIELDS, media_type, pose_fields
 from replayers.view.columns import Chunk, Timelines
-from replayers.view.context import LOGGED, NEUTRAL, REPLAYED, Layer, StepView, ViewContext
+from replayers.view.context import (
+    LOGGED,
+    NEUTRAL,
+    REPLAYED,
+    Layer,
+    StepView,
+    ViewContext,
+)
 
 IMAGE_PLANE_M = 0.4       # frustum depth in the 3D view
 _WIDTH = {True: 0.02, False: 0.004}

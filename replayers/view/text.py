@@ -16,9 +16,11 @@ from typing import Any
 import rerun as rr
 
 from owmm_logs import contract
+from owmm_logs.episode import Step
 from replayers.view import entities as E
 from replayers.view.columns import Chunk, Timelines
 from replayers.view.context import Layer, StepView, ViewContext
+from replayers.view.overlay import ReplayStep
 
 PLAIN = "text/plain"
 MARKDOWN = "text/markdown"
@@ -74,7 +76,16 @@ def _json_block(value: Any) -> str:
 
 
 def step_markdown(view: StepView) -> str:
-    step, action, record = view.step, view.step.action, view.step.record
+    """The step panel: the logged step (model, outcome, action, ground truth, texts), then
+    its replay, if any."""
+    lines = _logged_lines(view.step)
+    if view.replay is not None:
+        lines += _replay_lines(view.replay)
+    return "\n".join(lines) + "\n"
+
+
+def _logged_lines(step: Step) -> list[str]:
+    action, record = step.action, step.record
     lines = [f"### Step {step.index} — {(action or {}).get('kind') or 'no answer'}", ""]
     latency = record.get("latency_s")
     lines.append(f"**model** {record.get('model') or '?'} · **outcome** {record.get('outcome') or '?'}"
@@ -88,20 +99,22 @@ def step_markdown(view: StepView) -> str:
     for key in ("reasoning", "summarization"):
         if action and action.get(key):
             lines += ["", f"**{key}** {action[key]}"]
-    r = view.replay
-    if r is not None:
-        lines += ["", f"#### Replay — {r.model}", "", f"**action** {action_line(r.action)}"]
-        rec = r.record or {}
-        for key in ("status", "error"):
-            if rec.get(key):
-                lines.append(f"**{key}** {rec[key]}")
-        scores = rec.get("scores")
-        if isinstance(scores, Mapping):
-            lines += ["", "**scores** " + " · ".join(f"{k} {_fmt(v)}" for k, v in scores.items() if v is not None)]
-        diff = rec.get("diff")
-        if isinstance(diff, Mapping):
-            lines += ["", "**vs. logged** " + " · ".join(f"{k} {_fmt(v)}" for k, v in diff.items() if v is not None)]
-    return "\n".join(lines) + "\n"
+    return lines
+
+
+def _replay_lines(r: ReplayStep) -> list[str]:
+    lines = ["", f"#### Replay — {r.model}", "", f"**action** {action_line(r.action)}"]
+    rec = r.record or {}
+    for key in ("status", "error"):
+        if rec.get(key):
+            lines.append(f"**{key}** {rec[key]}")
+    scores = rec.get("scores")
+    if isinstance(scores, Mapping):
+        lines += ["", "**scores** " + " · ".join(f"{k} {_fmt(v)}" for k, v in scores.items() if v is not None)]
+    diff = rec.get("diff")
+    if isinstance(diff, Mapping):
+        lines += ["", "**vs. logged** " + " · ".join(f"{k} {_fmt(v)}" for k, v in diff.items() if v is not None)]
+    return lines
 
 
 class TextLayer(Layer):

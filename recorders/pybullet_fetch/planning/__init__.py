@@ -30,7 +30,13 @@ from .arm import (
     reach_check,
     solve_ik,
 )
-from .follow import MAX_ANGULAR_ACCEL, MAX_LINEAR_ACCEL, BaseState, GhostBase, follow_path
+from .follow import (
+    MAX_ANGULAR_ACCEL,
+    MAX_LINEAR_ACCEL,
+    BaseState,
+    GhostBase,
+    follow_path,
+)
 from .grasp import (
     CARRY_ARM,
     LENIENT_GRASP_RADIUS,

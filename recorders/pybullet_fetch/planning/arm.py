@@ -16,6 +16,7 @@ import pybullet as p
 from owmm_logs.geometry import invert, planar_pose, rpy_to_quat
 
 from ..robot import ARM_JOINTS, EE_LINK, TORSO_JOINT, FetchRobot, JointState, wrap_angle
+from ..vectors import Point
 from .ticks import DEFAULT_TICK_HZ, tick_ns
 
 #: Reach of the arm from the shoulder-lift axis to the gripper_link origin (sum of link lengths).
@@ -48,7 +49,7 @@ def _ik_limits(robot: FetchRobot):
     return lo, hi, rng
 
 
-def reach_check(robot: FetchRobot, target: Sequence[float],
+def reach_check(robot: FetchRobot, target: Point,
                 base_pose: Sequence[float] | None = None) -> tuple[bool, float]:
     """Whether `target` can be within the arm's reach for some torso height, and the best
     distance from the shoulder-lift axis (bounded below by the pan offset). `base_pose`
@@ -67,7 +68,7 @@ def reach_check(robot: FetchRobot, target: Sequence[float],
     return dist <= ARM_REACH, dist
 
 
-def solve_ik(robot: FetchRobot, target: Sequence[float], orientation: str | None = "down",
+def solve_ik(robot: FetchRobot, target: Point, orientation: str | None = "down",
              tol: float = 0.02, seeds: Sequence[Mapping[str, float]] | None = None,
              iterations: int = 12) -> IkResult:
     """Joint positions of the torso + arm that put the gripper_link origin at `target`.
@@ -137,7 +138,7 @@ class ArmTrajectory:
         return len(self.times_ns)
 
     @staticmethod
-    def concat(parts: Sequence["ArmTrajectory"]) -> "ArmTrajectory":
+    def concat(parts: Sequence[ArmTrajectory]) -> ArmTrajectory:
         parts = [q for q in parts if len(q)]
         if not parts:
             return ArmTrajectory(ARM_CHAIN, np.zeros(0, np.int64), np.zeros((0, len(ARM_CHAIN))),

@@ -20,6 +20,7 @@ from owmm_logs.geometry import invert, make_transform, matrix_to_quat
 
 from ..robot import EE_LINK, TUCKED_ARM, FetchRobot, JointState
 from ..scenes import Scene, set_down
+from ..vectors import Point, as_xyz
 from .arm import ARM_CHAIN, ArmTrajectory, execute_trajectory, interpolate, solve_ik
 from .ticks import DEFAULT_TICK_HZ
 
@@ -39,7 +40,7 @@ CARRY_ARM = {"shoulder_pan_joint": 1.5, "shoulder_lift_joint": -1.0, "upperarm_r
              "wrist_roll_joint": 0.0}
 
 
-def nearest_object(robot: FetchRobot, scene: Scene, point: Sequence[float], exclude: Sequence[int] = ()) -> tuple[int, float]:
+def nearest_object(robot: FetchRobot, scene: Scene, point: Point, exclude: Sequence[int] = ()) -> tuple[int, float]:
     """The scene object whose AABB centre is nearest to `point` (id, distance); (-1, inf) if none."""
     best, best_d = -1, math.inf
     pt = np.asarray(point, float)[:3]
@@ -118,16 +119,6 @@ class Manipulator:
     # and stow. The
     # target is the one of the first stage: later answers continue the skill (their boxes,
     # seen past the reaching arm, would back-project onto the arm).
-    @property
-    def in_progress(self) -> str | None:
-        """"pick" or "place" while a staged manipulation has begun and not ended."""
-        return self._staged if self._stage > 0 else None
-
-    @property
-    def stage(self) -> int:
-        """How many stages of the current manipulation are done (0: none in progress)."""
-        return self._stage
-
     def stow(self, start_ns: int) -> ManipulationResult | None:
         """End a staged manipulation early: the arm goes back to its stowed pose (carrying
         or tucked). None when nothing is in progress."""
@@ -156,13 +147,13 @@ class Manipulator:
         if self._stage > 0 and self._staged != action:
             self._stage, self._staged = 0, None
 
-    def _stage_target(self, target: Sequence[float]) -> np.ndarray:
+    def _stage_target(self, target: Point) -> np.ndarray:
         """The first stage's target, kept for the later ones."""
         if self._stage == 0:
             self._target = np.asarray(target, float)[:3].copy()
         return self._target
 
-    def pick_stage(self, target: Sequence[float], start_ns: int, radius: float = STRICT_GRASP_RADIUS,
+    def pick_stage(self, target: Point, start_ns: int, radius: float = STRICT_GRASP_RADIUS,
                    approach_height: float = 0.12) -> ManipulationResult:
         """The next stage of a staged pick of `target` (see `pick` for the last stage)."""
         self._restart_if("pick")
@@ -172,7 +163,7 @@ class Manipulator:
         return self._next_stage("pick", target, start_ns, approach_height, lambda t: t + (0, 0, 0.02),
                                 lambda t: self.pick(t, start_ns, radius, approach_height, from_stage=True))
 
-    def place_stage(self, target: Sequence[float], start_ns: int, release_height: float = 0.04,
+    def place_stage(self, target: Point, start_ns: int, release_height: float = 0.04,
                     approach_height: float = 0.12, settle_steps: int = 0) -> ManipulationResult:
         """The next stage of a staged place onto `target` (see `place` for the last stage)."""
         self._restart_if("place")
@@ -183,7 +174,7 @@ class Manipulator:
                                 lambda t: self.place(t, start_ns, release_height, approach_height, settle_steps,
                                                      from_stage=True))
 
-    def _next_stage(self, action: str, target: Sequence[float], start_ns: int, approach_height: float,
+    def _next_stage(self, action: str, target: Point, start_ns: int, approach_height: float,
                     gripper_goal: Callable[[np.ndarray], np.ndarray],
                     last_stage: Callable[[np.ndarray], ManipulationResult]) -> ManipulationResult:
         """One stage of a staged `action`: the arm moves towards `gripper_goal(target)`, or, at
@@ -204,7 +195,7 @@ class Manipulator:
                                   end_ns=end, trajectory=traj, states=states, stage=self._stage, complete=False)
 
     # ---- pick -----------------------------------------------------------------------------
-    def pick(self, target: Sequence[float], start_ns: int, radius: float = STRICT_GRASP_RADIUS,
+    def pick(self, target: Point, start_ns: int, radius: float = STRICT_GRASP_RADIUS,
              approach_height: float = 0.12, stow: Mapping[str, float] | None = None,
              from_stage: bool = False) -> ManipulationResult:
         """Reach `target` from above, grasp the nearest object if its centre lies within `radius`
@@ -234,8 +225,8 @@ class Manipulator:
         reason = "" if ok else (f"no object within {radius:.2f} m of the gripper"
                                 + (f" (nearest: {name} at {dist:.2f} m)" if oid >= 0 else ""))
         return ManipulationResult(ok, "pick", reason, oid if ok else -1, name if ok else "", dist,
-                                  tuple(float(v) for v in ee),
-                                  tuple(float(v) for v in self.scene.position(oid)) if ok else None,
+                                  as_xyz(ee),
+                                  as_xyz(self.scene.position(oid)) if ok else None,
                                   start_ns=start_ns, end_ns=end, trajectory=traj, states=states1 + states2)
 
     def _attach(self, oid: int) -> None:
@@ -269,7 +260,7 @@ class Manipulator:
         below = max(float(self._ee()[2] - lo[2]), 0.0)      # how far the object hangs below the gripper
         return target + (0, 0, release_height + below)
 
-    def place(self, target: Sequence[float], start_ns: int, release_height: float = 0.04,
+    def place(self, target: Point, start_ns: int, release_height: float = 0.04,
               approach_height: float = 0.12, settle_steps: int = 0,
               stow: Mapping[str, float] | None = None, from_stage: bool = False) -> ManipulationResult:
         """Move the held object above `target`, release it there and set it down on the surface
@@ -301,8 +292,8 @@ class Manipulator:
                         <= self.scene.bodies[f].aabb[1][1]), -1)
         info = self.scene.bodies.get(rid)
         return ManipulationResult(True, "place", "", oid, self.scene.bodies[oid].name,
-                                  float(np.linalg.norm(pos[:2] - target[:2])), tuple(float(v) for v in self._ee()),
-                                  tuple(float(v) for v in pos), rid, info.name if info else "",
+                                  float(np.linalg.norm(pos[:2] - target[:2])), as_xyz(self._ee()),
+                                  as_xyz(pos), rid, info.name if info else "",
                                   start_ns=start_ns, end_ns=end, trajectory=ArmTrajectory.concat([traj1, traj2]),
                                   states=states1 + states2)
 

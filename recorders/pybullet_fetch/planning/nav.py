@@ -16,6 +16,7 @@ import numpy as np
 
 from ..occupancy import OccupancyGrid, segment_crosses
 from ..robot import ROBOT_RADIUS, wrap_angle
+from ..vectors import Point, as_xyz
 
 #: How near a floor waypoint the base must stop.
 FLOOR_GOAL_TOLERANCE_M = 0.35
@@ -90,6 +91,11 @@ class BasePlanner:
 
     # ---- A* -------------------------------------------------------------------------------
     def astar(self, start: tuple[int, int], goal: tuple[int, int]) -> list[tuple[int, int]] | None:
+        """The cheapest 8-connected cell path from `start` to `goal` over the free mask (no
+        corner cutting; a step costs its length times the mean clearance penalty of its two
+        cells), or None. The search stays one loop on purpose: it is the planner's hot path,
+        and its neighbour expansion works on local names that a helper call per cell would
+        slow down."""
         rows, cols = self.grid.rows, self.grid.cols
         free, pen = self._free_flat, self._penalty
         s, g = start[0] * cols + start[1], goal[0] * cols + goal[1]
@@ -127,14 +133,7 @@ class BasePlanner:
                     ar, ac = abs(vr - gr), abs(vc - gc)
                     h = (ar + ac) + (sq2 - 2.0) * min(ar, ac)
                     heapq.heappush(heap, (nv + h, v))
-        if g not in parent:
-            return None
-        out = []
-        u = g
-        while u != -1:
-            out.append(divmod(u, cols))
-            u = parent[u]
-        return out[::-1]
+        return _trace_back(parent, g, cols)
 
     def _shortcut(self, cells: list[tuple[int, int]]) -> np.ndarray:
         """Waypoints (map xy) of a cell path with line-of-sight shortcuts on the free mask."""
@@ -164,7 +163,7 @@ class BasePlanner:
             return BasePlan(False, "the robot's start pose is not in free space")
         gc = self.nearest_free_cell(goal[0], goal[1], max_dist=0.5)
         if gc is None:
-            return BasePlan(False, "the goal pose is not in free space", goal=tuple(goal))
+            return BasePlan(False, "the goal pose is not in free space", goal=as_xyz(goal))
         return self._plan_cells(start, sc, gc, float(goal[2]), None, True)
 
     def _plan_cells(self, start, sc, gc, goal_yaw, target, within) -> BasePlan:
@@ -180,9 +179,9 @@ class BasePlanner:
         gx, gy = (float(v) for v in pts[-1])
         length = float(np.sum(np.hypot(*np.diff(pts, axis=0).T))) if len(pts) > 1 else 0.0
         return BasePlan(True, "", pts, (gx, gy, wrap_angle(goal_yaw)),
-                        tuple(float(v) for v in target) if target is not None else None, length, within)
+                        as_xyz(target) if target is not None else None, length, within)
 
-    def plan_to_point(self, start: Sequence[float], target: Sequence[float], d_min: float = 0.45,
+    def plan_to_point(self, start: Sequence[float], target: Point, d_min: float = 0.45,
                       d_pref: float = 0.7, d_max: float = 0.95) -> BasePlan:
         """A path to a free pose whose distance to `target` (map point; xy used) lies in
         [d_min, d_max] (preferring d_pref), in line of sight of it, facing it. When no pose of
@@ -217,9 +216,9 @@ class BasePlanner:
                 plan = self._plan_cells(start, sc, (int(rows[k]), int(cols[k])), yaw, target, within)
                 if plan.ok:
                     return plan
-        return BasePlan(False, "no reachable free pose near the target", target=tuple(float(v) for v in target))
+        return BasePlan(False, "no reachable free pose near the target", target=as_xyz(target))
 
-    def plan_to_floor_point(self, start: Sequence[float], point: Sequence[float],
+    def plan_to_floor_point(self, start: Sequence[float], point: Point,
                             tolerance: float = FLOOR_GOAL_TOLERANCE_M) -> BasePlan:
         """A path to (within `tolerance` of) a floor point, arriving the way it drives: the goal
         yaw is the heading of the path's last leg (the robot does not turn to face anything)."""
@@ -232,3 +231,16 @@ class BasePlanner:
         else:
             yaw = float(start[2])
         return replace(plan, goal=(plan.goal[0], plan.goal[1], wrap_angle(yaw)), target=None)
+
+
+def _trace_back(parent: dict[int, int], goal: int, cols: int) -> list[tuple[int, int]] | None:
+    """The (row, col) cells from the search's start to flat cell `goal`, following `parent`
+    links back (the start's parent is -1); None when the search never reached `goal`."""
+    if goal not in parent:
+        return None
+    out = []
+    u = goal
+    while u != -1:
+        out.append(divmod(u, cols))
+        u = parent[u]
+    return out[::-1]

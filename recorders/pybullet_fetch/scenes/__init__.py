@@ -51,16 +51,31 @@ from .build import (
     scene_assets,
     set_down,
 )
-from .catalogue import (CATEGORIES, OBJECT_CATALOGUE, OBJECTS_BY_KEY, SPLITS, Category, ObjectSpec, check_split,
-                        objects_of_split)
-from .designs import RECEPTACLE_DESIGNS, RECEPTACLE_KINDS, ROOM_TYPES, Design, Part, Rgba
+from .catalogue import (
+    CATEGORIES,
+    OBJECT_CATALOGUE,
+    OBJECTS_BY_KEY,
+    SPLITS,
+    Category,
+    ObjectSpec,
+    check_split,
+    objects_of_split,
+)
+from .designs import (
+    RECEPTACLE_DESIGNS,
+    RECEPTACLE_KINDS,
+    ROOM_TYPES,
+    Design,
+    Part,
+    Rgba,
+)
 from .layout import (
     DOOR_WIDTH_RANGE,
     FLOOR,
     SPLIT_SALT,
-    Lighting,
     DoorLayout,
     EpisodeLayout,
+    Lighting,
     ObjectLayout,
     ReceptacleLayout,
     RoomLayout,

@@ -22,14 +22,21 @@ import pybullet_data
 from owmm_logs.geometry import make_transform, rpy_to_quat
 
 from ..occupancy import OccupancyGrid
+from ..vectors import Point
 from .asset_cache import asset_key
 from .catalogue import OBJECTS_BY_KEY, ObjectSpec
 from .designs import CEILING, Part
-from .layout import FLOOR, WALL_HEIGHT, ReceptacleLayout, RoomLayout, SceneLayout, generate_layout
+from .layout import (
+    FLOOR,
+    WALL_HEIGHT,
+    ReceptacleLayout,
+    RoomLayout,
+    SceneLayout,
+    generate_layout,
+)
 from .meshes import box_mesh, cylinder_mesh, mesh_file
 from .textures import TextureSpec, texture_file
 from .variety import DEFAULT_VARIETY, Variety
-
 
 OBJECT_MASS_KG = 0.2
 
@@ -56,7 +63,7 @@ class Surface:
     def contains(self, x: float, y: float, margin: float = 0.0) -> bool:
         return (self.xmin - margin <= x <= self.xmax + margin) and (self.ymin - margin <= y <= self.ymax + margin)
 
-    def distance(self, point: Sequence[float]) -> float:
+    def distance(self, point: Point) -> float:
         """3-D distance from `point` to the surface rectangle."""
         x, y, z = (float(v) for v in point[:3])
         dx = max(self.xmin - x, x - self.xmax, 0.0)
@@ -254,7 +261,7 @@ def _part_mesh(shape: str, size: Sequence[float], tile_m: float) -> str:
     """The OBJ file of a box / cylinder part with metric UVs (a texture keeps its scale)."""
     dims = ",".join(f"{v:.4f}" for v in size)
     if shape == "box":
-        mesh = box_mesh(tuple(size), tile_m)
+        mesh = box_mesh((size[0], size[1], size[2]), tile_m)
     else:
         mesh = cylinder_mesh(size[0], size[1], tile_m)
     return str(mesh_file(f"{shape}:{dims}:{tile_m:.4f}", mesh))

@@ -24,10 +24,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from recorders.choices import SPLITS
+
 from .meshes import OBJECT_CATEGORIES, Mesh, object_mesh
 from .textures import TextureSpec
 
-SPLITS = ("train", "test")
 INSTANCES_PER_CATEGORY = 5
 TRAIN_INSTANCES = 3
 CATALOGUE_SALT = 0xCA7A10
@@ -189,9 +190,9 @@ class ObjectSpec:
     def size(self) -> tuple[float, float, float]:
         """The resting AABB extent (x, y, z) in metres, for spacing."""
         cat = CATEGORIES_BY_KEY[self.category]
-        if cat.asset:
-            return tuple(float(round(v * self.scale, 4)) for v in cat.asset_size)  # type: ignore[return-value]
-        return tuple(float(round(v, 4)) for v in self.mesh().extent())  # type: ignore[return-value]
+        extent = [v * self.scale for v in cat.asset_size] if cat.asset else list(self.mesh().extent())
+        x, y, z = (float(round(v, 4)) for v in extent)
+        return (x, y, z)
 
     @property
     def radius(self) -> float:
@@ -209,7 +210,7 @@ MAX_EXTENT_M = 0.27
 """No instance is wider than this (it must fit a receptacle's front strip and the gripper)."""
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _max_scale(category: str) -> float:
     """The largest instance scale (≤ 1.25) keeping the footprint diagonal within `MAX_EXTENT_M`."""
     x, y, _ = object_mesh(category).extent()

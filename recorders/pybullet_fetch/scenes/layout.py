@@ -27,9 +27,17 @@ from owmm_logs.agent.prompt import task_instruction
 
 from ..occupancy import OccupancyGrid
 from .catalogue import SPLITS, ObjectSpec, check_split
-from .variety import DEFAULT_VARIETY, Variety
-from .designs import FLOOR_FINISHES, RECEPTACLE_DESIGNS, ROOM_TYPES, WALL_FINISHES, Design, Finish, draw
+from .designs import (
+    FLOOR_FINISHES,
+    RECEPTACLE_DESIGNS,
+    ROOM_TYPES,
+    WALL_FINISHES,
+    Design,
+    Finish,
+    draw,
+)
 from .naming import object_name, receptacle_phrasings
+from .variety import DEFAULT_VARIETY, Variety
 
 SPLIT_SALT = {"train": 0x0A11CE, "test": 0x7E57ED}
 
@@ -275,69 +283,131 @@ def _rect_gap(a, b) -> float:
     return math.hypot(dx, dy)
 
 
-def _place_receptacles(rng, rooms, doors, names_taken, split: str, variety: Variety = DEFAULT_VARIETY):
-    placed: list[ReceptacleLayout] = []
+_Rect = tuple[float, float, float, float]      # x0, y0, x1, y1
+
+
+def _door_keepouts(doors: Sequence[DoorLayout]) -> list[_Rect]:
+    """The rectangle in front of and behind each doorway that furniture must leave free."""
     keepout = []
     for d in doors:
         cx, cy = d.center
         a, b = d.width / 2 + 0.25, 1.1
         keepout.append((cx - a, cy - b, cx + a, cy + b) if d.along == "x" else (cx - b, cy - a, cx + b, cy + a))
+    return keepout
+
+
+def _interior(room: RoomLayout) -> _Rect:
+    """The room's floor inside its walls."""
+    x0, y0, x1, y1 = room.bounds
+    t = WALL_THICKNESS / 2
+    return x0 + t, y0 + t, x1 - t, y1 - t
+
+
+def _room_kinds(rng: np.random.Generator, room: RoomLayout, variety: Variety) -> list[str]:
+    """The receptacle kinds to furnish `room` with, in the order they are placed."""
+    allowed = variety.receptacle_kind_set()
+    kinds = [k for k in ROOM_TYPES[room.name] if allowed is None or k in allowed]
+    lo, hi = variety.furniture_per_room
+    return [kinds[i] for i in rng.permutation(len(kinds))[: int(rng.integers(lo, hi + 1))]]
+
+
+def _named_design(rng: np.random.Generator, kind: str, room: RoomLayout,
+                  names_taken: set[str]) -> tuple[Design, str] | None:
+    """A design of `kind` with a name no receptacle has yet, or None when none is free."""
+    # Redrawn up to 4 times, then qualified with the room's name.
+    design = RECEPTACLE_DESIGNS[kind](rng)
+    if design.name not in names_taken:
+        return design, design.name
+    for _ in range(4):
+        design = RECEPTACLE_DESIGNS[kind](rng)
+        if design.name not in names_taken:
+            break
+    name = design.name if design.name not in names_taken else f"{design.name} in the {room.name}"
+    return None if name in names_taken else (design, name)
+
+
+def _wall_spot(rng: np.random.Generator, design: Design, inner: _Rect) -> tuple[float, float, float] | None:
+    """(x, y, yaw) backed against a random wall, or None when the design does not fit along it."""
+    ix0, iy0, ix1, iy1 = inner
+    hx, hy = design.half
+    side = int(rng.integers(4))
+    yaw = (0.0, math.pi, _HALF_PI, -_HALF_PI)[side]
+    if side in (0, 1):   # against the x0 / x1 wall, spanning y
+        lo, hi = iy0 + hy + 0.05, iy1 - hy - 0.05
+        if hi < lo:
+            return None
+        y = draw(rng, lo, hi)
+        x = ix0 + hx + 0.01 if side == 0 else ix1 - hx - 0.01
+    else:                # against the y0 / y1 wall, spanning x
+        lo, hi = ix0 + hy + 0.05, ix1 - hy - 0.05
+        if hi < lo:
+            return None
+        x = draw(rng, lo, hi)
+        y = iy0 + hx + 0.01 if side == 2 else iy1 - hx - 0.01
+    return x, y, yaw
+
+
+def _centre_spot(rng: np.random.Generator, design: Design, inner: _Rect) -> tuple[float, float, float] | None:
+    """(x, y, yaw) free-standing, 0.9 m from the walls, or None when the room is too small."""
+    ix0, iy0, ix1, iy1 = inner
+    hx, hy = design.half
+    yaw = (0.0, _HALF_PI)[int(rng.integers(2))]
+    ex, ey = (hx, hy) if yaw == 0.0 else (hy, hx)
+    lo_x, hi_x = ix0 + ex + 0.9, ix1 - ex - 0.9
+    lo_y, hi_y = iy0 + ey + 0.9, iy1 - ey - 0.9
+    if hi_x < lo_x or hi_y < lo_y:
+        return None
+    return draw(rng, lo_x, hi_x), draw(rng, lo_y, hi_y), yaw
+
+
+def _spot(rng: np.random.Generator, design: Design, inner: _Rect) -> tuple[float, float, float] | None:
+    """A candidate (x, y, yaw) by the design's placement rule ("any": a wall 60 % of the time)."""
+    mode = design.placement
+    if mode == "any":
+        mode = "wall" if rng.random() < 0.6 else "centre"
+    return _wall_spot(rng, design, inner) if mode == "wall" else _centre_spot(rng, design, inner)
+
+
+def _fits(cand: ReceptacleLayout, placed: Sequence[ReceptacleLayout], keepout: Sequence[_Rect]) -> bool:
+    """Whether `cand` keeps `RECEPTACLE_GAP` from every placed receptacle and the doorways free."""
+    fp = cand.footprint
+    if any(_rect_gap(fp, q.footprint) < RECEPTACLE_GAP for q in placed):
+        return False
+    return not any(_rect_gap(fp, k) <= 0.0 for k in keepout)
+
+
+def _place_receptacles(rng: np.random.Generator, rooms: Sequence[RoomLayout], doors: Sequence[DoorLayout],
+                       names_taken: set[str], split: str,
+                       variety: Variety = DEFAULT_VARIETY) -> list[ReceptacleLayout]:
+    """Furnish each room: per kind drawn, a uniquely named design at the first of 25 spots
+    that fits (none: the kind is left out). Adds the names used to `names_taken`."""
+    placed: list[ReceptacleLayout] = []
+    keepout = _door_keepouts(doors)
     for room in rooms:
-        allowed = variety.receptacle_kind_set()
-        kinds = [k for k in ROOM_TYPES[room.name] if allowed is None or k in allowed]
-        lo, hi = variety.furniture_per_room
-        chosen = [kinds[i] for i in rng.permutation(len(kinds))[: int(rng.integers(lo, hi + 1))]]
-        x0, y0, x1, y1 = room.bounds
-        ix0, iy0, ix1, iy1 = x0 + WALL_THICKNESS / 2, y0 + WALL_THICKNESS / 2, x1 - WALL_THICKNESS / 2, y1 - WALL_THICKNESS / 2
-        for kind in chosen:
-            design = RECEPTACLE_DESIGNS[kind](rng)
-            name = design.name
-            if name in names_taken:
-                for _ in range(4):
-                    design = RECEPTACLE_DESIGNS[kind](rng)
-                    if design.name not in names_taken:
-                        break
-                name = design.name if design.name not in names_taken else f"{design.name} in the {room.name}"
-                if name in names_taken:
-                    continue
-            hx, hy = design.half
-            for _attempt in range(25):
-                mode = design.placement
-                if mode == "any":
-                    mode = "wall" if rng.random() < 0.6 else "centre"
-                if mode == "wall":
-                    side = int(rng.integers(4))
-                    yaw = (0.0, math.pi, _HALF_PI, -_HALF_PI)[side]
-                    if side in (0, 1):   # against the x0 / x1 wall, spanning y
-                        lo, hi = iy0 + hy + 0.05, iy1 - hy - 0.05
-                        if hi < lo:
-                            continue
-                        y = draw(rng, lo, hi)
-                        x = ix0 + hx + 0.01 if side == 0 else ix1 - hx - 0.01
-                    else:                # against the y0 / y1 wall, spanning x
-                        lo, hi = ix0 + hy + 0.05, ix1 - hy - 0.05
-                        if hi < lo:
-                            continue
-                        x = draw(rng, lo, hi)
-                        y = iy0 + hx + 0.01 if side == 2 else iy1 - hx - 0.01
-                else:
-                    yaw = (0.0, _HALF_PI)[int(rng.integers(2))]
-                    ex, ey = (hx, hy) if yaw == 0.0 else (hy, hx)
-                    lo_x, hi_x = ix0 + ex + 0.9, ix1 - ex - 0.9
-                    lo_y, hi_y = iy0 + ey + 0.9, iy1 - ey - 0.9
-                    if hi_x < lo_x or hi_y < lo_y:
-                        continue
-                    x, y = draw(rng, lo_x, hi_x), draw(rng, lo_y, hi_y)
-                cand = ReceptacleLayout(design, name, room.name, x, y, float(yaw), texture_seed(rng, split))
-                fp = cand.footprint
-                if any(_rect_gap(fp, q.footprint) < RECEPTACLE_GAP for q in placed):
-                    continue
-                if any(_rect_gap(fp, k) <= 0.0 for k in keepout):
-                    continue
+        inner = _interior(room)
+        for kind in _room_kinds(rng, room, variety):
+            named = _named_design(rng, kind, room, names_taken)
+            if named is None:
+                continue
+            cand = _first_fit(rng, *named, room, inner, split, placed, keepout)
+            if cand is not None:
                 placed.append(cand)
-                names_taken.add(name)
-                break
+                names_taken.add(cand.name)
     return placed
+
+
+def _first_fit(rng: np.random.Generator, design: Design, name: str, room: RoomLayout, inner: _Rect, split: str,
+               placed: Sequence[ReceptacleLayout], keepout: Sequence[_Rect]) -> ReceptacleLayout | None:
+    """The first of up to 25 drawn placements of `design` that fits, or None."""
+    for _attempt in range(25):
+        spot = _spot(rng, design, inner)
+        if spot is None:
+            continue
+        x, y, yaw = spot
+        cand = ReceptacleLayout(design, name, room.name, x, y, float(yaw), texture_seed(rng, split))
+        if _fits(cand, placed, keepout):
+            return cand
+    return None
 
 
 def _approach_ok(grid: OccupancyGrid, free: np.ndarray, rec: ReceptacleLayout, reach: float = 0.8) -> np.ndarray:
@@ -390,22 +460,12 @@ def generate_layout(split: str, seed: int, variety: Variety = DEFAULT_VARIETY) -
                        + ("" if variety.is_default else f" with variety {variety.to_json()}"))
 
 
-def _try_layout(rng, split: str, seed: int, variety: Variety = DEFAULT_VARIETY) -> SceneLayout | None:
-    n_rooms = int(rng.integers(2, 5))
-    cells = _grid_cells(rng, n_rooms)
-    n_cols = 1 + max(c for _, c in cells)
-    n_rows = 1 + max(r for r, _ in cells)
-    xs = [0.0]
-    for _ in range(n_cols):
-        xs.append(round(xs[-1] + draw(rng, *CELL_SIZE_RANGE), 3))
-    ys = [0.0]
-    for _ in range(n_rows):
-        ys.append(round(ys[-1] + draw(rng, *CELL_SIZE_RANGE), 3))
-    types = list(ROOM_TYPES)
-    room_types = [types[i] for i in rng.permutation(len(types))[:n_rooms]]
-    rooms = tuple(RoomLayout(rt, (xs[c], ys[r], xs[c + 1], ys[r + 1]),
-                             FLOOR_FINISHES[rt][int(rng.integers(len(FLOOR_FINISHES[rt])))], texture_seed(rng, split))
-                  for rt, (r, c) in zip(room_types, cells))
+def _try_layout(rng: np.random.Generator, split: str, seed: int,
+                variety: Variety = DEFAULT_VARIETY) -> SceneLayout | None:
+    """One attempt at the layout of scene `seed` (see the module doc); None when it fails a
+    rule (too few reachable receptacles, an unreachable room, no place or name for an object)."""
+    cells, xs, ys = _draw_cells(rng)
+    rooms = _draw_rooms(rng, split, cells, xs, ys)
     walls, doors = _walls_and_doors(rng, cells, xs, ys)
     wall = WALL_FINISHES[int(rng.integers(len(WALL_FINISHES)))]
     wall_seed, ceiling_seed = texture_seed(rng, split), texture_seed(rng, split)
@@ -416,73 +476,170 @@ def _try_layout(rng, split: str, seed: int, variety: Variety = DEFAULT_VARIETY) 
     # navigability: the robot's free space (inflated) must be one component reaching every receptacle
     grid = OccupancyGrid.from_boxes([r.aabb for r in recs], [r.bounds for r in rooms], 0.05,
                                     wall_boxes=[w.aabb for w in walls])
-    free = grid.inflated_free(ROBOT_RADIUS + 0.02)
-    n_lab, labels = _components(free)
-    if n_lab <= 1:
+    main = _main_free_component(grid)
+    if main is None or not _reaches_every_room(grid, main, rooms):
         return None
-    sizes = np.bincount(labels[free])
-    sizes[0] = 0
-    main = labels == int(np.argmax(sizes))
-    # every room must be reachable
-    for room in rooms:
-        x0, y0, x1, y1 = room.bounds
-        sl = grid._slices(x0, y0, x1, y1, inclusive=False)
-        if not main[sl].any():
-            return None
     recs = [r for r in recs if _approach_ok(grid, main, r).any()]
     if len(recs) < 3:
         return None
     # the episode: target on a source receptacle, a different goal receptacle
     recs = [replace(r, name=n[0], names=n) for r, n in zip(recs, receptacle_phrasings(recs, rooms, doors))]
     specs = variety.objects(split)
+    episode = _place_episode_objects(rng, recs, specs, variety)
+    if episode is None:
+        return None
+    source, goal, placed = episode
+    floor_taken = _place_floor_distractors(rng, grid, main, variety, specs, placed)
+    objects = _name_objects(rng, placed)
+    if objects is None:
+        return None
+    start = _robot_start(rng, grid, main, floor_taken)
+    if start is None:
+        return None
+    phrase = [r.names[int(rng.integers(len(r.names)))] for r in (recs[source], recs[goal])]
+    instruction = task_instruction(objects[0].name, phrase[0], phrase[1])
+    return SceneLayout(
+        scene_id=f"{split}-{seed:06d}", split=split, seed=seed, rooms=rooms, walls=walls, doors=doors,
+        receptacles=tuple(recs), objects=tuple(objects),
+        episode=EpisodeLayout(target=0, source=source, goal=goal, instruction=instruction,
+                              source_phrase=phrase[0], goal_phrase=phrase[1]),
+        robot_start=start, wall=wall, wall_seed=wall_seed, ceiling_seed=ceiling_seed, lighting=lighting)
+
+
+def _draw_cells(rng: np.random.Generator) -> tuple[list[tuple[int, int]], list[float], list[float]]:
+    """The rooms' grid cells (2–4 of a 2×3 grid) and the x and y edges of the grid's columns and rows."""
+    n_rooms = int(rng.integers(2, 5))
+    cells = _grid_cells(rng, n_rooms)
+    n_cols = 1 + max(c for _, c in cells)
+    n_rows = 1 + max(r for r, _ in cells)
+    return cells, _cell_edges(rng, n_cols), _cell_edges(rng, n_rows)
+
+
+def _cell_edges(rng: np.random.Generator, n: int) -> list[float]:
+    """The n + 1 edges, from 0, of `n` cells of random sizes in `CELL_SIZE_RANGE`."""
+    edges = [0.0]
+    for _ in range(n):
+        edges.append(round(edges[-1] + draw(rng, *CELL_SIZE_RANGE), 3))
+    return edges
+
+
+def _draw_rooms(rng: np.random.Generator, split: str, cells: Sequence[tuple[int, int]], xs: Sequence[float],
+                ys: Sequence[float]) -> tuple[RoomLayout, ...]:
+    """A room of a distinct type per cell, with its floor finish and texture seed."""
+    types = list(ROOM_TYPES)
+    room_types = [types[i] for i in rng.permutation(len(types))[:len(cells)]]
+    return tuple(RoomLayout(rt, (xs[c], ys[r], xs[c + 1], ys[r + 1]),
+                            FLOOR_FINISHES[rt][int(rng.integers(len(FLOOR_FINISHES[rt])))], texture_seed(rng, split))
+                 for rt, (r, c) in zip(room_types, cells))
+
+
+def _main_free_component(grid: OccupancyGrid) -> np.ndarray | None:
+    """The largest connected component of the robot's inflated free space, or None without any."""
+    free = grid.inflated_free(ROBOT_RADIUS + 0.02)
+    n_lab, labels = _components(free)
+    if n_lab <= 1:
+        return None
+    sizes = np.bincount(labels[free])
+    sizes[0] = 0
+    return labels == int(np.argmax(sizes))
+
+
+def _reaches_every_room(grid: OccupancyGrid, main: np.ndarray, rooms: Sequence[RoomLayout]) -> bool:
+    """Whether the free-space component `main` enters every room."""
+    for room in rooms:
+        x0, y0, x1, y1 = room.bounds
+        if not main[grid._slices(x0, y0, x1, y1, inclusive=False)].any():
+            return False
+    return True
+
+
+_Placed = tuple[ObjectSpec, int, float, float]   # spec, receptacle index (FLOOR: on the floor), x, y
+
+
+def _place_episode_objects(rng: np.random.Generator, recs: Sequence[ReceptacleLayout], specs: Sequence[ObjectSpec],
+                           variety: Variety) -> tuple[int, int, list[_Placed]] | None:
+    """(source, goal, objects on receptacles, target first), or None when the target does not fit."""
     order = [int(i) for i in rng.permutation(len(recs))]
     source, goal = order[0], order[1]
     target_spec = specs[int(rng.integers(len(specs)))]
-    taken: dict[int, list] = {i: [] for i in range(len(recs))}
+    taken: dict[int, list[tuple[float, float, float]]] = {i: [] for i in range(len(recs))}
     (tpos,) = _place_objects_on(rng, recs[source], [target_spec], taken[source])
     if tpos is None:
         return None
-    placed: list[tuple[ObjectSpec, int, float, float]] = [(target_spec, source, tpos[0], tpos[1])]
+    placed: list[_Placed] = [(target_spec, source, tpos[0], tpos[1])]
     # the distractors: first look-alikes beside the target, one of its category and one of
     # its colour (a name, not a colour or a shape, tells the target apart), then any
     others = [s for s in specs if s.key != target_spec.key]
     n_distract = int(rng.integers(variety.distractors[0], variety.distractors[1] + 1))
-    for alike in _lookalikes(rng, target_spec, others)[:n_distract]:
+    _place_lookalikes(rng, recs, taken, placed, _lookalikes(rng, target_spec, others)[:n_distract])
+    used = {sp.key for sp, *_ in placed}
+    rest = [s for s in others if s.key not in used]
+    _place_distractors(rng, recs, taken, placed, rest, max(0, n_distract - (len(placed) - 1)))
+    return source, goal, placed
+
+
+def _place_lookalikes(rng: np.random.Generator, recs: Sequence[ReceptacleLayout],
+                      taken: dict[int, list[tuple[float, float, float]]], placed: list[_Placed],
+                      lookalikes: Sequence[ObjectSpec]) -> None:
+    """Place each look-alike beside the target, else on the source, else on any receptacle."""
+    source, tpos = placed[0][1], (placed[0][2], placed[0][3])
+    for alike in lookalikes:
         for ri, near in ((source, tpos), (source, None), *[(int(i), None) for i in rng.permutation(len(recs))]):
             (pos,) = _place_objects_on(rng, recs[ri], [alike], taken[ri], near)
             if pos is not None:
                 placed.append((alike, ri, pos[0], pos[1]))
                 break
-    used = {sp.key for sp, *_ in placed}
-    rest = [s for s in others if s.key not in used]
-    for i in rng.permutation(len(rest))[:max(0, n_distract - (len(placed) - 1))]:
+
+
+def _place_distractors(rng: np.random.Generator, recs: Sequence[ReceptacleLayout],
+                       taken: dict[int, list[tuple[float, float, float]]], placed: list[_Placed],
+                       rest: Sequence[ObjectSpec], n: int) -> None:
+    """Up to `n` of `rest`, in random order, each on a random receptacle where it fits."""
+    for i in rng.permutation(len(rest))[:n]:
         spec = rest[int(i)]
         ri = int(rng.integers(len(recs)))
         (pos,) = _place_objects_on(rng, recs[ri], [spec], taken[ri])
         if pos is not None:
             placed.append((spec, ri, pos[0], pos[1]))
-            used.add(spec.key)
-    # distractors on the way: objects lying on open floor, where the robot drives by them
-    # (only where the floor is wide open, so that no passage closes)
+
+
+def _place_floor_distractors(rng: np.random.Generator, grid: OccupancyGrid, main: np.ndarray, variety: Variety,
+                             specs: Sequence[ObjectSpec], placed: list[_Placed]) -> list[tuple[float, float, float]]:
+    """Add objects on wide-open floor, 1 m apart, to `placed`; returns their (x, y, radius)."""
+    # Distractors on the way: objects lying on open floor, where the robot drives by them
+    # (only where the floor is wide open, so that no passage closes).
     clear = grid.clearance()
     open_rows, open_cols = np.nonzero(main & (clear >= FLOOR_DISTRACTOR_CLEARANCE_M))
     floor_taken: list[tuple[float, float, float]] = []
-    if open_rows.size:
-        lo, hi = variety.floor_distractors
-        rest = [s for s in others if s.key not in used]
-        for i in rng.permutation(len(rest))[:int(rng.integers(lo, hi + 1))]:
-            spec = rest[int(i)]
-            k = int(rng.integers(open_rows.size))
-            fx, fy = (float(v) for v in grid.cell_to_world(open_rows[k], open_cols[k]))
-            if all(math.hypot(fx - tx, fy - ty) >= 1.0 for tx, ty, _ in floor_taken):
-                floor_taken.append((fx, fy, spec.radius))
-                placed.append((spec, FLOOR, round(fx, 3), round(fy, 3)))
-    # names: what tells each object apart from the others of the scene
+    if not open_rows.size:
+        return floor_taken
+    lo, hi = variety.floor_distractors
+    used = {sp.key for sp, *_ in placed}
+    rest = [s for s in specs if s.key not in used]      # (the target is among `used`)
+    for i in rng.permutation(len(rest))[:int(rng.integers(lo, hi + 1))]:
+        spec = rest[int(i)]
+        k = int(rng.integers(open_rows.size))
+        fx, fy = (float(v) for v in grid.cell_to_world(open_rows[k], open_cols[k]))
+        if all(math.hypot(fx - tx, fy - ty) >= 1.0 for tx, ty, _ in floor_taken):
+            floor_taken.append((fx, fy, spec.radius))
+            placed.append((spec, FLOOR, round(fx, 3), round(fy, 3)))
+    return floor_taken
+
+
+def _target_has_lookalike_beside(placed: Sequence[_Placed]) -> bool:
+    """Whether an object of the target's colour stands beside it on its source."""
+    # Then every name puts the colour up front.
+    target, source, tx, ty = placed[0]
+    return any(sp.colour == target.colour and ri == source
+               and math.hypot(x - tx, y - ty) <= LOOKALIKE_NEAR_M + sp.radius for sp, ri, x, y in placed[1:])
+
+
+def _name_objects(rng: np.random.Generator, placed: Sequence[_Placed]) -> list[ObjectLayout] | None:
+    """The objects with names telling them apart, or None when the target has none or names clash."""
+    # An object (not the target) without such a name is left out.
     objects = []
     present = [sp for sp, *_ in placed]
-    tx, ty = placed[0][2], placed[0][3]
-    beside = any(sp.colour == target_spec.colour and ri == source
-                 and math.hypot(x - tx, y - ty) <= LOOKALIKE_NEAR_M + sp.radius for sp, ri, x, y in placed[1:])
+    beside = _target_has_lookalike_beside(placed)
     for j, (spec, ri, x, y) in enumerate(placed):
         name = object_name(spec, present[:j] + present[j + 1:], rng, colour_up_front=j > 0 or beside)
         if name is None:
@@ -492,7 +649,12 @@ def _try_layout(rng, split: str, seed: int, variety: Variety = DEFAULT_VARIETY) 
         objects.append(ObjectLayout(spec.key, name, ri, x, y, draw(rng, -math.pi, math.pi)))
     if len({o.name for o in objects}) != len(objects):
         return None
-    # robot start: a free cell of the main component, clear of the floor objects
+    return objects
+
+
+def _robot_start(rng: np.random.Generator, grid: OccupancyGrid, main: np.ndarray,
+                 floor_taken: Sequence[tuple[float, float, float]]) -> tuple[float, float, float] | None:
+    """The robot's start (x, y, yaw) on a free cell clear of the floor objects, or None."""
     rows, cols = np.nonzero(main & grid.inflated_free(ROBOT_RADIUS + 0.1))
     if floor_taken and rows.size:
         xy = grid.cells_to_world(np.stack([rows, cols], 1))
@@ -503,15 +665,7 @@ def _try_layout(rng, split: str, seed: int, variety: Variety = DEFAULT_VARIETY) 
         return None
     k = int(rng.integers(rows.size))
     sx, sy = grid.cell_to_world(rows[k], cols[k])
-    start = (round(float(sx), 3), round(float(sy), 3), draw(rng, -math.pi, math.pi))
-    phrase = [r.names[int(rng.integers(len(r.names)))] for r in (recs[source], recs[goal])]
-    instruction = task_instruction(objects[0].name, phrase[0], phrase[1])
-    return SceneLayout(
-        scene_id=f"{split}-{seed:06d}", split=split, seed=seed, rooms=rooms, walls=walls, doors=doors,
-        receptacles=tuple(recs), objects=tuple(objects),
-        episode=EpisodeLayout(target=0, source=source, goal=goal, instruction=instruction,
-                              source_phrase=phrase[0], goal_phrase=phrase[1]),
-        robot_start=start, wall=wall, wall_seed=wall_seed, ceiling_seed=ceiling_seed, lighting=lighting)
+    return (round(float(sx), 3), round(float(sy), 3), draw(rng, -math.pi, math.pi))
 
 
 def texture_seed(rng: np.random.Generator, split: str) -> int:

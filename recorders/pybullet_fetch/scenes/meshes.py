@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..vectors import Point
 from .asset_cache import cached_file
 
 _CREASE_COS = math.cos(math.radians(50.0))   # normals of faces meeting at a smaller angle are averaged
@@ -228,7 +229,9 @@ def box_mesh(half: tuple[float, float, float], tile_m: float) -> Mesh:
     hx, hy, hz = (_positive(f"half[{i}]", h) for i, h in enumerate(half))
     tile_m = _positive("tile_m", tile_m)
     h = np.array([hx, hy, hz])
-    verts, uvs, faces = [], [], []
+    verts: list[np.ndarray] = []
+    uvs: list[tuple[float, float]] = []
+    faces: list[tuple[int, int, int]] = []
     for axis in range(3):
         b, c = (axis + 1) % 3, (axis + 2) % 3   # e_b x e_c = e_axis
         for sign in (1.0, -1.0):
@@ -416,27 +419,27 @@ def _loft(rings: Sequence[np.ndarray], tile_m: float, caps: bool = True, loop: b
     return parts.mesh()
 
 
-def _tube(path: Sequence[Sequence[float]], radii: float | Sequence[float], tile_m: float, sides: int = 8,
+def _tube(path: Sequence[Sequence[float]], radii: float | Point, tile_m: float, sides: int = 8,
           up: Sequence[float] = (0.0, 0.0, 1.0), loop: bool = False, sit: bool = False) -> Mesh:
     """A tube swept along `path` (points in a plane with normal `up`), `radii` per point,
     capped at both ends unless it is a closed `loop`. A ring has a flat face towards -`up`;
     with `sit` each ring is raised along `up` so that face lies on the path's plane."""
-    path = np.asarray(path, dtype=np.float64)
-    r = np.broadcast_to(np.asarray(radii, dtype=np.float64), (len(path),))
-    up = np.asarray(up, dtype=np.float64) / np.linalg.norm(up)
+    pts = np.asarray(path, dtype=np.float64)
+    r = np.broadcast_to(np.asarray(radii, dtype=np.float64), (len(pts),))
+    normal = np.asarray(up, dtype=np.float64) / np.linalg.norm(up)
     if loop:
-        tangent = np.roll(path, -1, axis=0) - np.roll(path, 1, axis=0)
+        tangent = np.roll(pts, -1, axis=0) - np.roll(pts, 1, axis=0)
     else:
-        tangent = np.gradient(path, axis=0)
+        tangent = np.gradient(pts, axis=0)
     phase = (1.5 * math.pi - math.pi / sides) % (2 * math.pi / sides)
     phi = phase + 2 * math.pi * np.arange(sides) / sides
     rings = []
-    for p, t, radius in zip(path, tangent, r):
+    for p, t, radius in zip(pts, tangent, r):
         t = t / np.linalg.norm(t)
-        n2 = up - (up @ t) * t
+        n2 = normal - (normal @ t) * t
         n2 /= np.linalg.norm(n2)
         n1 = np.cross(n2, t)
-        lift = radius * math.cos(math.pi / sides) * up if sit else 0.0
+        lift = radius * math.cos(math.pi / sides) * normal if sit else 0.0
         rings.append(p + lift + radius * (np.outer(np.cos(phi), n1) + np.outer(np.sin(phi), n2)))
     return _loft(rings, tile_m, caps=not loop, loop=loop)
 

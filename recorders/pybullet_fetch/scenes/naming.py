@@ -20,10 +20,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .catalogue import ObjectSpec
+
+if TYPE_CHECKING:   # layout imports this module: its types are for the checker only
+    from .layout import DoorLayout, ReceptacleLayout, RoomLayout
 
 COLOUR_UP_FRONT = 0.25
 """The chance that an object's name says its colour before anything else is tried."""
@@ -104,40 +108,75 @@ def _height_word(kind: str, height: float) -> str:
     return ""
 
 
-def receptacle_phrasings(receptacles: Sequence, rooms: Sequence, doors: Sequence) -> list[tuple[str, ...]]:
+def receptacle_phrasings(receptacles: Sequence[ReceptacleLayout], rooms: Sequence[RoomLayout],
+                         doors: Sequence[DoorLayout]) -> list[tuple[str, ...]]:
     """The phrasings of each receptacle (`layout.ReceptacleLayout`) of a scene, none shared
     with another receptacle; each tuple is non-empty (the room phrasing with the design's
     name is made unique by a number as a last resort)."""
     bounds = {r.name: r.bounds for r in rooms}
-    cands: list[list[str]] = []
-    for i, r in enumerate(receptacles):
-        base = r.design.name
-        tall = _height_word(r.kind, r.design.height)
-        fx0, fy0, fx1, fy1 = r.footprint
-        cx, cy = (fx0 + fx1) / 2, (fy0 + fy1) / 2
-        places = [f"in the {r.room}"]
-        if any(math.hypot(d.center[0] - cx, d.center[1] - cy) < NEAR_DOOR_M + max(fx1 - fx0, fy1 - fy0) / 2
-               for d in doors):
-            places.append("by the door")
-        walls = _near_walls(r.footprint, bounds[r.room])
-        if len(walls) >= 2:
-            places.append("in the corner")
-        elif len(walls) == 1:
-            places.append(f"against the {walls[0]} wall")
-        else:
-            places.append(f"in the middle of the {r.room}")
-        near = sorted((_gap(r.footprint, q.footprint), j) for j, q in enumerate(receptacles)
-                      if j != i and q.room == r.room)
-        if near and near[0][0] < NEXT_TO_M:
-            other = receptacles[near[0][1]].design.noun
-            if other != r.design.noun:
-                places.append(f"next to the {other}")
-        names = [f"{base} {p}" for p in places]
-        if tall:
-            names.insert(1, f"{tall} {base} {places[0]}")
-            names.append(f"{tall} {base}")
-        names.append(base)
-        cands.append(names)
+    cands = [_candidate_names(r, _places(i, receptacles, bounds[r.room], doors))
+             for i, r in enumerate(receptacles)]
+    return _unshared(cands)
+
+
+def _places(i: int, receptacles: Sequence[ReceptacleLayout], room_bounds: tuple[float, float, float, float],
+            doors: Sequence[DoorLayout]) -> list[str]:
+    """Where receptacle `i` stands, in words: its room, by a door, its wall (corner, middle),
+    next to another kind of furniture."""
+    r = receptacles[i]
+    places = [f"in the {r.room}"]
+    if _by_a_door(r.footprint, doors):
+        places.append("by the door")
+    places.append(_wall_place(_near_walls(r.footprint, room_bounds), r.room))
+    neighbour = _next_to(i, receptacles)
+    if neighbour:
+        places.append(f"next to the {neighbour}")
+    return places
+
+
+def _by_a_door(footprint: tuple[float, float, float, float], doors: Sequence[DoorLayout]) -> bool:
+    fx0, fy0, fx1, fy1 = footprint
+    cx, cy = (fx0 + fx1) / 2, (fy0 + fy1) / 2
+    return any(math.hypot(d.center[0] - cx, d.center[1] - cy) < NEAR_DOOR_M + max(fx1 - fx0, fy1 - fy0) / 2
+               for d in doors)
+
+
+def _wall_place(walls: list[str], room: str) -> str:
+    if len(walls) >= 2:
+        return "in the corner"
+    if len(walls) == 1:
+        return f"against the {walls[0]} wall"
+    return f"in the middle of the {room}"
+
+
+def _next_to(i: int, receptacles: Sequence[ReceptacleLayout]) -> str:
+    """The noun of the furniture nearest to receptacle `i` in its room, within `NEXT_TO_M`,
+    when it is another kind; "" otherwise."""
+    r = receptacles[i]
+    near = sorted((_gap(r.footprint, q.footprint), j) for j, q in enumerate(receptacles)
+                  if j != i and q.room == r.room)
+    if near and near[0][0] < NEXT_TO_M:
+        other = receptacles[near[0][1]].design.noun
+        if other != r.design.noun:
+            return other
+    return ""
+
+
+def _candidate_names(r: ReceptacleLayout, places: list[str]) -> list[str]:
+    """Receptacle `r`'s phrasings before the shared ones are dropped: its design's name with
+    each place (and its height word, if any), then the bare name."""
+    base = r.design.name
+    tall = _height_word(r.kind, r.design.height)
+    names = [f"{base} {p}" for p in places]
+    if tall:
+        names.insert(1, f"{tall} {base} {places[0]}")
+        names.append(f"{tall} {base}")
+    names.append(base)
+    return names
+
+
+def _unshared(cands: list[list[str]]) -> list[tuple[str, ...]]:
+    """Each receptacle's phrasings that no other one has; the first, numbered, where none is left."""
     counts: dict[str, int] = {}
     for names in cands:
         for n in set(names):

@@ -31,6 +31,8 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
+from owmm_logs.images import encode_png
+
 from .asset_cache import cached_file
 
 __all__ = ["MATERIALS", "PATTERNS", "TILE_M", "TextureError", "TextureSpec", "render_texture", "texture_file",
@@ -66,7 +68,7 @@ class TextureError(ValueError):
 
 def _colour(name: str, value: object) -> tuple[float, float, float]:
     try:
-        rgb = tuple(float(c) for c in value)  # type: ignore[union-attr]
+        rgb = tuple(float(c) for c in value)  # type: ignore[attr-defined]  # untrusted spec value: a non-iterable raises TypeError, caught below
     except (TypeError, ValueError):
         raise TextureError(f"{name} must be three numbers in 0..1, got {value!r}") from None
     if len(rgb) != 3 or not all(0.0 <= c <= 1.0 for c in rgb):  # also rejects NaN
@@ -410,12 +412,9 @@ def render_texture(spec: TextureSpec) -> np.ndarray:
 
 
 def texture_png(spec: TextureSpec) -> bytes:
-    """PNG bytes of :func:`render_texture` (deterministic for a given OpenCV build)."""
-    bgr = cv2.cvtColor(render_texture(spec), cv2.COLOR_RGB2BGR)
-    ok, buf = cv2.imencode(".png", bgr, [cv2.IMWRITE_PNG_COMPRESSION, 6])
-    if not ok:  # pragma: no cover - cv2 encodes any uint8 BGR image
-        raise TextureError(f"could not encode texture {spec.key()}")
-    return buf.tobytes()
+    """PNG bytes of :func:`render_texture` (deterministic for a given OpenCV build; level 6:
+    a texture is written once and read by every episode)."""
+    return encode_png(render_texture(spec), level=6)
 
 
 def texture_file(spec: TextureSpec) -> pathlib.Path:

@@ -60,11 +60,13 @@ class Variety:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
 
     @classmethod
-    def from_json(cls, value: dict[str, Any]) -> "Variety":
+    def from_json(cls, value: dict[str, Any]) -> Variety:
         unknown = sorted(set(value) - set(cls.__dataclass_fields__))
         if unknown:
             raise VarietyError(f"unknown variety knob(s): {', '.join(unknown)}")
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in value.items()})
+        # JSON values, checked by __post_init__; lists become the tuples the knobs hold
+        knobs: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in value.items()}
+        return cls(**knobs)
 
     def receptacle_kind_set(self) -> frozenset[str] | None:
         return None if self.receptacle_kinds is None else frozenset(RECEPTACLE_KINDS[: self.receptacle_kinds])

@@ -50,14 +50,23 @@ from owmm_logs.errors import OwmmError
 from owmm_logs.files import LOCK_NAME, PARTIAL_SUFFIX, folder_lock, write_atomic
 from owmm_logs.manifest import MANIFEST, MANIFEST_SCHEMA, file_sha256
 
+from .choices import RENDERERS, SPLITS, spoken
 from .engines import run_jobs
 from .hops import MAX_HOP_M, MIN_HOP_M
 from .pybullet_fetch.agent_loop import episode_id
 from .pybullet_fetch.scenes import DEFAULT_VARIETY, Variety, VarietyError
-from .record import EPISODIC_JSON, EpisodeJob, RecordSpec, plan_jobs, record_job, write_episodic
+from .record import (
+    EPISODIC_JSON,
+    EpisodeJob,
+    RecordSpec,
+    plan_jobs,
+    record_job,
+    write_episodic,
+)
 
 SPEC_COPY = "spec.json"
 SHARD_PREFIX = "shard-"
+# depth_tolerance: accepted from older specs, no effect (the visibility rule compares no depth).
 EXPORT_KEYS = {"split": str, "all_steps": bool, "nav_per_phase": int, "depth_tolerance": float,
                "shuffle_frames": int, "shuffle": bool, "box_format": str}
 
@@ -123,61 +132,96 @@ def _take(table: Mapping[str, Any], key: str, kind: type, where: str, default: A
     return v
 
 
+_RUN_KEYS = {"policy", "max_steps", "shard_size", "renderer", "max_hop_m"}
+_CAMERA_KEYS = {"width", "height", "hfov"}
+_TABLES = {"run", "camera", "variety", "splits", "export"}
+
+
 def parse_spec(data: Mapping[str, Any], where: str = "spec") -> SynthSpec:
     """A SynthSpec from the TOML tables (SynthSpecError naming the bad key)."""
-    known = {"run", "camera", "variety", "splits", "export"}
-    for k in data:
-        if k not in known:
-            raise SynthSpecError(f"{where}: unknown table [{k}] (known: {', '.join(sorted(known))})")
+    _check_names(data, where)
     run = data.get("run", {})
     cam = data.get("camera", {})
-    for name, table, keys in (("run", run, {"policy", "max_steps", "shard_size", "renderer", "max_hop_m"}),
-                              ("camera", cam, {"width", "height", "hfov"}),
+    ranges = _split_ranges(data.get("splits"), where)
+    variety = _variety(data.get("variety", {}), where)
+    export = {k: _take(data.get("export", {}), k, t, "export", None) for k, t in EXPORT_KEYS.items()}
+    spec = SynthSpec(
+        splits=ranges, policy=_take(run, "policy", str, "run", "oracle"),
+        max_steps=_take(run, "max_steps", int, "run", 30), shard_size=_take(run, "shard_size", int, "run", 100),
+        renderer=_take(run, "renderer", str, "run", "auto"), max_hop_m=_take(run, "max_hop_m", float, "run", MAX_HOP_M),
+        width=_take(cam, "width", int, "camera", 512), height=_take(cam, "height", int, "camera", 512),
+        hfov=_take(cam, "hfov", float, "camera", 90.0), variety=variety,
+        export={k: v for k, v in export.items() if v is not None})
+    _check_export(spec.export, where)
+    _check_run_values(spec, where)
+    return spec
+
+
+def _check_names(data: Mapping[str, Any], where: str) -> None:
+    """Every table is known, [run], [camera] and [export] are tables, and their keys known."""
+    for k in data:
+        if k not in _TABLES:
+            raise SynthSpecError(f"{where}: unknown table [{k}] (known: {', '.join(sorted(_TABLES))})")
+    for name, table, keys in (("run", data.get("run", {}), _RUN_KEYS),
+                              ("camera", data.get("camera", {}), _CAMERA_KEYS),
                               ("export", data.get("export", {}), set(EXPORT_KEYS))):
         if not isinstance(table, Mapping):
             raise SynthSpecError(f"{where}: [{name}] must be a table")
         for k in table:
             if k not in keys:
                 raise SynthSpecError(f"{where}: unknown key {name}.{k} (known: {', '.join(sorted(keys))})")
-    splits = data.get("splits")
+
+
+def _split_ranges(splits: Any, where: str) -> tuple[SplitRange, ...]:
+    """The [[splits]] entries: at least one, each a split name and an inclusive seed range."""
     if not isinstance(splits, list) or not splits:
         raise SynthSpecError(f"{where}: needs at least one [[splits]] entry with name and seeds = [first, last]")
-    ranges = []
-    for i, s in enumerate(splits):
-        w = f"{where}: splits[{i}]"
-        name = s.get("name") if isinstance(s, Mapping) else None
-        if name not in ("train", "test"):
-            raise SynthSpecError(f"{w}.name must be train or test, not {name!r}")
-        seeds = s.get("seeds")
-        if (not isinstance(seeds, list) or len(seeds) != 2 or not all(isinstance(x, int) and not isinstance(x, bool)
-                                                                       for x in seeds) or not 0 <= seeds[0] <= seeds[1]):
-            raise SynthSpecError(f"{w}.seeds must be [first, last] with 0 <= first <= last, not {seeds!r}")
-        ranges.append(SplitRange(name, seeds[0], seeds[1]))
+    return tuple(_split_range(s, f"{where}: splits[{i}]") for i, s in enumerate(splits))
+
+
+def _split_range(entry: Any, w: str) -> SplitRange:
+    """One [[splits]] entry (`w` names it in errors)."""
+    name = entry.get("name") if isinstance(entry, Mapping) else None
+    if name not in SPLITS:
+        raise SynthSpecError(f"{w}.name must be {spoken(SPLITS)}, not {name!r}")
+    seeds = entry.get("seeds")
+    if not _is_seed_range(seeds):
+        raise SynthSpecError(f"{w}.seeds must be [first, last] with 0 <= first <= last, not {seeds!r}")
+    return SplitRange(name, seeds[0], seeds[1])
+
+
+def _is_seed_range(seeds: Any) -> bool:
+    """Whether `seeds` is [first, last]: two integers (not booleans), 0 <= first <= last."""
+    return (isinstance(seeds, list) and len(seeds) == 2
+            and all(isinstance(x, int) and not isinstance(x, bool) for x in seeds) and 0 <= seeds[0] <= seeds[1])
+
+
+def _variety(table: Any, where: str) -> Variety:
+    """The [variety] knobs (SynthSpecError for an unknown or out-of-range one)."""
     try:
-        variety = Variety.from_json(dict(data.get("variety", {})))
+        return Variety.from_json(dict(table))
     except (VarietyError, TypeError) as e:
         raise SynthSpecError(f"{where}: [variety] {e}") from None
-    export = {k: _take(data.get("export", {}), k, t, "export", None) for k, t in EXPORT_KEYS.items()}
-    spec = SynthSpec(
-        splits=tuple(ranges), policy=_take(run, "policy", str, "run", "oracle"),
-        max_steps=_take(run, "max_steps", int, "run", 30), shard_size=_take(run, "shard_size", int, "run", 100),
-        renderer=_take(run, "renderer", str, "run", "auto"), max_hop_m=_take(run, "max_hop_m", float, "run", MAX_HOP_M),
-        width=_take(cam, "width", int, "camera", 512), height=_take(cam, "height", int, "camera", 512),
-        hfov=_take(cam, "hfov", float, "camera", 90.0), variety=variety,
-        export={k: v for k, v in export.items() if v is not None})
-    if spec.export.get("box_format", "xywh") not in ("xywh", "xyxy"):
-        raise SynthSpecError(f"{where}: export.box_format must be xywh or xyxy, not {spec.export['box_format']!r}")
-    if spec.export.get("shuffle") is False and "shuffle_frames" in spec.export:
+
+
+def _check_export(export: Mapping[str, Any], where: str) -> None:
+    """The export rules' values are valid and do not contradict each other."""
+    if export.get("box_format", "xywh") not in ("xywh", "xyxy"):
+        raise SynthSpecError(f"{where}: export.box_format must be xywh or xyxy, not {export['box_format']!r}")
+    if export.get("shuffle") is False and "shuffle_frames" in export:
         raise SynthSpecError(f"{where}: export.shuffle = false and export.shuffle_frames contradict each other")
-    if spec.renderer not in ("auto", "tiny", "egl"):
-        raise SynthSpecError(f"{where}: run.renderer must be auto, tiny or egl, not {spec.renderer!r}")
+
+
+def _check_run_values(spec: SynthSpec, where: str) -> None:
+    """The run and camera values lie in their ranges."""
+    if spec.renderer not in RENDERERS:
+        raise SynthSpecError(f"{where}: run.renderer must be {spoken(RENDERERS)}, not {spec.renderer!r}")
     if not 1 <= spec.shard_size <= 1_000_000 or not 1 <= spec.max_steps <= 1000:
         raise SynthSpecError(f"{where}: run.shard_size must be >= 1 and run.max_steps 1 to 1000")
     if not (16 <= spec.width <= 4096 and 16 <= spec.height <= 4096 and 1.0 <= spec.hfov <= 170.0):
         raise SynthSpecError(f"{where}: camera width/height must be 16 to 4096 px, hfov 1 to 170 degrees")
     if not MIN_HOP_M <= spec.max_hop_m <= 10.0:
         raise SynthSpecError(f"{where}: run.max_hop_m must be {MIN_HOP_M} to 10")
-    return spec
 
 
 def load_spec(path: Path) -> SynthSpec:
@@ -258,59 +302,93 @@ def synthesize(spec: SynthSpec, out_dir: Path, *, workers: int = 1, ray: str | N
         shards = spec.shards()
         stale: tuple[list[Path], list[Path]] = leftovers(out_dir, shards) if overwrite else ([], [])
         if copy.is_file() and not overwrite:
-            try:
-                have = json.loads(copy.read_text(encoding="utf-8"))
-            except (OSError, ValueError):
-                have = {}
-            if {k: v for k, v in have.items() if k != "export"} != {k: v for k, v in want.items() if k != "export"}:
-                # (new export rules alone leave the logs as they are)
-                raise SynthSpecError(f"{out_dir}: holds a run of another spec ({copy}); choose a new folder or "
-                                     "pass --overwrite to redo it with this one")
+            _check_same_spec(copy, want, out_dir)
         (out_dir / MANIFEST).unlink(missing_ok=True)          # complete again only when this run is
-        for f in stale[0]:
-            f.unlink()
-        for d in stale[1]:
-            d.rmdir()
+        _remove(*stale)
         write_atomic(copy, (json.dumps(want, indent=2, sort_keys=True) + "\n").encode())
-        todo: list[EpisodeJob] = []
-        rows: dict[int, list[dict[str, Any]]] = {}
-        policies: list[str] = []
-        shard_of: dict[tuple[str, int], int] = {}
-        for i, rs in enumerate(shards):
-            folder = out_dir / shard_name(i)
-            folder.mkdir(parents=True, exist_ok=True)
-            jobs, kept = plan_jobs(rs, folder, overwrite, resume=True)
-            rows[i] = [r for r, _ in kept]
-            policies += [p for _, p in kept]
-            for j in jobs:
-                shard_of[(j.split, j.seed)] = i
-            todo += jobs
-        step = tick(sum(rs.episodes for rs in shards), sum(len(r) for r in rows.values())) if tick else None
-        for row, model_id in run_jobs(todo, record_job, spec.policy, workers=workers, ray=ray, on_start=on_start):
-            split, seed = row["episode_id"].rsplit("-", 1)
-            rows[shard_of[(split, int(seed))]].append(row)
-            policies.append(model_id)
+        plan = _plan(shards, out_dir, overwrite)
+        step = tick(sum(rs.episodes for rs in shards), sum(len(r) for r in plan.rows.values())) if tick else None
+        for row, model_id in run_jobs(plan.todo, record_job, spec.policy, workers=workers, ray=ray,
+                                      on_start=on_start):
+            plan.add(row, model_id)
             if step is not None:
                 step(row)
-        policy = policies[0] if policies else spec.policy
-        entries = []
-        for i, rs in enumerate(shards):
-            folder = out_dir / shard_name(i)
-            table = write_episodic(folder, rs, rows[i], policy)
-            logs = {e["file"]: file_sha256(folder / e["file"]) for e in table["episodes"]}
-            digest = hashlib.sha256("".join(f"{n} {d}\n" for n, d in sorted(logs.items())).encode()).hexdigest()
-            entries.append({"name": shard_name(i), "split": rs.split, "seeds": table["scene_seeds"],
-                            "episodes": len(table["episodes"]), "steps": sum(e["steps"] for e in table["episodes"]),
-                            "success": sum(e["outcome"] == "success" for e in table["episodes"]),
-                            "check_failures": sum(e["check"] != "ok" for e in table["episodes"]),
-                            "digest": digest, "logs": logs})
-        manifest = {"schema": MANIFEST_SCHEMA, "spec": want, "policy": policy,
-                    "episodes": sum(e["episodes"] for e in entries), "steps": sum(e["steps"] for e in entries),
-                    "success": sum(e["success"] for e in entries),
-                    "digest": hashlib.sha256("".join(e["digest"] + "\n" for e in entries).encode()).hexdigest(),
-                    "shards": entries}
+        policy = plan.policies[0] if plan.policies else spec.policy
+        entries = [_shard_entry(out_dir, i, rs, plan.rows[i], policy) for i, rs in enumerate(shards)]
+        manifest = _manifest(want, policy, entries)
         write_atomic(out_dir / MANIFEST, (json.dumps(manifest, indent=2, sort_keys=True) + "\n").encode())
         return manifest
+
+
+def _check_same_spec(copy: Path, want: dict[str, Any], out_dir: Path) -> None:
+    """Refuse to resume a run of another spec (new export rules alone leave the logs as they are)."""
+    try:
+        have = json.loads(copy.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        have = {}
+    if {k: v for k, v in have.items() if k != "export"} != {k: v for k, v in want.items() if k != "export"}:
+        raise SynthSpecError(f"{out_dir}: holds a run of another spec ({copy}); choose a new folder or "
+                             "pass --overwrite to redo it with this one")
+
+
+def _remove(files: list[Path], folders: list[Path]) -> None:
+    """Remove the `leftovers` of an earlier run: the files, then the (then empty) folders."""
+    for f in files:
+        f.unlink()
+    for d in folders:
+        d.rmdir()
+
+
+@dataclass
+class _Plan:
+    """The episodes to record and the rows (episodic.json entries) of each shard so far."""
+    todo: list[EpisodeJob] = field(default_factory=list)
+    rows: dict[int, list[dict[str, Any]]] = field(default_factory=dict)      # shard index → rows
+    policies: list[str] = field(default_factory=list)                        # the model id of each row
+    shard_of: dict[tuple[str, int], int] = field(default_factory=dict)       # (split, seed) → shard index
+
+    def add(self, row: dict[str, Any], model_id: str) -> None:
+        """File the row of an episode just recorded under its shard."""
+        split, seed = row["episode_id"].rsplit("-", 1)
+        self.rows[self.shard_of[(split, int(seed))]].append(row)
+        self.policies.append(model_id)
+
+
+def _plan(shards: list[RecordSpec], out_dir: Path, overwrite: bool) -> _Plan:
+    """Create the shard folders and plan each one's jobs, keeping its complete, valid logs."""
+    plan = _Plan()
+    for i, rs in enumerate(shards):
+        folder = out_dir / shard_name(i)
+        folder.mkdir(parents=True, exist_ok=True)
+        jobs, kept = plan_jobs(rs, folder, overwrite, resume=True)
+        plan.rows[i] = [r for r, _ in kept]
+        plan.policies += [p for _, p in kept]
+        for j in jobs:
+            plan.shard_of[(j.split, j.seed)] = i
+        plan.todo += jobs
+    return plan
+
+
+def _shard_entry(out_dir: Path, i: int, rs: RecordSpec, rows: list[dict[str, Any]], policy: str) -> dict[str, Any]:
+    """Write shard `i`'s episodic.json and return its manifest entry (counts, log digests)."""
+    folder = out_dir / shard_name(i)
+    table = write_episodic(folder, rs, rows, policy)
+    logs = {e["file"]: file_sha256(folder / e["file"]) for e in table["episodes"]}
+    digest = hashlib.sha256("".join(f"{n} {d}\n" for n, d in sorted(logs.items())).encode()).hexdigest()
+    return {"name": shard_name(i), "split": rs.split, "seeds": table["scene_seeds"],
+            "episodes": len(table["episodes"]), "steps": sum(e["steps"] for e in table["episodes"]),
+            "success": sum(e["outcome"] == "success" for e in table["episodes"]),
+            "check_failures": sum(e["check"] != "ok" for e in table["episodes"]),
+            "digest": digest, "logs": logs}
+
+
+def _manifest(want: dict[str, Any], policy: str, entries: list[dict[str, Any]]) -> dict[str, Any]:
+    """The run's manifest: the spec, the totals and a digest over the shards' digests."""
+    return {"schema": MANIFEST_SCHEMA, "spec": want, "policy": policy,
+            "episodes": sum(e["episodes"] for e in entries), "steps": sum(e["steps"] for e in entries),
+            "success": sum(e["success"] for e in entries),
+            "digest": hashlib.sha256("".join(e["digest"] + "\n" for e in entries).encode()).hexdigest(),
+            "shards": entries}
 
 
 __all__ = ["RunFolderError", "SynthSpec", "SynthSpecError", "leftovers", "load_spec", "parse_spec", "synthesize"]
